@@ -1,0 +1,1 @@
+"""The human at the handles: simulated hand, browser teleoperation."""
