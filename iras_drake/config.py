@@ -69,7 +69,8 @@ def _convert(tp: Any, value: Any, path: str) -> Any:
         args = get_args(tp)
         if origin is tuple and args and args[-1] is not Ellipsis:
             check(len(value) == len(args), path, value, f"must have {len(args)} items")
-            return tuple(_convert(a, v, f"{path}[{i}]") for i, (a, v) in enumerate(zip(args, value, strict=True)))
+            pairs = enumerate(zip(args, value, strict=True))
+            return tuple(_convert(a, v, f"{path}[{i}]") for i, (a, v) in pairs)
         item = args[0] if args else Any
         out = [_convert(item, v, f"{path}[{i}]") for i, v in enumerate(value)]
         return tuple(out) if origin is tuple else out
