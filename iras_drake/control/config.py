@@ -1,0 +1,267 @@
+"""Configuration of the haptic controllers: force control, friction compensation, haptic cue, supervisor.
+
+These dataclasses are the scenario sections ``force_control``, ``compensation``, ``haptic_cue``,
+``supervisor`` and ``friction_id``. They load strictly with :func:`iras_drake.config.from_dict`;
+every range check raises :class:`~iras_drake.config.ConfigError` naming the field and the value.
+
+Units: per-axis forces are N at each axis' contact radius (pitch/yaw: the arc radius
+:data:`~iras_drake.conventions.ARC_RADIUS_M`; the radii of the other axes are those of
+:func:`iras_drake.trainer.friction.default_axes`), joint torques N*m (N for translation), rates Hz or
+1/s as named.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal
+
+from iras_drake.config import ConfigError, check, check_nonneg, check_positive
+from iras_drake.trainer.friction import (
+    GRASP_DEFAULT,
+    PITCH_THESIS,
+    ROLL_DEFAULT,
+    TRANSLATION_DEFAULT,
+    YAW_THESIS,
+    StribeckParams,
+)
+
+#: Names of the friction compensation methods (see :mod:`iras_drake.control.friction_compensation`).
+COMPENSATION_METHODS = ("none", "motion_based", "dob")
+
+
+def _check_range(name: str, value: float, lo: float, hi: float) -> None:
+    ok = isinstance(value, int | float) and math.isfinite(value) and lo <= value <= hi
+    check(ok, name, value, f"must be a number in [{lo}, {hi}]")
+
+
+def _check_tuple(name: str, values: tuple, lo: float, hi: float, n: int = 5) -> None:
+    check(len(values) == n, name, values, f"must have {n} entries (per-arm joint order)")
+    for i, v in enumerate(values):
+        _check_range(f"{name}[{i}]", v, lo, hi)
+
+
+@dataclass
+class ForceControlConfig:
+    """Passive-mode force controller (eq 3.10-3.12, Fig 3-7/3-8).
+
+    The law is ``tau = g(q) + R (f_des + kpf e_f + kvf de_f/dt) + tau_comp`` per axis, with
+    ``e_f = f_des - f_hap`` the error between the desired and the measured haptic force (N at the
+    contact), ``R`` the axis radius (m). ``kpf`` (-) and ``kvf`` (s) are the products
+    ``alpha k_pf`` and ``alpha k_vf`` of eq 3.11; both zero is open-loop rendering (the feedforward
+    ``f_des`` of Fig 3-8 alone). ``derivative_filter_hz`` low-passes ``de_f/dt``.
+    """
+
+    kpf: float = 1.0
+    kvf: float = 0.0
+    derivative_filter_hz: float = 50.0
+    gravity_compensation: bool = True
+    period_s: float = 0.001
+
+    def __post_init__(self) -> None:
+        _check_range("force_control.kpf", self.kpf, 0.0, 20.0)
+        _check_range("force_control.kvf", self.kvf, 0.0, 0.5)
+        _check_range("force_control.derivative_filter_hz", self.derivative_filter_hz, 0.1, 5000.0)
+        _check_range("force_control.period_s", self.period_s, 1e-5, 0.05)
+
+
+@dataclass
+class CompensationConfig:
+    """Friction compensation: ``method`` one of ``none``, ``motion_based`` (thesis Fig 3-8) or ``dob``.
+
+    ``pitch`` and ``yaw`` are the identified eq 3.17 parameters used by ``motion_based`` (defaults:
+    the thesis' fits of Fig 3-12); the other axes use the trainer's documented defaults.
+    ``params_file`` (JSON written by ``iras friction-id --out``) overrides ``pitch`` and ``yaw``.
+
+    ``motion_based``: the velocity (m/s at the contact) is low-passed at ``velocity_filter_hz``;
+    ``sgn(v)`` becomes ``clip(v / velocity_deadband_mps, -1, 1)`` so the compensation does not
+    chatter at rest.
+
+    ``dob``: disturbance observer bandwidth ``observer_bandwidth_hz``; ``observer_inertia`` keeps
+    the nominal inertia term (``M dv/dt``) in the estimate.
+
+    Both: the compensation per axis is bounded by ``max_compensation_n`` (N at the contact) and
+    scaled by ``gain`` (0-1.5).
+    """
+
+    method: Literal["none", "motion_based", "dob"] = "dob"
+    pitch: StribeckParams = PITCH_THESIS
+    yaw: StribeckParams = YAW_THESIS
+    roll: StribeckParams = ROLL_DEFAULT
+    translation: StribeckParams = TRANSLATION_DEFAULT
+    grasp: StribeckParams = GRASP_DEFAULT
+    params_file: Path | None = None
+    velocity_filter_hz: float = 50.0
+    velocity_deadband_mps: float = 0.002
+    observer_bandwidth_hz: float = 20.0
+    observer_inertia: bool = False
+    max_compensation_n: float = 6.0
+    gain: float = 1.0
+
+    def __post_init__(self) -> None:
+        _check_range("compensation.velocity_filter_hz", self.velocity_filter_hz, 0.1, 5000.0)
+        _check_range("compensation.velocity_deadband_mps", self.velocity_deadband_mps, 1e-6, 0.05)
+        _check_range("compensation.observer_bandwidth_hz", self.observer_bandwidth_hz, 0.1, 200.0)
+        _check_range("compensation.max_compensation_n", self.max_compensation_n, 0.0, 20.0)
+        _check_range("compensation.gain", self.gain, 0.0, 1.5)
+        if self.params_file is not None and not Path(self.params_file).is_file():
+            raise ConfigError(f"compensation.params_file = {str(self.params_file)!r}: file does not exist")
+
+    def axes(self) -> tuple[StribeckParams, ...]:
+        """Per-arm eq 3.17 parameters in joint order, ``params_file`` applied."""
+        pitch, yaw = self.pitch, self.yaw
+        if self.params_file is not None:
+            from iras_drake.trainer.friction_id import load_fit_params
+
+            fitted = load_fit_params(self.params_file)
+            pitch = fitted.get("pitch", pitch)
+            yaw = fitted.get("yaw", yaw)
+        return (pitch, yaw, self.roll, self.translation, self.grasp)
+
+
+@dataclass
+class HapticCueConfig:
+    """Haptic cue guidance (eq 3.13): ``f_d = phi (t_m - t_n)`` when ``|t_m - t_n| > threshold_m``.
+
+    ``phi_n_per_m`` (N/m), ``threshold_m`` (m), the force is clipped to ``max_force_n`` (N, norm
+    per arm) and its change limited to ``rate_limit_n_per_s`` (N/s). ``reference_point`` picks
+    ``t_m``: ``progress`` (nearest point within ``window_s`` ahead of the last match, never
+    backwards; default), ``nearest`` (nearest point of the whole path) or ``time`` (the reference
+    sample at the current time). ``profile``: ``thesis`` (eq 3.13 as printed: zero inside the
+    threshold, ``phi d`` outside) or ``deadband`` (``phi (|d| - threshold) d/|d|``, continuous).
+    ``reference_file``: a JSON/CSV of the reference tip path; None uses the built-in demo circle
+    (``circle_radius_m`` about the home pose, one turn in ``circle_period_s``).
+    """
+
+    phi_n_per_m: float = 150.0
+    threshold_m: float = 0.005
+    max_force_n: float = 3.0
+    rate_limit_n_per_s: float = 30.0
+    reference_point: Literal["progress", "nearest", "time"] = "progress"
+    window_s: float = 0.5
+    profile: Literal["thesis", "deadband"] = "thesis"
+    reference_file: Path | None = None
+    circle_radius_m: float = 0.02
+    circle_period_s: float = 8.0
+    period_s: float = 0.001
+
+    def __post_init__(self) -> None:
+        _check_range("haptic_cue.phi_n_per_m", self.phi_n_per_m, 0.0, 5000.0)
+        _check_range("haptic_cue.threshold_m", self.threshold_m, 0.0, 0.1)
+        _check_range("haptic_cue.max_force_n", self.max_force_n, 0.0, 10.0)
+        check_positive("haptic_cue.rate_limit_n_per_s", self.rate_limit_n_per_s)
+        _check_range("haptic_cue.rate_limit_n_per_s", self.rate_limit_n_per_s, 1e-3, 1000.0)
+        _check_range("haptic_cue.window_s", self.window_s, 0.0, 60.0)
+        _check_range("haptic_cue.circle_radius_m", self.circle_radius_m, 0.0, 0.1)
+        _check_range("haptic_cue.circle_period_s", self.circle_period_s, 0.1, 600.0)
+        _check_range("haptic_cue.period_s", self.period_s, 1e-5, 0.05)
+        if self.reference_file is not None and not Path(self.reference_file).is_file():
+            raise ConfigError(
+                f"haptic_cue.reference_file = {str(self.reference_file)!r}: file does not exist")
+
+
+@dataclass
+class SupervisorConfig:
+    """Safety supervisor between every controller and the plant.
+
+    Per-arm tuples in joint order (pitch, yaw, roll, translation, grasp), joint units:
+    ``max_effort`` (N*m, N for translation), ``max_velocity`` (rad/s, m/s), ``wall_width``
+    (rad, m: the soft wall starts this far inside each joint limit), ``wall_stiffness``
+    (N*m/rad, N/m) and ``wall_damping`` (N*m*s/rad, N*s/m). ``hold_time_constant_s``: the
+    deceleration time constant when the hand leaves the handle (active mode) or on e-stop;
+    ``rest_speed`` (rad/s, m/s): below it the arm is at rest and its pose is held by a PD of
+    natural frequency ``1 / hold_time_constant_s``. ``overspeed_time_constant_s``: the braking of
+    a joint faster than ``max_velocity``.
+    """
+
+    max_effort: tuple[float, ...] = (5.0, 5.0, 0.5, 20.0, 1.0)
+    max_velocity: tuple[float, ...] = (3.0, 3.0, 6.0, 0.5, 6.0)
+    wall_width: tuple[float, ...] = (0.08, 0.08, 0.2, 0.01, 0.08)
+    wall_stiffness: tuple[float, ...] = (20.0, 20.0, 0.5, 1000.0, 1.0)
+    wall_damping: tuple[float, ...] = (0.4, 0.4, 0.005, 40.0, 0.01)
+    rest_speed: tuple[float, ...] = (0.01, 0.01, 0.05, 0.001, 0.05)
+    hold_time_constant_s: float = 0.005
+    overspeed_time_constant_s: float = 0.02
+    period_s: float = 0.001
+
+    def __post_init__(self) -> None:
+        _check_tuple("supervisor.max_effort", self.max_effort, 0.0, 100.0)
+        _check_tuple("supervisor.max_velocity", self.max_velocity, 1e-3, 50.0)
+        _check_tuple("supervisor.wall_width", self.wall_width, 0.0, 1.0)
+        _check_tuple("supervisor.wall_stiffness", self.wall_stiffness, 0.0, 1e5)
+        _check_tuple("supervisor.wall_damping", self.wall_damping, 0.0, 1e4)
+        _check_tuple("supervisor.rest_speed", self.rest_speed, 1e-6, 10.0)
+        _check_range("supervisor.hold_time_constant_s", self.hold_time_constant_s, 1e-4, 1.0)
+        _check_range("supervisor.overspeed_time_constant_s", self.overspeed_time_constant_s, 1e-4, 1.0)
+        _check_range("supervisor.period_s", self.period_s, 1e-5, 0.05)
+        check(self.hold_time_constant_s >= self.period_s, "supervisor.hold_time_constant_s",
+              self.hold_time_constant_s, f"must be >= period_s = {self.period_s} (stable braking)")
+
+
+@dataclass
+class FrictionIdConfig:
+    """The friction identification experiment of 3.4.2.
+
+    The simulated user pushes the handle of ``arm`` against a haptic output of each level in
+    ``levels_n`` (N), ``repetitions`` times per level, on each axis of ``axes``. Repetition k is one
+    steady stroke at a target speed spread over [``v_min_mps``, ``v_max_mps``] (m/s at the contact,
+    jittered by ``speed_jitter`` relative), ``ramp_s`` to reach it, then ``steady_s`` of recording;
+    samples during the ramp are dropped (the arc's inertia would add ``m a`` to the friction). The
+    measurements are binned by velocity in ``bin_width_mps``. ``methods`` are the compensation
+    methods to run (``none`` is the identification run). ``seed`` drives all randomness.
+    """
+
+    levels_n: tuple[float, ...] = (1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0)
+    repetitions: int = 50
+    axes: tuple[str, ...] = ("pitch", "yaw")
+    arm: Literal["left", "right"] = "left"
+    v_min_mps: float = 0.002
+    v_max_mps: float = 0.125
+    speed_jitter: float = 0.1
+    ramp_s: float = 0.15
+    steady_s: float = 0.25
+    bin_width_mps: float = 0.005
+    methods: tuple[str, ...] = COMPENSATION_METHODS
+    fit_v_s: bool = True
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        check(len(self.levels_n) > 0, "friction_id.levels_n", self.levels_n, "must not be empty")
+        for i, f in enumerate(self.levels_n):
+            _check_range(f"friction_id.levels_n[{i}]", f, 0.0, 20.0)
+        check(isinstance(self.repetitions, int) and 1 <= self.repetitions <= 10000,
+              "friction_id.repetitions", self.repetitions, "must be an integer in [1, 10000]")
+        check(len(self.axes) > 0, "friction_id.axes", self.axes, "must not be empty")
+        for i, a in enumerate(self.axes):
+            check(a in ("pitch", "yaw"), f"friction_id.axes[{i}]", a, "must be 'pitch' or 'yaw'")
+        _check_range("friction_id.v_max_mps", self.v_max_mps, 1e-3, 1.0)
+        _check_range("friction_id.v_min_mps", self.v_min_mps, 0.0, self.v_max_mps)
+        _check_range("friction_id.speed_jitter", self.speed_jitter, 0.0, 0.5)
+        check_positive("friction_id.ramp_s", self.ramp_s)
+        check_positive("friction_id.steady_s", self.steady_s)
+        _check_range("friction_id.bin_width_mps", self.bin_width_mps, 1e-4, self.v_max_mps)
+        check(len(self.methods) > 0, "friction_id.methods", self.methods, "must not be empty")
+        for i, m in enumerate(self.methods):
+            check(m in COMPENSATION_METHODS, f"friction_id.methods[{i}]", m,
+                  f"must be one of {list(COMPENSATION_METHODS)}")
+        check("none" in self.methods, "friction_id.methods", self.methods,
+              "must include 'none' (the identification run)")
+        check_nonneg("friction_id.seed", self.seed)
+
+
+@dataclass
+class HapticsConfig:
+    """All haptic sections together (convenience for tests and the CLI)."""
+
+    force_control: ForceControlConfig = field(default_factory=ForceControlConfig)
+    compensation: CompensationConfig = field(default_factory=CompensationConfig)
+    haptic_cue: HapticCueConfig = field(default_factory=HapticCueConfig)
+    supervisor: SupervisorConfig = field(default_factory=SupervisorConfig)
+    friction_id: FrictionIdConfig | None = None
+
+
+__all__ = [
+    "COMPENSATION_METHODS", "ForceControlConfig", "CompensationConfig", "HapticCueConfig",
+    "SupervisorConfig", "FrictionIdConfig", "HapticsConfig",
+]
