@@ -1,0 +1,71 @@
+"""``PatientConfig``: the virtual patient's settings (scene, thresholds, contact limits), SI units."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from iras_drake.config import check, check_nonneg, check_positive
+from iras_drake.data.trial import TOOLS
+
+
+@dataclass
+class PatientConfig:
+    """Settings of the virtual patient; every field has a default.
+
+    Anatomy: ``scene`` is a scene YAML of primitives/meshes ("" = the shipped
+    ``models/patient/cholecystectomy.yaml``); ``volume`` a labelled NIfTI volume (overrides
+    ``scene``) with ``labels`` mapping organ -> label value ({} = the default mapping of
+    :mod:`iras_drake.patient.volume`) and ``volume_pose`` a 4x4 world-from-volume transform
+    (m; [] = identity) applied after the volume's affine. ``include_cystic_artery`` adds the
+    optional artery.
+
+    Contact (k_hap of eq 3.11 per tissue lives in the scene file): the tissue force on each tool
+    tip saturates at ``force_limit_n`` (N), so a tool pushed deep never gets an unbounded force.
+
+    Events: a grasp tool closing below ``grasp_close_rad`` within ``capture_m`` of graspable
+    tissue grasps it, opening beyond ``release_open_rad`` releases; a grasp pulled further than
+    ``slip_m`` from where it took hold slips. Clips and cuts count on the duct within ``capture_m``
+    of its surface. Bleeding: a tip deeper than ``collision_depth_m`` in a vascular structure
+    (collision), or a handle opened beyond ``handle_open_threshold_rad`` with the jaws in tissue.
+    Perfusion: contact pressure (force over the tip's cross-section) beyond
+    ``pressure_threshold_pa``. ``update_period_s``: the interaction's sample period (s);
+    ``scene_period_s``: Meshcat drawing period (s).
+    """
+
+    scene: str = ""
+    volume: str = ""
+    labels: dict[str, int] = field(default_factory=dict)
+    volume_pose: list[float] = field(default_factory=list)
+    include_cystic_artery: bool = False
+    left_tool: str = "grasping_forceps"
+    update_period_s: float = 0.001
+    scene_period_s: float = 1.0 / 30.0
+    force_limit_n: float = 8.0
+    capture_m: float = 0.003
+    slip_m: float = 0.06
+    grasp_close_rad: float = math.radians(10.0)
+    release_open_rad: float = math.radians(20.0)
+    clip_open_rad: float = math.radians(20.0)
+    cut_open_rad: float = math.radians(15.0)
+    handle_open_threshold_rad: float = math.radians(45.0)
+    collision_depth_m: float = 0.003
+    pressure_threshold_pa: float = 2.5e5
+
+    def __post_init__(self) -> None:
+        for name in ("update_period_s", "scene_period_s", "force_limit_n", "capture_m", "slip_m",
+                     "grasp_close_rad", "release_open_rad", "clip_open_rad", "cut_open_rad",
+                     "handle_open_threshold_rad", "collision_depth_m", "pressure_threshold_pa"):
+            check_positive(name, getattr(self, name))
+        check(self.update_period_s <= 0.01, "update_period_s", self.update_period_s,
+              "must be <= 0.01 s (a haptic loop needs at least 100 Hz)")
+        check(self.grasp_close_rad < self.release_open_rad, "grasp_close_rad", self.grasp_close_rad,
+              f"must be below release_open_rad = {self.release_open_rad}")
+        check(self.handle_open_threshold_rad <= math.radians(60.0), "handle_open_threshold_rad",
+              self.handle_open_threshold_rad, "must be within the 60 deg grasp travel")
+        check(self.left_tool in TOOLS, "left_tool", self.left_tool, f"must be one of {list(TOOLS)}")
+        check(len(self.volume_pose) in (0, 16), "volume_pose", self.volume_pose,
+              "must be [] or 16 numbers (a row-major 4x4 transform)")
+        for organ, label in self.labels.items():
+            check(isinstance(label, int) and label > 0, f"labels.{organ}", label, "must be an integer > 0")
+        check_nonneg("collision_depth_m", self.collision_depth_m)

@@ -1,0 +1,319 @@
+"""The virtual patient's interaction model (pure): contact forces, grasping, and surgical events.
+
+:class:`PatientModel` advances an immutable :class:`InteractionState` one sample at a time from
+the trainer's joint state (q, v: 10 + 10, project order), the footswitch and the tool per arm.
+Each sample it computes the tissue force on both tool tips (:mod:`iras_drake.patient.contact`),
+maps it to joint space by ``tau = J^T f`` (``J`` the tip's linear Jacobian of eq 3.2 in the world
+frame) and appends the events whose condition became true:
+
+==================  ==========================================================================
+event ``kind``      fires when
+==================  ==========================================================================
+``tool_change``     the tool of a port changes (``info``: ``from``, ``to``)
+``grasp``           a grasp tool's handle closes below ``grasp_close_rad`` within ``capture_m``
+                    of graspable tissue (``info.tissue``)
+``release``         a held grasp opens beyond ``release_open_rad``, is pulled beyond ``slip_m``
+                    (``info.reason`` ``open``/``slip``/``tool_change``)
+``cautery``         the footswitch is pressed with the hook inside the dissection zone (only
+                    these count as dissection; ``info.zone_time_s`` accumulates)
+``cautery_outside`` the footswitch is pressed with the hook outside the dissection zone
+``clip``            the clip applicator, opened past ``clip_open_rad``, is squeezed shut within
+                    ``capture_m`` of the duct (``info``: ``s`` along the duct from the
+                    gallbladder end, 0..1, nearest ``site`` and its ``site_distance_m``)
+``clip_missed``     the same away from the duct (the clip falls)
+``cut``             the scissors, opened past ``cut_open_rad``, close over the duct (``info``:
+                    ``s``, ``between_clips``, ``clips_gallbladder_side``, ``clips_common_side``,
+                    ``cut_site_distance_m``); the first cut divides the duct
+``bleeding``        a tip deeper than ``collision_depth_m`` in a vascular structure
+                    (``info.trigger`` ``collision``), or a handle opened beyond
+                    ``handle_open_threshold_rad`` with the jaws in tissue (``handle_opening``)
+``perfusion``       the contact pressure exceeds ``pressure_threshold_pa`` (``pressure``)
+==================  ==========================================================================
+
+Every condition fires on its rising edge only (one event per occurrence, not per sample).
+Pulling a held gallbladder displaces the gallbladder group with the tip and stretches the cystic
+duct, whose common-duct end stays fixed (``duct_strain``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from iras_drake.conventions import ARMS, N_ARM_JOINTS, N_JOINTS
+from iras_drake.data.trial import TOOLS, Event
+from iras_drake.patient.config import PatientConfig
+from iras_drake.patient.contact import contact_force, contact_pressure, hold_force, saturate
+from iras_drake.patient.geometry import Capsule
+from iras_drake.patient.scene import DUCT, Scene
+from iras_drake.patient.tools import LIBRARY, Tool, tool_by_id, tool_by_name
+from iras_drake.trainer.kinematics import arm_jacobian_world, tip_position_world
+
+#: The group of organs the cystic duct's gallbladder end is attached to.
+DUCT_ATTACHED_GROUP = "gallbladder"
+CLIP_SITES = ("clip_site_1", "clip_site_2", "clip_site_3")
+
+
+@dataclass(frozen=True)
+class Hold:
+    """A grasp: which organ, and the tissue point (world, m) where the jaws took hold."""
+
+    organ: str
+    anchor: np.ndarray
+
+
+@dataclass(frozen=True)
+class Clip:
+    """A deployed clip: position along the duct (0 gallbladder end .. 1 common-duct end), arm, time."""
+
+    s: float
+    arm: str
+    time: float
+
+
+@dataclass(frozen=True)
+class InteractionState:
+    """Everything the patient remembers between samples (replace, never mutate)."""
+
+    time: float = -1.0
+    tools: tuple[int, int] = (0, 1)
+    handle: tuple[float, float] = (0.0, 0.0)
+    armed: tuple[bool, bool] = (False, False)
+    holds: tuple[Hold | None, Hold | None] = (None, None)
+    clips: tuple[Clip, ...] = ()
+    divided_at: float | None = None
+    active: frozenset = frozenset()
+    events: tuple[Event, ...] = ()
+    zone_time_s: float = 0.0
+    tissue_force: np.ndarray = field(default_factory=lambda: np.zeros(N_JOINTS))
+    tissue_wrench: np.ndarray = field(default_factory=lambda: np.zeros((2, 3)))
+    tips: np.ndarray = field(default_factory=lambda: np.zeros((2, 3)))
+    displacement: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    duct_strain: float = 0.0
+    smoke: bool = False
+
+
+@dataclass
+class _Contact:
+    organ: str
+    d: float
+    n: np.ndarray
+    delta: float
+
+
+class PatientModel:
+    """Contact forces and events of one scene under one :class:`PatientConfig`."""
+
+    def __init__(self, scene: Scene, config: PatientConfig | None = None):
+        self.scene = scene
+        self.config = config or PatientConfig()
+        self.left_tool = tool_by_name(self.config.left_tool)
+        lm = scene.landmarks
+        self.zone_centre = lm.point("dissection_zone")
+        self.zone_radius = float(lm.radii.get("dissection_zone", 0.012))
+        duct = scene.duct()
+        self.duct0 = duct
+        self._site_s = {n: duct.closest(lm.point(n))[0] for n in CLIP_SITES + ("cut_site",)
+                        if n in lm.points}
+        self._groups = {name: o.group for name, o in scene.organs.items()}
+
+    # -- geometry of the current (displaced, stretched) anatomy ---------------------------------
+
+    def duct_now(self, displacement: np.ndarray) -> Capsule:
+        """The cystic duct with its gallbladder end moved by the gallbladder's ``displacement`` (m)."""
+        d = self.duct0
+        return Capsule(d.a + displacement, d.b, d.radius)
+
+    def shape_now(self, name: str, displacement: np.ndarray):
+        """Contact shape of organ ``name`` in the current state."""
+        if name == DUCT:
+            return self.duct_now(displacement)
+        shape = self.scene.organs[name].shape
+        if self._groups[name] == DUCT_ATTACHED_GROUP and np.any(displacement):
+            return shape.moved(displacement)
+        return shape
+
+    def _contacts(self, p: np.ndarray, tool: Tool, disp: np.ndarray, skip_group: str | None,
+                  skip_organ: str | None) -> list[_Contact]:
+        out = []
+        for name in self.scene.organs:
+            if name == skip_organ or (skip_group and self._groups[name] == skip_group):
+                continue
+            d, n = self.shape_now(name, disp).signed_distance(p)
+            out.append(_Contact(name, d, n, tool.tip_radius_m - d))
+        return out
+
+    def _union_by_group(self, contacts: list[_Contact]) -> list[_Contact]:
+        """Organs of one group form one body (their union): keep only its deepest contact."""
+        best: dict[str, _Contact] = {}
+        out = []
+        for c in contacts:
+            g = self._groups[c.organ]
+            if not g:
+                out.append(c)
+            elif g not in best or c.d < best[g].d:
+                best[g] = c
+        return out + list(best.values())
+
+    def initial_state(self, tools: tuple[int, int] | None = None) -> InteractionState:
+        """The state before the first sample (default tools: left grasper, right hook)."""
+        tools = tools or (self.left_tool.index, LIBRARY["hook_electrode"].index)
+        return InteractionState(tools=tuple(int(t) for t in tools))
+
+    # -- one sample ---------------------------------------------------------------------------
+
+    def update(self, s: InteractionState, t: float, x: np.ndarray, footswitch: bool,
+               tools: tuple[int, int]) -> InteractionState:
+        """The state after the sample at time ``t`` (s) with joint state ``x`` (20) and inputs."""
+        cfg = self.config
+        x = np.asarray(x, float)
+        q, v = x[:N_JOINTS], x[N_JOINTS:]
+        tools = tuple(int(round(float(i))) for i in tools)
+        tool_objs = [tool_by_id(i) for i in tools]
+        tips = tip_position_world(q)
+        events: list[Event] = []
+        active: set[str] = set()
+        holds = list(s.holds)
+        armed = list(s.armed)
+        clips = list(s.clips)
+        divided_at = s.divided_at
+        dt = t - s.time if s.time >= 0 else 0.0
+
+        def emit(kind: str, arm: str, pos, **info) -> None:
+            events.append(Event(float(t), kind, arm, tuple(float(c) for c in pos), info))
+
+        def rising(key: str, cond: bool) -> bool:
+            if cond:
+                active.add(key)
+            return cond and key not in s.active
+
+        for i, arm in enumerate(ARMS):
+            if s.time >= 0 and tools[i] != s.tools[i]:
+                emit("tool_change", arm, tips[i], **{"from": TOOLS[s.tools[i]], "to": TOOLS[tools[i]]})
+                if holds[i] is not None:
+                    emit("release", arm, tips[i], tissue=holds[i].organ, reason="tool_change")
+                    holds[i] = None
+                armed[i] = False
+
+        # Displacement of the gallbladder group by whichever arm holds it (mean if both).
+        pulls = [tips[i] - h.anchor for i, h in enumerate(holds)
+                 if h is not None and self._groups.get(h.organ) == DUCT_ATTACHED_GROUP]
+        disp = np.mean(pulls, axis=0) if pulls else np.zeros(3)
+
+        wrench = np.zeros((2, 3))
+        tau = np.zeros(N_JOINTS)
+        smoke = False
+        zone_time = s.zone_time_s
+        for i, arm in enumerate(ARMS):
+            tool = tool_objs[i]
+            sl = slice(i * N_ARM_JOINTS, (i + 1) * N_ARM_JOINTS)
+            jac = arm_jacobian_world(q[sl])
+            vtip = jac @ v[sl]
+            p = tips[i]
+            handle = float(q[sl][4])
+            prev_handle = s.handle[i]
+            hold = holds[i]
+            skip_group = self._groups.get(hold.organ) or None if hold else None
+            contacts = self._contacts(p, tool, disp, skip_group, hold.organ if hold else None)
+            f = np.zeros(3)
+            for c in self._union_by_group(contacts):
+                tissue = self.scene.organs[c.organ].tissue
+                f += contact_force(c.d, c.n, vtip, tool.tip_radius_m, tissue.stiffness_n_per_m,
+                                   tissue.damping_ns_per_m)
+            f_contact = saturate(f, cfg.force_limit_n)
+            if hold is not None:
+                tissue = self.scene.organs[hold.organ].tissue
+                f += hold_force(p, hold.anchor, vtip, tissue.hold_stiffness_n_per_m, tissue.damping_ns_per_m)
+            f = saturate(f, cfg.force_limit_n)
+            wrench[i] = f
+            tau[sl] = jac.T @ f
+            touching = [c for c in contacts if c.delta > 0]
+            deepest = max(touching, key=lambda c: c.delta) if touching else None
+
+            # Grasp and release.
+            if tool.action == "grasp":
+                if hold is None:
+                    closing = prev_handle >= cfg.grasp_close_rad > handle
+                    near = [c for c in contacts if self.scene.organs[c.organ].tissue.graspable
+                            and c.d - tool.tip_radius_m < cfg.capture_m]
+                    if closing and near:
+                        c = min(near, key=lambda c: c.d)
+                        holds[i] = Hold(c.organ, p.copy())
+                        emit("grasp", arm, p, tissue=c.organ)
+                else:
+                    pulled = float(np.linalg.norm(p - hold.anchor))
+                    if handle > cfg.release_open_rad or pulled > cfg.slip_m:
+                        reason = "open" if handle > cfg.release_open_rad else "slip"
+                        emit("release", arm, p, tissue=hold.organ, reason=reason)
+                        holds[i] = None
+
+            # Cautery with the footswitch.
+            if tool.action == "cautery":
+                in_zone = float(np.linalg.norm(p - self.zone_centre)) <= self.zone_radius
+                if rising(f"cautery:{arm}", footswitch and in_zone):
+                    emit("cautery", arm, p, zone_time_s=zone_time)
+                if rising(f"cautery_outside:{arm}", footswitch and not in_zone):
+                    emit("cautery_outside", arm, p, tissue=deepest.organ if deepest else "")
+                if footswitch and in_zone and f"cautery:{arm}" in s.active:
+                    zone_time += dt  # time burnt in the zone since the previous sample
+                smoke = smoke or (footswitch and (in_zone or deepest is not None))
+
+            # Clip and cut: arm by opening, act on closing.
+            if tool.action in ("clip", "cut"):
+                open_rad = cfg.clip_open_rad if tool.action == "clip" else cfg.cut_open_rad
+                if handle > open_rad:
+                    armed[i] = True
+                elif armed[i] and handle < cfg.grasp_close_rad:
+                    armed[i] = False
+                    duct = self.duct_now(disp)
+                    sd, _ = duct.signed_distance(p)
+                    on_duct = sd - tool.tip_radius_m < cfg.capture_m
+                    s_duct, axis_pt = duct.closest(p)
+                    if tool.action == "clip":
+                        if on_duct:
+                            site = min(self._site_s, key=lambda n: abs(self._site_s[n] - s_duct)
+                                       if n != "cut_site" else np.inf)
+                            dist = abs(self._site_s[site] - s_duct) * float(np.linalg.norm(duct.b - duct.a))
+                            clips.append(Clip(s_duct, arm, float(t)))
+                            emit("clip", arm, axis_pt, s=s_duct, site=site, site_distance_m=dist)
+                        else:
+                            emit("clip_missed", arm, p)
+                    elif on_duct:
+                        gb = sum(c.s < s_duct for c in clips)
+                        cd = sum(c.s > s_duct for c in clips)
+                        length = float(np.linalg.norm(duct.b - duct.a))
+                        cut_d = abs(self._site_s.get("cut_site", s_duct) - s_duct) * length
+                        emit("cut", arm, axis_pt, s=s_duct, between_clips=bool(gb and cd),
+                             clips_gallbladder_side=int(gb), clips_common_side=int(cd),
+                             cut_site_distance_m=cut_d, divides=divided_at is None)
+                        if divided_at is None:
+                            divided_at = s_duct
+
+            # Bleeding and perfusion triggers.
+            for c in contacts:
+                if self.scene.organs[c.organ].tissue.vascular:
+                    if rising(f"collision:{arm}:{c.organ}", c.delta > cfg.collision_depth_m):
+                        emit("bleeding", arm, p - c.d * c.n, trigger="collision", tissue=c.organ)
+            in_tissue = deepest is not None or hold is not None
+            opened = tool.jaw_ratio > 0 and handle > cfg.handle_open_threshold_rad and in_tissue
+            if rising(f"handle:{arm}", opened):
+                organ = hold.organ if hold is not None else deepest.organ
+                emit("bleeding", arm, p, trigger="handle_opening", tissue=organ)
+            pressure = contact_pressure(float(np.linalg.norm(f_contact)), tool.tip_radius_m)
+            if rising(f"pressure:{arm}", pressure > cfg.pressure_threshold_pa and deepest is not None):
+                emit("perfusion", arm, p - deepest.d * deepest.n, trigger="pressure",
+                     tissue=deepest.organ, pressure_pa=pressure)
+
+        pulls = [tips[i] - h.anchor for i, h in enumerate(holds)
+                 if h is not None and self._groups.get(h.organ) == DUCT_ATTACHED_GROUP]
+        disp = np.mean(pulls, axis=0) if pulls else np.zeros(3)  # after this sample's releases
+        duct = self.duct_now(disp)
+        length0 = float(np.linalg.norm(self.duct0.b - self.duct0.a))
+        strain = float(np.linalg.norm(duct.b - duct.a)) / length0 - 1.0
+        return replace(
+            s, time=float(t), tools=tools, handle=(float(q[4]), float(q[9])), armed=tuple(armed),
+            holds=tuple(holds), clips=tuple(clips), divided_at=divided_at, active=frozenset(active),
+            events=s.events + tuple(events), zone_time_s=zone_time, tissue_force=tau,
+            tissue_wrench=wrench, tips=tips, displacement=disp, duct_strain=strain, smoke=smoke,
+        )
