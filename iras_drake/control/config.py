@@ -78,8 +78,9 @@ class CompensationConfig:
     ``sgn(v)`` becomes ``clip(v / velocity_deadband_mps, -1, 1)`` so the compensation does not
     chatter at rest.
 
-    ``dob``: disturbance observer bandwidth ``observer_bandwidth_hz``; ``observer_inertia`` keeps
-    the nominal inertia term (``M dv/dt``) in the estimate.
+    ``dob``: disturbance observer with a triple pole at ``observer_bandwidth_hz``; with
+    ``observer_model_feedforward`` it is model-aided (eq 3.17 as known input, the observer
+    estimates the rest).
 
     Both: the compensation per axis is bounded by ``max_compensation_n`` (N at the contact) and
     scaled by ``gain`` (0-1.5).
@@ -95,7 +96,7 @@ class CompensationConfig:
     velocity_filter_hz: float = 50.0
     velocity_deadband_mps: float = 0.002
     observer_bandwidth_hz: float = 20.0
-    observer_inertia: bool = False
+    observer_model_feedforward: bool = True
     max_compensation_n: float = 6.0
     gain: float = 1.0
 
@@ -206,8 +207,10 @@ class FrictionIdConfig:
     The simulated user pushes the handle of ``arm`` against a haptic output of each level in
     ``levels_n`` (N), ``repetitions`` times per level, on each axis of ``axes``. Repetition k is one
     steady stroke at a target speed spread over [``v_min_mps``, ``v_max_mps``] (m/s at the contact,
-    jittered by ``speed_jitter`` relative), ``ramp_s`` to reach it, then ``steady_s`` of recording;
-    samples during the ramp are dropped (the arc's inertia would add ``m a`` to the friction). The
+    jittered by ``speed_jitter`` relative), ``ramp_s`` to reach it, ``settle_s`` to settle, then
+    ``steady_s`` of recording; samples of ramp and settling are dropped (the arc's inertia would add
+    ``m a`` to the friction). ``hand_stiffness`` (N/m) and ``hand_damping`` (N*s/m) are the user's
+    grip at the contact (a firm, well-damped push). ``sample_period_s`` spaces the kept samples. The
     measurements are binned by velocity in ``bin_width_mps``. ``methods`` are the compensation
     methods to run (``none`` is the identification run). ``seed`` drives all randomness.
     """
@@ -219,8 +222,12 @@ class FrictionIdConfig:
     v_min_mps: float = 0.002
     v_max_mps: float = 0.125
     speed_jitter: float = 0.1
-    ramp_s: float = 0.15
-    steady_s: float = 0.25
+    ramp_s: float = 0.25
+    settle_s: float = 0.15
+    steady_s: float = 0.3
+    hand_stiffness: float = 8000.0
+    hand_damping: float = 700.0
+    sample_period_s: float = 0.01
     bin_width_mps: float = 0.005
     methods: tuple[str, ...] = COMPENSATION_METHODS
     fit_v_s: bool = True
@@ -240,6 +247,10 @@ class FrictionIdConfig:
         _check_range("friction_id.speed_jitter", self.speed_jitter, 0.0, 0.5)
         check_positive("friction_id.ramp_s", self.ramp_s)
         check_positive("friction_id.steady_s", self.steady_s)
+        check_nonneg("friction_id.settle_s", self.settle_s)
+        check_positive("friction_id.hand_stiffness", self.hand_stiffness)
+        check_nonneg("friction_id.hand_damping", self.hand_damping)
+        _check_range("friction_id.sample_period_s", self.sample_period_s, 1e-4, 1.0)
         _check_range("friction_id.bin_width_mps", self.bin_width_mps, 1e-4, self.v_max_mps)
         check(len(self.methods) > 0, "friction_id.methods", self.methods, "must not be empty")
         for i, m in enumerate(self.methods):

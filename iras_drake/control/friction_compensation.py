@@ -1,0 +1,241 @@
+"""Friction compensation for haptic rendering (thesis 3.3, Fig 3-8), two methods behind one interface.
+
+Every compensator maps one control period's measurements to a compensation force per axis (N at the
+contact, 10 joints, project order) that the force controller adds to the rendered force, so that
+the user feels ``f_des`` instead of ``f_des + friction``:
+
+* :class:`MotionBasedCompensator` -- the thesis' motion-based cancellation (ref [121] of the
+  thesis; Fig 3-8): eq 3.17 with the identified parameters, evaluated at the measured (filtered)
+  velocity. It needs a velocity before it can compensate, so it always lags the friction (3.4.2).
+* :class:`DisturbanceObserverCompensator` (``"dob"``) -- a friction/disturbance observer that does
+  not wait for velocity: per joint a third-order Luenberger observer with states (q, v, d) on the
+  encoder position, with the applied actuation, the measured hand force (force sensor) and the
+  model gravity as known inputs and the lumped disturbance d (friction, damping, model error) as a
+  random-walk state; the compensation is ``-d_hat``. The force imbalance shows up in ``d_hat``
+  while the handle still sticks, before any velocity. References: K. Ohnishi, M. Shibata,
+  T. Murakami, "Motion control for advanced mechatronics", IEEE/ASME Trans. Mechatronics 1(1),
+  56-67, 1996 (disturbance observer); L. Le Tien, A. Albu-Schaeffer, A. De Luca, G. Hirzinger,
+  "Friction observer and compensation for control of robots with joint torque measurement",
+  IEEE/RSJ IROS 2008 (friction observer with force/torque sensing). Observing on the position
+  instead of differentiating the encoder keeps the 0.008 deg quantisation out of the estimate.
+* :class:`NoCompensation` -- zeros.
+
+All take :class:`CompensatorInputs` and return N per axis; :func:`make_compensator` builds one from a
+:class:`~iras_drake.control.config.CompensationConfig`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from iras_drake.control.config import CompensationConfig
+from iras_drake.conventions import N_ARM_JOINTS
+from iras_drake.trainer.friction import StribeckParams, stribeck_force
+
+
+@dataclass
+class CompensatorInputs:
+    """One control period's measurements (10 joints, project order).
+
+    ``q`` (rad, m) and ``v`` (rad/s, m/s) measured joint state; ``f_des`` desired haptic force per
+    axis (N); ``tau_applied`` the generalized actuation applied from now over the coming period;
+    ``tau_hand`` the hand's generalized force on the robot measured by the force sensor;
+    ``tau_gravity`` the model gravity generalized force acting on the joints (N*m, N; the negative
+    of the gravity compensation); ``inertia`` the diagonal of the mass matrix (kg*m^2, kg).
+    """
+
+    q: np.ndarray
+    v: np.ndarray
+    f_des: np.ndarray
+    tau_applied: np.ndarray | None = None
+    tau_hand: np.ndarray | None = None
+    tau_gravity: np.ndarray | None = None
+    inertia: np.ndarray | None = None
+
+
+class FrictionCompensator:
+    """Interface: ``reset()`` and ``step(inputs) -> compensation`` (10,, N per axis at the contact)."""
+
+    name = "base"
+
+    def __init__(self, radii, max_compensation_n: float = np.inf, gain: float = 1.0):
+        self.radii = np.asarray(radii, dtype=float)
+        self.max_compensation_n = float(max_compensation_n)
+        self.gain = float(gain)
+
+    def reset(self) -> None:
+        """Forget all history."""
+
+    def step(self, inputs: CompensatorInputs) -> np.ndarray:  # pragma: no cover - interface
+        """Compensation force per axis, N."""
+        raise NotImplementedError
+
+    def _bound(self, f: np.ndarray) -> np.ndarray:
+        f = np.nan_to_num(self.gain * f, nan=0.0, posinf=0.0, neginf=0.0)
+        return np.clip(f, -self.max_compensation_n, self.max_compensation_n)
+
+
+class NoCompensation(FrictionCompensator):
+    """No compensation (the identification run)."""
+
+    name = "none"
+
+    def step(self, inputs: CompensatorInputs) -> np.ndarray:
+        """Zeros."""
+        return np.zeros_like(self.radii)
+
+
+def _ten(axes) -> tuple[StribeckParams, ...]:
+    """Five per-arm axes -> ten joints; any other count is used as given (e.g. one axis in tests)."""
+    axes = tuple(axes)
+    return axes + axes if len(axes) == N_ARM_JOINTS else axes
+
+
+class MotionBasedCompensator(FrictionCompensator):
+    """Motion-based friction cancellation (thesis Fig 3-8 with eq 3.17 and the identified parameters).
+
+    The contact velocity ``R v`` (m/s) is low-passed (first order, ``velocity_filter_hz``), and the
+    compensation is ``f_ss(v_f, |f_des|)`` of eq 3.17 in the direction of motion with ``sgn(v)``
+    regularised to ``clip(v_f / deadband, -1, 1)``.
+    """
+
+    name = "motion_based"
+
+    def __init__(self, axes, dt: float, velocity_filter_hz: float = 50.0,
+                 velocity_deadband_mps: float = 0.002, **kw):
+        axes = _ten(axes)
+        super().__init__([a.radius_m for a in axes], **kw)
+        p = np.array([a.as_array() for a in axes])
+        self.mu_e, self.a2, self.a1, self.a0, self.v_s = p.T
+        self.deadband = float(velocity_deadband_mps)
+        self._alpha = float(np.exp(-2 * np.pi * velocity_filter_hz * dt))
+        self.reset()
+
+    def reset(self) -> None:
+        """Filter state to zero."""
+        self._v = np.zeros_like(self.radii)
+
+    def step(self, inputs: CompensatorInputs) -> np.ndarray:
+        """Eq 3.17 at the filtered measured velocity, N per axis, along the motion."""
+        v_c = np.nan_to_num(np.asarray(inputs.v, dtype=float)) * self.radii
+        self._v = self._alpha * self._v + (1.0 - self._alpha) * v_c
+        sign = np.clip(self._v / self.deadband, -1.0, 1.0)
+        f = stribeck_force(self._v, inputs.f_des, self.mu_e, self.a2, self.a1, self.a0, self.v_s, sign=sign)
+        return self._bound(f)
+
+
+def observer_gains(bandwidth_rad_s: float, dt: float) -> np.ndarray:
+    """Gains ``L`` (3,) of the current-form observer on ``(q, v, a_d)`` with a triple pole ``exp(-w dt)``.
+
+    Model (per joint, inertia-normalised): ``q+ = q + dt v + dt^2/2 (u + a_d)``, ``v+ = v + dt (u +
+    a_d)``, ``a_d+ = a_d``; measurement ``q``. The error evolves as ``e+ = (A - L C A) e``; Ackermann's
+    formula for the pair ``(A, C A)`` places its three eigenvalues at ``exp(-w dt)``.
+    """
+    a = np.array([[1.0, dt, dt * dt / 2], [0.0, 1.0, dt], [0.0, 0.0, 1.0]])
+    c = np.array([[1.0, 0.0, 0.0]])
+    ca = c @ a
+    obs = np.vstack([ca, ca @ a, ca @ a @ a])
+    p = np.exp(-bandwidth_rad_s * dt)
+    eye = np.eye(3)
+    phi = (a - p * eye) @ (a - p * eye) @ (a - p * eye)
+    return (phi @ np.linalg.solve(obs, np.array([0.0, 0.0, 1.0]))).ravel()
+
+
+class DisturbanceObserverCompensator(FrictionCompensator):
+    """Friction/disturbance observer (``"dob"``): estimates friction from force balance, not velocity.
+
+    Per joint, with the inertia ``m`` (diagonal of the mass matrix) and the known generalized force
+    ``u = tau_applied + tau_hand + tau_gravity (- R f_model)``, the observer predicts
+    ``(q, v, a_d)`` one period ahead and corrects with the measured position; ``d_hat = m a_d`` is
+    the disturbance it has not been told about. ``bandwidth_hz`` sets the triple observer pole.
+
+    With ``model`` (a :class:`MotionBasedCompensator` with the identified eq 3.17) the observer
+    runs *model-aided*: the model's friction ``f_model(v)`` is a known input, the observer only
+    estimates what the model misses (the friction before motion, model error, damping), and the
+    compensation is ``f_model - d_hat / R``. The model supplies the fast part of the friction once
+    the handle moves; the observer supplies the part no velocity reveals (stiction, breakaway).
+    This pairing of a friction model with a disturbance observer is one of the schemes surveyed by
+    B. Bona, M. Indri, "Friction compensation in robotics: an overview", IEEE CDC-ECC 2005.
+    """
+
+    name = "dob"
+
+    def __init__(self, radii, dt: float, bandwidth_hz: float = 20.0, default_inertia=None,
+                 model: MotionBasedCompensator | None = None, **kw):
+        super().__init__(radii, **kw)
+        self.dt = float(dt)
+        self.L = observer_gains(2 * np.pi * bandwidth_hz, self.dt)
+        self.model = model
+        n = len(self.radii)
+        self.default_inertia = (np.full(n, 1.0) if default_inertia is None
+                                else np.broadcast_to(np.asarray(default_inertia, dtype=float), (n,)).copy())
+        self.reset()
+
+    def reset(self) -> None:
+        """Restart the observer at the next measurement."""
+        self._x: np.ndarray | None = None  # (3, n): q, v, a_d
+        self._u_prev = np.zeros_like(self.radii)
+        if self.model is not None:
+            self.model.reset()
+
+    @property
+    def disturbance_accel(self) -> np.ndarray:
+        """Current estimate of the disturbance acceleration (rad/s^2, m/s^2), (n,)."""
+        return np.zeros_like(self.radii) if self._x is None else self._x[2].copy()
+
+    def step(self, inputs: CompensatorInputs) -> np.ndarray:
+        """Update on this period's position; return ``f_model - d_hat / R`` (N per axis)."""
+        dt = self.dt
+        q = np.asarray(inputs.q, dtype=float)
+        m = self.default_inertia if inputs.inertia is None else np.asarray(inputs.inertia, dtype=float)
+        m = np.where(np.isfinite(m) & (m > 0), m, self.default_inertia)
+        if self._x is None:
+            self._x = np.zeros((3, len(self.radii)))
+            self._x[0] = np.nan_to_num(q)
+            self._x[1] = np.nan_to_num(np.asarray(inputs.v, dtype=float))
+        x = self._x
+        acc = self._u_prev + x[2]
+        pred_q = x[0] + dt * x[1] + 0.5 * dt * dt * acc
+        pred_v = x[1] + dt * acc
+        pred_a = x[2]
+        innov = np.where(np.isfinite(q), q - pred_q, 0.0)
+        x[0] = pred_q + self.L[0] * innov
+        x[1] = pred_v + self.L[1] * innov
+        x[2] = pred_a + self.L[2] * innov
+        u = np.zeros_like(self.radii)
+        for term in (inputs.tau_applied, inputs.tau_hand, inputs.tau_gravity):
+            if term is not None:
+                u = u + np.nan_to_num(np.asarray(term, dtype=float))
+        f_model = np.zeros_like(self.radii)
+        if self.model is not None:
+            f_model = self.model.step(inputs)
+            u = u - self.radii * f_model
+        self._u_prev = u / m
+        d_hat = m * x[2]
+        return self._bound(f_model - d_hat / self.radii)
+
+
+def make_compensator(config: CompensationConfig, dt: float, default_inertia=None) -> FrictionCompensator:
+    """The compensator named by ``config.method`` with its parameters."""
+    axes = _ten(config.axes())
+    radii = np.array([a.radius_m for a in axes])
+    kw = dict(max_compensation_n=config.max_compensation_n, gain=config.gain)
+    if config.method == "none":
+        return NoCompensation(radii, **kw)
+    if config.method == "motion_based":
+        return MotionBasedCompensator(axes, dt, config.velocity_filter_hz, config.velocity_deadband_mps, **kw)
+    if config.method == "dob":
+        model = None
+        if config.observer_model_feedforward:
+            model = MotionBasedCompensator(axes, dt, config.velocity_filter_hz, config.velocity_deadband_mps)
+        return DisturbanceObserverCompensator(radii, dt, config.observer_bandwidth_hz,
+                                              default_inertia=default_inertia, model=model, **kw)
+    raise ValueError(f"compensation.method = {config.method!r}: unknown")
+
+
+__all__ = [
+    "CompensatorInputs", "FrictionCompensator", "NoCompensation", "MotionBasedCompensator",
+    "DisturbanceObserverCompensator", "observer_gains", "make_compensator",
+]
