@@ -216,7 +216,10 @@ def test_cautery_counts_only_in_dissection_zone(model):
     assert kinds(run(model, frames, tools=(GRASPER, GRASPER))[-1]) == []
 
 
-def clip_frames(points, open_=math.radians(30)):
+OPEN_30 = math.radians(30)
+
+
+def clip_frames(points, open_=OPEN_30):
     frames = []
     for p in points:
         frames += [(state(PARK_L, p, 0.0, open_), False), (state(PARK_L, p, 0.0, 0.0), False)]

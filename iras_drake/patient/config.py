@@ -29,8 +29,10 @@ class PatientConfig:
     of its surface. Bleeding: a tip deeper than ``collision_depth_m`` in a vascular structure
     (collision), or a handle opened beyond ``handle_open_threshold_rad`` with the jaws in tissue.
     Perfusion: contact pressure (force over the tip's cross-section) beyond
-    ``pressure_threshold_pa``. ``update_period_s``: the interaction's sample period (s);
-    ``scene_period_s``: Meshcat drawing period (s).
+    ``pressure_threshold_pa``.
+
+    Rates: ``update_period_s`` is the interaction's sample period (s; 500 Hz by default, as one
+    sample costs about 0.2-0.4 ms of Python); ``scene_period_s`` the Meshcat drawing period (s).
     """
 
     scene: str = ""
@@ -39,7 +41,7 @@ class PatientConfig:
     volume_pose: list[float] = field(default_factory=list)
     include_cystic_artery: bool = False
     left_tool: str = "grasping_forceps"
-    update_period_s: float = 0.001
+    update_period_s: float = 0.002
     scene_period_s: float = 1.0 / 30.0
     force_limit_n: float = 8.0
     capture_m: float = 0.003

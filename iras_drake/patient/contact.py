@@ -10,6 +10,8 @@ gets an unbounded force (the cap is the documented limit of :class:`PatientConfi
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
@@ -35,7 +37,7 @@ def hold_force(tip: np.ndarray, anchor: np.ndarray, v_tip: np.ndarray, k_hold: f
 
 def saturate(f: np.ndarray, limit: float) -> np.ndarray:
     """``f`` scaled down to magnitude ``limit`` (N) if it is larger; direction kept."""
-    m = float(np.linalg.norm(f))
+    m = math.sqrt(float(f @ f))
     return f * (limit / m) if m > limit else f
 
 

@@ -9,6 +9,7 @@ distance field built from a labelled volume (patient-specific anatomy).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -17,8 +18,12 @@ from scipy import ndimage
 _EPS = 1e-12
 
 
+def _norm(v: np.ndarray) -> float:
+    return math.sqrt(float(v @ v))
+
+
 def _unit(v: np.ndarray, fallback=(0.0, 0.0, 1.0)) -> np.ndarray:
-    n = float(np.linalg.norm(v))
+    n = _norm(v)
     return v / n if n > _EPS else np.asarray(fallback, float)
 
 
@@ -32,7 +37,11 @@ class Sphere:
     def signed_distance(self, p: np.ndarray) -> tuple[float, np.ndarray]:
         """Exact signed distance (m) and outward normal."""
         r = np.asarray(p, float) - self.centre
-        return float(np.linalg.norm(r) - self.radius), _unit(r)
+        return _norm(r) - self.radius, _unit(r)
+
+    def bound(self) -> tuple[np.ndarray, float]:
+        """A sphere (centre, radius; m) enclosing the shape."""
+        return self.centre, self.radius
 
     def moved(self, u: np.ndarray) -> Sphere:
         """The shape translated by ``u`` (m)."""
@@ -56,13 +65,19 @@ class Ellipsoid:
     def signed_distance(self, p: np.ndarray) -> tuple[float, np.ndarray]:
         """Approximate signed distance (m) and the outward normal (gradient of the implicit form)."""
         x = self.rotation.T @ (np.asarray(p, float) - self.centre)
-        k0 = float(np.linalg.norm(x / self.radii))
-        k1 = float(np.linalg.norm(x / self.radii**2))
+        xr = x / self.radii
+        xr2 = xr / self.radii
+        k0 = _norm(xr)
+        k1 = _norm(xr2)
         if k1 < _EPS:  # at the centre
             i = int(np.argmin(self.radii))
             return -float(self.radii[i]), self.rotation[:, i].copy()
         d = k0 * (k0 - 1.0) / k1
-        return d, _unit(self.rotation @ (x / self.radii**2))
+        return d, _unit(self.rotation @ xr2)
+
+    def bound(self) -> tuple[np.ndarray, float]:
+        """A sphere (centre, radius; m) enclosing the shape."""
+        return self.centre, float(np.max(self.radii))
 
     def moved(self, u: np.ndarray) -> Ellipsoid:
         """The shape translated by ``u`` (m)."""
@@ -80,14 +95,19 @@ class Capsule:
     def closest(self, p: np.ndarray) -> tuple[float, np.ndarray]:
         """Segment parameter ``s`` in [0, 1] (0 at ``a``) of the closest axis point, and that point."""
         ab = self.b - self.a
-        s = float(np.clip(np.dot(np.asarray(p, float) - self.a, ab) / max(np.dot(ab, ab), _EPS), 0, 1))
+        s = float((np.asarray(p, float) - self.a) @ ab) / max(float(ab @ ab), _EPS)
+        s = min(max(s, 0.0), 1.0)
         return s, self.a + s * ab
 
     def signed_distance(self, p: np.ndarray) -> tuple[float, np.ndarray]:
         """Exact signed distance (m) and outward normal."""
         _, c = self.closest(p)
         r = np.asarray(p, float) - c
-        return float(np.linalg.norm(r) - self.radius), _unit(r)
+        return _norm(r) - self.radius, _unit(r)
+
+    def bound(self) -> tuple[np.ndarray, float]:
+        """A sphere (centre, radius; m) enclosing the shape."""
+        return 0.5 * (self.a + self.b), 0.5 * _norm(self.b - self.a) + self.radius
 
     def moved(self, u: np.ndarray) -> Capsule:
         """The shape translated by ``u`` (m)."""
@@ -106,9 +126,9 @@ class Box:
         """Exact signed distance (m) and outward normal."""
         x = self.rotation.T @ (np.asarray(p, float) - self.centre)
         q = np.abs(x) - self.half
-        if np.any(q > 0):
+        if q.max() > 0:
             qo = np.maximum(q, 0.0)
-            d = float(np.linalg.norm(qo))
+            d = _norm(qo)
             n = np.sign(x) * qo
         else:
             i = int(np.argmax(q))
@@ -116,6 +136,10 @@ class Box:
             n = np.zeros(3)
             n[i] = 1.0 if x[i] >= 0 else -1.0
         return d, _unit(self.rotation @ n)
+
+    def bound(self) -> tuple[np.ndarray, float]:
+        """A sphere (centre, radius; m) enclosing the shape."""
+        return self.centre, _norm(self.half)
 
     def moved(self, u: np.ndarray) -> Box:
         """The shape translated by ``u`` (m)."""
@@ -168,6 +192,17 @@ class GridSDF:
             w_from_i = np.linalg.inv(self.index_from_world)
             d += float(np.linalg.norm(w_from_i[:3, :3] @ (i - ic)))
         return d, n
+
+    def bound(self) -> tuple[np.ndarray, float]:
+        """A sphere (centre, radius; m) enclosing the inside (negative) voxels."""
+        w_from_i = np.linalg.inv(self.index_from_world)
+        idx = np.argwhere(self.values < 0)
+        if len(idx) == 0:
+            return self.offset + w_from_i[:3, 3], 0.0
+        pts = idx @ w_from_i[:3, :3].T + w_from_i[:3, 3] + self.offset
+        c = 0.5 * (pts.min(axis=0) + pts.max(axis=0))
+        voxel = float(np.linalg.norm(w_from_i[:3, :3], axis=0).max())
+        return c, float(np.max(np.linalg.norm(pts - c, axis=1))) + voxel
 
     def moved(self, u: np.ndarray) -> GridSDF:
         """The field translated by ``u`` (m)."""

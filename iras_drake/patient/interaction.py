@@ -37,6 +37,7 @@ duct, whose common-duct end stays fixed (``duct_strain``).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -53,6 +54,10 @@ from iras_drake.trainer.kinematics import arm_jacobian_world, tip_position_world
 #: The group of organs the cystic duct's gallbladder end is attached to.
 DUCT_ATTACHED_GROUP = "gallbladder"
 CLIP_SITES = ("clip_site_1", "clip_site_2", "clip_site_3")
+
+
+def _norm3(v: np.ndarray) -> float:
+    return math.sqrt(float(v @ v))
 
 
 @dataclass(frozen=True)
@@ -93,6 +98,12 @@ class InteractionState:
     duct_strain: float = 0.0
     smoke: bool = False
 
+    def __deepcopy__(self, memo) -> InteractionState:
+        return self  # immutable by contract (every update builds a new one): sharing is safe
+
+    def __copy__(self) -> InteractionState:
+        return self
+
 
 @dataclass
 class _Contact:
@@ -117,6 +128,8 @@ class PatientModel:
         self._site_s = {n: duct.closest(lm.point(n))[0] for n in CLIP_SITES + ("cut_site",)
                         if n in lm.points}
         self._groups = {name: o.group for name, o in scene.organs.items()}
+        self._bounds = {name: o.shape.bound() for name, o in scene.organs.items()}
+        self._reach = max(t.tip_radius_m for t in LIBRARY.values()) + self.config.capture_m + 1e-3
 
     # -- geometry of the current (displaced, stretched) anatomy ---------------------------------
 
@@ -137,9 +150,14 @@ class PatientModel:
     def _contacts(self, p: np.ndarray, tool: Tool, disp: np.ndarray, skip_group: str | None,
                   skip_organ: str | None) -> list[_Contact]:
         out = []
+        moved = bool(disp.any())
         for name in self.scene.organs:
             if name == skip_organ or (skip_group and self._groups[name] == skip_group):
                 continue
+            c, r = self._bounds[name]
+            slack = _norm3(disp) if moved else 0.0  # a displaced organ's bound moved at most this far
+            if _norm3(p - c) - r - slack > self._reach:
+                continue  # too far for any contact, grasp or trigger
             d, n = self.shape_now(name, disp).signed_distance(p)
             out.append(_Contact(name, d, n, tool.tip_radius_m - d))
         return out
@@ -172,6 +190,7 @@ class PatientModel:
         tools = tuple(int(round(float(i))) for i in tools)
         tool_objs = [tool_by_id(i) for i in tools]
         tips = tip_position_world(q)
+        jacs = arm_jacobian_world(q.reshape(2, N_ARM_JOINTS))  # (2, 3, 5)
         events: list[Event] = []
         active: set[str] = set()
         holds = list(s.holds)
@@ -208,7 +227,7 @@ class PatientModel:
         for i, arm in enumerate(ARMS):
             tool = tool_objs[i]
             sl = slice(i * N_ARM_JOINTS, (i + 1) * N_ARM_JOINTS)
-            jac = arm_jacobian_world(q[sl])
+            jac = jacs[i]
             vtip = jac @ v[sl]
             p = tips[i]
             handle = float(q[sl][4])
@@ -242,7 +261,7 @@ class PatientModel:
                         holds[i] = Hold(c.organ, p.copy())
                         emit("grasp", arm, p, tissue=c.organ)
                 else:
-                    pulled = float(np.linalg.norm(p - hold.anchor))
+                    pulled = _norm3(p - hold.anchor)
                     if handle > cfg.release_open_rad or pulled > cfg.slip_m:
                         reason = "open" if handle > cfg.release_open_rad else "slip"
                         emit("release", arm, p, tissue=hold.organ, reason=reason)
@@ -250,7 +269,7 @@ class PatientModel:
 
             # Cautery with the footswitch.
             if tool.action == "cautery":
-                in_zone = float(np.linalg.norm(p - self.zone_centre)) <= self.zone_radius
+                in_zone = _norm3(p - self.zone_centre) <= self.zone_radius
                 if rising(f"cautery:{arm}", footswitch and in_zone):
                     emit("cautery", arm, p, zone_time_s=zone_time)
                 if rising(f"cautery_outside:{arm}", footswitch and not in_zone):
@@ -274,7 +293,7 @@ class PatientModel:
                         if on_duct:
                             site = min(self._site_s, key=lambda n: abs(self._site_s[n] - s_duct)
                                        if n != "cut_site" else np.inf)
-                            dist = abs(self._site_s[site] - s_duct) * float(np.linalg.norm(duct.b - duct.a))
+                            dist = abs(self._site_s[site] - s_duct) * _norm3(duct.b - duct.a)
                             clips.append(Clip(s_duct, arm, float(t)))
                             emit("clip", arm, axis_pt, s=s_duct, site=site, site_distance_m=dist)
                         else:
@@ -282,7 +301,7 @@ class PatientModel:
                     elif on_duct:
                         gb = sum(c.s < s_duct for c in clips)
                         cd = sum(c.s > s_duct for c in clips)
-                        length = float(np.linalg.norm(duct.b - duct.a))
+                        length = _norm3(duct.b - duct.a)
                         cut_d = abs(self._site_s.get("cut_site", s_duct) - s_duct) * length
                         emit("cut", arm, axis_pt, s=s_duct, between_clips=bool(gb and cd),
                              clips_gallbladder_side=int(gb), clips_common_side=int(cd),
@@ -300,7 +319,7 @@ class PatientModel:
             if rising(f"handle:{arm}", opened):
                 organ = hold.organ if hold is not None else deepest.organ
                 emit("bleeding", arm, p, trigger="handle_opening", tissue=organ)
-            pressure = contact_pressure(float(np.linalg.norm(f_contact)), tool.tip_radius_m)
+            pressure = contact_pressure(_norm3(f_contact), tool.tip_radius_m)
             if rising(f"pressure:{arm}", pressure > cfg.pressure_threshold_pa and deepest is not None):
                 emit("perfusion", arm, p - deepest.d * deepest.n, trigger="pressure",
                      tissue=deepest.organ, pressure_pa=pressure)
@@ -309,8 +328,8 @@ class PatientModel:
                  if h is not None and self._groups.get(h.organ) == DUCT_ATTACHED_GROUP]
         disp = np.mean(pulls, axis=0) if pulls else np.zeros(3)  # after this sample's releases
         duct = self.duct_now(disp)
-        length0 = float(np.linalg.norm(self.duct0.b - self.duct0.a))
-        strain = float(np.linalg.norm(duct.b - duct.a)) / length0 - 1.0
+        length0 = _norm3(self.duct0.b - self.duct0.a)
+        strain = _norm3(duct.b - duct.a) / length0 - 1.0
         return replace(
             s, time=float(t), tools=tools, handle=(float(q[4]), float(q[9])), armed=tuple(armed),
             holds=tuple(holds), clips=tuple(clips), divided_at=divided_at, active=frozenset(active),

@@ -1,0 +1,165 @@
+"""LeafSystem drawing the virtual patient in Meshcat: organs, duct stretch and division, clips,
+cautery smoke, bleeding and perfusion marks, and the tool tips (coloured per tool).
+
+Input ``patient_state`` (abstract :class:`~iras_drake.patient.interaction.InteractionState`,
+from :class:`~iras_drake.systems.patient_interaction.PatientInteraction`). Draws at
+``PatientConfig.scene_period_s`` (and at initialisation); every change is also stamped with the
+simulation time, so a Meshcat recording (``StartRecording``/``PublishRecording``) replays it.
+Paths: ``/<prefix>/organs/<name>``, ``/<prefix>/gallbladder`` (moves with the grasp),
+``/<prefix>/duct/...``, ``/<prefix>/clips/k``, ``/<prefix>/marks/<kind>_k``, ``/<prefix>/smoke``,
+``/<prefix>/tips/<arm>``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.geometry import Box as MBox
+from pydrake.geometry import Capsule as MCapsule
+from pydrake.geometry import Cylinder, Meshcat, Rgba
+from pydrake.geometry import Ellipsoid as MEllipsoid
+from pydrake.geometry import Sphere as MSphere
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.systems.framework import LeafSystem
+
+from iras_drake.conventions import ARMS
+from iras_drake.data.trial import TOOLS
+from iras_drake.patient.config import PatientConfig
+from iras_drake.patient.geometry import Box, Capsule, Ellipsoid, GridSDF, Sphere, rotation_from_axis
+from iras_drake.patient.interaction import DUCT_ATTACHED_GROUP, InteractionState, PatientModel
+from iras_drake.patient.scene import DUCT, Scene
+
+TOOL_COLORS = {
+    "grasping_forceps": Rgba(0.2, 0.4, 0.9, 1.0),
+    "hook_electrode": Rgba(0.9, 0.6, 0.1, 1.0),
+    "curved_forceps": Rgba(0.3, 0.8, 0.8, 1.0),
+    "clip_applicator": Rgba(0.6, 0.6, 0.65, 1.0),
+    "scissors": Rgba(0.8, 0.2, 0.8, 1.0),
+}
+MARK_COLORS = {"bleeding": Rgba(0.75, 0.0, 0.0, 1.0), "perfusion": Rgba(0.95, 0.85, 0.2, 0.9)}
+SMOKE_PUFFS = 4
+DUCT_GAP_M = 0.0015  # half the gap drawn between the two ends of a divided duct
+
+
+def _z_to(direction: np.ndarray) -> RotationMatrix:
+    """A rotation taking +z to ``direction``."""
+    r = rotation_from_axis(direction)  # first column = direction
+    return RotationMatrix(r[:, [1, 2, 0]])  # (y, z, x) columns: right-handed, third = direction
+
+
+class PatientScene(LeafSystem):
+    """Draws the patient of ``scene`` in ``meshcat`` (see the module docstring)."""
+
+    def __init__(self, meshcat: Meshcat, scene: Scene, config: PatientConfig | None = None,
+                 prefix: str = "patient") -> None:
+        super().__init__()
+        self._meshcat = meshcat
+        self._scene = scene
+        self._cfg = config or PatientConfig()
+        self._model = PatientModel(scene, self._cfg)
+        self._root = f"/{prefix}"
+        self._in = self.DeclareAbstractInputPort("patient_state", AbstractValue.Make(InteractionState()))
+        self.DeclarePeriodicPublishEvent(self._cfg.scene_period_s, 0.0, self._publish)
+        self.DeclareInitializationPublishEvent(self._publish)
+        self.DeclareForcedPublishEvent(self._publish)
+        self._n_marks = 0
+        self._n_clips = 0
+        self._duct_segments = 0
+        self._tools: list[int | None] = [None, None]
+        self._setup()
+
+    # -- static drawing ---------------------------------------------------------------------
+
+    def _setup(self) -> None:
+        mc, root = self._meshcat, self._root
+        mc.Delete(root)
+        for name, organ in self._scene.organs.items():
+            if name == DUCT:
+                continue
+            parent = f"{root}/gallbladder" if organ.group == DUCT_ATTACHED_GROUP else f"{root}/organs"
+            path = f"{parent}/{name}"
+            rgba = Rgba(*organ.color)
+            if organ.vertices is not None:
+                mc.SetTriangleMesh(path, np.asfortranarray(organ.vertices.T),
+                                   np.asfortranarray(organ.faces.T.astype(np.int32)), rgba)
+                continue
+            s = organ.shape
+            if isinstance(s, Sphere):
+                mc.SetObject(path, MSphere(s.radius), rgba)
+                mc.SetTransform(path, RigidTransform(s.centre))
+            elif isinstance(s, Ellipsoid):
+                mc.SetObject(path, MEllipsoid(*s.radii), rgba)
+                mc.SetTransform(path, RigidTransform(RotationMatrix(s.rotation), s.centre))
+            elif isinstance(s, Box):
+                mc.SetObject(path, MBox(*(2 * s.half)), rgba)
+                mc.SetTransform(path, RigidTransform(RotationMatrix(s.rotation), s.centre))
+            elif isinstance(s, Capsule):
+                axis = s.b - s.a
+                mc.SetObject(path, MCapsule(s.radius, float(np.linalg.norm(axis))), rgba)
+                mc.SetTransform(path, RigidTransform(_z_to(axis), 0.5 * (s.a + s.b)))
+            elif isinstance(s, GridSDF):  # a volume organ without a mesh: draw its bound
+                c, r = s.bound()
+                mc.SetObject(path, MSphere(r), Rgba(*organ.color[:3], 0.3))
+                mc.SetTransform(path, RigidTransform(c))
+        smoke = f"{root}/smoke"
+        for k in range(SMOKE_PUFFS):
+            mc.SetObject(f"{smoke}/puff_{k}", MSphere(0.002 + 0.001 * k), Rgba(0.85, 0.85, 0.85, 0.45))
+        mc.SetProperty(smoke, "visible", False)
+
+    def _duct_segment(self, k: int, a: np.ndarray, b: np.ndarray, t: float) -> None:
+        mc, path = self._meshcat, f"{self._root}/duct/segment_{k}"
+        radius = self._scene.duct().radius
+        if k >= self._duct_segments:
+            mc.SetObject(f"{path}/body", Cylinder(radius, 1.0), Rgba(*self._scene.organs[DUCT].color))
+            self._duct_segments = k + 1
+        axis = b - a
+        length = max(float(np.linalg.norm(axis)), 1e-6)
+        mc.SetTransform(path, RigidTransform(_z_to(axis), 0.5 * (a + b)), t)
+        mc.SetProperty(f"{path}/body", "scale", [1.0, 1.0, length], t)
+        mc.SetProperty(path, "visible", True, t)
+
+    # -- per frame ---------------------------------------------------------------------------
+
+    def _publish(self, context) -> None:
+        s: InteractionState = self._in.Eval(context)
+        t = context.get_time()
+        mc, root = self._meshcat, self._root
+        disp = s.displacement
+        mc.SetTransform(f"{root}/gallbladder", RigidTransform(disp), t)
+        duct = self._model.duct_now(disp)
+        ab = duct.b - duct.a
+        if s.divided_at is None:
+            self._duct_segment(0, duct.a, duct.b, t)
+            if self._duct_segments > 1:
+                mc.SetProperty(f"{root}/duct/segment_1", "visible", False, t)
+        else:
+            cut = duct.a + s.divided_at * ab
+            gap = DUCT_GAP_M * ab / max(float(np.linalg.norm(ab)), 1e-9)
+            self._duct_segment(0, duct.a, cut - gap, t)
+            self._duct_segment(1, cut + gap, duct.b, t)
+        for k, clip in enumerate(s.clips):
+            path = f"{root}/clips/{k}"
+            if k >= self._n_clips:
+                mc.SetObject(path, MBox(0.0015, 0.009, 0.0015), Rgba(0.75, 0.75, 0.8, 1.0))
+                self._n_clips = k + 1
+            mc.SetTransform(path, RigidTransform(_z_to(ab), duct.a + clip.s * ab), t)
+        marks = [e for e in s.events if e.kind in MARK_COLORS]
+        for j in range(self._n_marks, len(marks)):
+            e = marks[j]
+            k = sum(m.kind == e.kind for m in marks[:j])  # the k-th mark of its kind
+            path = f"{root}/marks/{e.kind}_{k}"
+            mc.SetObject(path, MSphere(0.0015), MARK_COLORS[e.kind])
+            mc.SetTransform(path, RigidTransform(np.asarray(e.position, float)), t)
+        self._n_marks = len(marks)
+        right_tip = s.tips[1]
+        mc.SetProperty(f"{root}/smoke", "visible", bool(s.smoke), t)
+        if s.smoke:
+            for k in range(SMOKE_PUFFS):
+                rise = 0.003 * (k + 1) + 0.002 * ((t * 4 + 0.25 * k) % 1.0)
+                mc.SetTransform(f"{root}/smoke/puff_{k}", RigidTransform(right_tip + [0, 0, rise]), t)
+        for i, arm in enumerate(ARMS):
+            path = f"{root}/tips/{arm}"
+            if self._tools[i] != s.tools[i]:
+                mc.SetObject(path, MSphere(0.002), TOOL_COLORS[TOOLS[s.tools[i]]])
+                self._tools[i] = s.tools[i]
+            mc.SetTransform(path, RigidTransform(s.tips[i]), t)

@@ -1,0 +1,56 @@
+"""``add_patient``: put the virtual patient (interaction + optional Meshcat scene) in a builder."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from pydrake.systems.framework import DiagramBuilder, InputPort, OutputPort
+
+from iras_drake.patient.config import PatientConfig
+from iras_drake.patient.scene import Scene, scene_for
+from iras_drake.systems.patient_interaction import PatientInteraction
+
+
+@dataclass
+class PatientHandles:
+    """The patient's systems and the ports to connect (vectors in project order, SI)."""
+
+    scene: Scene
+    interaction: PatientInteraction
+    drawing: object | None  # PatientScene, when a Meshcat was given
+    footswitch: InputPort  # 1: > 0.5 pressed (unconnected: released)
+    tool_id: InputPort  # 2: TOOLS index per arm (unconnected: left tool, hook electrode)
+    tissue_force: OutputPort  # 10: generalized force to add to the plant's applied forces
+    tissue_wrench: OutputPort  # 6: per arm Cartesian tip force, world frame, N
+    duct_strain: OutputPort  # 1
+    events: OutputPort  # abstract: tuple of Event
+    patient_state: OutputPort  # abstract: InteractionState
+
+
+def add_patient(builder: DiagramBuilder, plant_parts, meshcat=None,
+                config: PatientConfig | None = None, scene: Scene | None = None) -> PatientHandles:
+    """Add the patient to ``builder``; its ``state`` input is connected to the trainer's state.
+
+    ``plant_parts`` is the trainer's handle object with a ``state`` output port (20: q, v in
+    project order; e.g. :class:`~iras_drake.systems.trainer_plant.TrainerParts`) or that port
+    itself. ``meshcat`` (optional) gets the scene drawing. ``scene`` overrides the one the
+    config names. The caller connects ``tissue_force`` to one of the plant's generalized-force
+    inputs and, if it has them, the footswitch and tool-id sources.
+    """
+    config = config or PatientConfig()
+    scene = scene or scene_for(config)
+    state = plant_parts if isinstance(plant_parts, OutputPort) else plant_parts.state
+    inter = builder.AddNamedSystem("patient_interaction", PatientInteraction(scene, config))
+    builder.Connect(state, inter.GetInputPort("state"))
+    drawing = None
+    if meshcat is not None:
+        from iras_drake.systems.patient_scene import PatientScene
+
+        drawing = builder.AddNamedSystem("patient_scene", PatientScene(meshcat, scene, config))
+        builder.Connect(inter.GetOutputPort("patient_state"), drawing.GetInputPort("patient_state"))
+    return PatientHandles(
+        scene, inter, drawing, inter.GetInputPort("footswitch"), inter.GetInputPort("tool_id"),
+        inter.GetOutputPort("tissue_force"), inter.GetOutputPort("tissue_wrench"),
+        inter.GetOutputPort("duct_strain"), inter.GetOutputPort("events"),
+        inter.GetOutputPort("patient_state"),
+    )
