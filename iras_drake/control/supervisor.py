@@ -1,0 +1,164 @@
+"""Safety supervisor between every controller and the plant (pure numpy).
+
+Per control period it takes the controller's actuation command, the measured state, the two
+user-presence sensors (3.2.4: a laser sensor on each handle), an emergency-stop input, the
+gravity-holding generalized force and the mass-matrix diagonal, and returns the actuation that
+may reach the motors plus flags. In order:
+
+1. Non-finite inputs never pass: a NaN/inf command entry stops its arm (as below); a non-finite
+   state sample is replaced by the last finite one and the arm's output is the last finite
+   gravity hold; a non-finite presence or e-stop reads as "hand gone" / "stop". The ``fault``
+   flag is raised for every period with a non-finite input.
+2. Stop (hand off the handle, or e-stop for both arms): in the ``active`` mode the arm brakes with
+   ``-M v / hold_time_constant_s`` on top of the gravity hold until every joint is slower than
+   ``rest_speed``; then it holds the pose with a PD of natural frequency ``1 / hold_time_constant_s``
+   (critically damped). In the ``passive`` mode the haptic output goes to zero: only the gravity
+   hold remains.
+3. Over-speed: a joint faster than ``max_velocity`` is braked on the excess speed.
+4. Soft walls: within ``wall_width`` of a joint limit a spring-damper pushes back (damping only
+   while moving into the wall).
+5. Every output is clipped to ``max_effort``.
+
+Flags (:data:`FLAG_NAMES`): fault, estop, stop_left, stop_right, holding_left, holding_right,
+saturated, overspeed, in_wall (1.0 or 0.0).
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+
+from iras_drake.control.config import SupervisorConfig
+from iras_drake.conventions import JOINT_LOWER, JOINT_UPPER, N_ARM_JOINTS, N_JOINTS
+
+FLAG_NAMES = ("fault", "estop", "stop_left", "stop_right", "holding_left", "holding_right",
+              "saturated", "overspeed", "in_wall")
+
+
+def _ten(t) -> np.ndarray:
+    t = np.asarray(t, dtype=float)
+    return np.concatenate([t, t]) if t.size == N_ARM_JOINTS else t
+
+
+def soft_wall(q, v, lower, upper, width, stiffness, damping) -> np.ndarray:
+    """Generalized force of the soft walls: ``k p - c v_in`` inside ``width`` of each limit.
+
+    ``p`` is the penetration past ``limit -/+ width``; damping acts only on motion into the wall.
+    """
+    q, v = np.asarray(q, float), np.asarray(v, float)
+    lo_pen = np.maximum(lower + width - q, 0.0)
+    hi_pen = np.maximum(q - (upper - width), 0.0)
+    f = stiffness * (lo_pen - hi_pen)
+    f = f - damping * np.where(lo_pen > 0, np.minimum(v, 0.0), 0.0)
+    f = f - damping * np.where(hi_pen > 0, np.maximum(v, 0.0), 0.0)
+    return f
+
+
+class SupervisorLaw:
+    """The supervisor of the module docstring; ``mode`` ``active`` or ``passive``."""
+
+    def __init__(self, config: SupervisorConfig | None = None, mode: Literal["active", "passive"] = "passive",
+                 lower=None, upper=None, dt: float | None = None, default_inertia=None):
+        self.config = cfg = config or SupervisorConfig()
+        if mode not in ("active", "passive"):
+            raise ValueError(f"supervisor mode = {mode!r}: must be 'active' or 'passive'")
+        self.mode = mode
+        self.lower = np.asarray(JOINT_LOWER if lower is None else lower, dtype=float)
+        self.upper = np.asarray(JOINT_UPPER if upper is None else upper, dtype=float)
+        self.dt = float(dt if dt is not None else cfg.period_s)
+        self.max_effort = _ten(cfg.max_effort)
+        self.max_velocity = _ten(cfg.max_velocity)
+        self.wall_width = _ten(cfg.wall_width)
+        self.wall_k = _ten(cfg.wall_stiffness)
+        self.wall_c = _ten(cfg.wall_damping)
+        self.rest_speed = _ten(cfg.rest_speed)
+        self.default_inertia = (np.full(N_JOINTS, 0.05) if default_inertia is None
+                                else np.asarray(default_inertia, dtype=float))
+        self.reset()
+
+    def reset(self) -> None:
+        """No history: arms running, nothing latched."""
+        self._q = None
+        self._v = np.zeros(N_JOINTS)
+        self._bias = np.zeros(N_JOINTS)
+        self._holding = np.zeros(2, dtype=bool)
+        self._q_hold = np.zeros(N_JOINTS)
+        self.flags = np.zeros(len(FLAG_NAMES))
+
+    def step(self, command, q, v, presence=(1.0, 1.0), estop=0.0, bias=None, inertia=None) -> np.ndarray:
+        """Safe actuation (10,), N*m / N; also sets :attr:`flags`."""
+        cfg = self.config
+        flags = np.zeros(len(FLAG_NAMES))
+        command = np.broadcast_to(np.asarray(command, dtype=float), (N_JOINTS,))
+        q = np.broadcast_to(np.asarray(q, dtype=float), (N_JOINTS,))
+        v = np.broadcast_to(np.asarray(v, dtype=float), (N_JOINTS,))
+        presence = np.broadcast_to(np.asarray(presence, dtype=float), (2,))
+        bias_in = np.zeros(N_JOINTS) if bias is None else np.broadcast_to(
+            np.asarray(bias, float), (N_JOINTS,))
+        m = self.default_inertia if inertia is None else np.broadcast_to(
+            np.asarray(inertia, float), (N_JOINTS,))
+        estop = float(estop)
+
+        cmd_bad = ~np.isfinite(command)
+        state_bad = ~(np.isfinite(q) & np.isfinite(v))
+        pres_bad = ~np.isfinite(presence)
+        bias_bad = ~np.isfinite(bias_in)
+        fault = bool(cmd_bad.any() or state_bad.any() or pres_bad.any() or not np.isfinite(estop)
+                     or bias_bad.any() or not np.all(np.isfinite(m)))
+        if self._q is None:
+            self._q = np.where(state_bad, 0.5 * (self.lower + self.upper), q)
+        q_use = np.where(state_bad, self._q, q)
+        v_use = np.where(state_bad, self._v, v)
+        self._q, self._v = q_use.copy(), v_use.copy()
+        bias_use = np.where(bias_bad, self._bias, bias_in)
+        self._bias = bias_use.copy()
+        m = np.where(np.isfinite(m) & (m > 0), m, self.default_inertia)
+
+        e_stop = (not np.isfinite(estop)) or estop > 0.5
+        present = np.where(pres_bad, False, presence > 0.5)
+        out = np.where(cmd_bad, 0.0, command).astype(float)
+        tc = cfg.hold_time_constant_s
+        w = 1.0 / tc
+        for a in range(2):
+            sl = slice(a * N_ARM_JOINTS, (a + 1) * N_ARM_JOINTS)
+            stop = e_stop or not present[a] or bool(cmd_bad[sl].any())
+            flags[2 + a] = float(stop)
+            if bool(state_bad[sl].any()):
+                out[sl] = bias_use[sl]
+                continue
+            if not stop:
+                self._holding[a] = False
+                continue
+            if self.mode == "passive":
+                out[sl] = bias_use[sl]
+                self._holding[a] = False
+                continue
+            if not self._holding[a] and np.all(np.abs(v_use[sl]) < self.rest_speed[sl]):
+                self._holding[a] = True
+                self._q_hold[sl] = q_use[sl]
+            if self._holding[a]:
+                pd = w * w * (self._q_hold[sl] - q_use[sl]) - 2.0 * w * v_use[sl]
+                out[sl] = bias_use[sl] + m[sl] * pd
+            else:
+                out[sl] = bias_use[sl] - m[sl] * v_use[sl] / tc
+            flags[4 + a] = float(self._holding[a])
+
+        excess = np.abs(v_use) - self.max_velocity
+        over = excess > 0
+        if over.any():
+            out = out - np.where(over, m * np.sign(v_use) * excess / cfg.overspeed_time_constant_s, 0.0)
+        wall = soft_wall(q_use, v_use, self.lower, self.upper, self.wall_width, self.wall_k, self.wall_c)
+        out = out + wall
+        out = np.nan_to_num(out, nan=0.0, posinf=0.0, neginf=0.0)
+        clipped = np.clip(out, -self.max_effort, self.max_effort)
+        flags[0] = float(fault)
+        flags[1] = float(e_stop)
+        flags[6] = float(np.any(clipped != out))
+        flags[7] = float(over.any())
+        flags[8] = float(np.any(wall != 0.0))
+        self.flags = flags
+        return clipped
+
+
+__all__ = ["FLAG_NAMES", "soft_wall", "SupervisorLaw"]
