@@ -78,16 +78,26 @@ def default_axes() -> tuple[StribeckParams, ...]:
     return (PITCH_THESIS, YAW_THESIS, ROLL_DEFAULT, TRANSLATION_DEFAULT, GRASP_DEFAULT)
 
 
+def stribeck_magnitude(speed, f_des_abs, mu_e, a2, a1, a0, v_s, exp=np.exp):
+    """Magnitude of eq 3.17, N: ``mu_e f + ((a2 f^2 + a1 f + a0) - mu_e f) exp(-(v/v_s)^2)``.
+
+    ``f_des_abs`` >= 0 is the magnitude of the desired haptic output (N); ``speed`` the contact
+    velocity (m/s; its sign does not matter). ``exp`` lets the same formula build symbolic
+    expressions (pydrake.symbolic.exp) for the compiled friction system of the plant.
+    """
+    f = f_des_abs
+    fs = a2 * f * f + a1 * f + a0
+    return mu_e * f + (fs - mu_e * f) * exp(-((speed / v_s) * (speed / v_s)))
+
+
 def stribeck_force(v, f_des, mu_e, a2, a1, a0, v_s, sign=None) -> np.ndarray:
     """Steady-state friction of eq 3.17, N, at contact velocity ``v`` (m/s), haptic output ``f_des`` (N).
 
-    ``sign`` replaces ``sgn(v)`` when given (e.g. a regularised sign); ``f_des`` is the magnitude
-    of the desired haptic output on that axis. Broadcasts over all arguments.
+    ``sign`` replaces ``sgn(v)`` when given (e.g. a regularised sign); ``f_des`` enters by its
+    magnitude. Broadcasts over all arguments.
     """
     v = np.asarray(v, dtype=float)
-    f = np.abs(np.asarray(f_des, dtype=float))
-    fs = a2 * f**2 + a1 * f + a0
-    mag = mu_e * f + (fs - mu_e * f) * np.exp(-((v / v_s) ** 2))
+    mag = stribeck_magnitude(v, np.abs(np.asarray(f_des, dtype=float)), mu_e, a2, a1, a0, v_s)
     return mag * (np.sign(v) if sign is None else sign)
 
 
@@ -114,14 +124,33 @@ class JointFriction:
         p = np.array([a.as_array() for a in axes])
         self.mu_e, self.a2, self.a1, self.a0, self.v_s = p.T
         self.radius = np.array([a.radius_m for a in axes])
-        self.bands = np.full(10, 1e-3) if bands is None else np.asarray(bands, float)
+        self._inv_vs = 1.0 / self.v_s
+        self.bands = np.full(10, 1e-3) if bands is None else bands
 
-    def torque(self, v_joint, f_des=0.0) -> np.ndarray:
-        """Friction generalized force opposing the motion (N*m or N), joint order, shape (10,)."""
-        v = np.asarray(v_joint, dtype=float) * self.radius
-        sign = np.clip(v / self.bands, -1.0, 1.0)
-        f = stribeck_force(v, f_des, self.mu_e, self.a2, self.a1, self.a0, self.v_s, sign=sign)
-        return -f * self.radius
+    def torque(self, v_joint, f_des=None) -> np.ndarray:
+        """Friction generalized force opposing the motion (N*m or N), joint order, shape (10,).
+
+        ``v_joint``: joint velocities (rad/s, m/s); ``f_des``: haptic output per axis (N), None
+        for none. Written for a per-step callback: a handful of vector operations.
+        """
+        vr = np.asarray(v_joint, dtype=float) * self.radius
+        sign = np.minimum(np.maximum(vr * self._inv_band, -1.0), 1.0)
+        decay = np.exp(-np.square(vr * self._inv_vs))
+        if f_des is None:
+            mag = self.a0 * decay
+        else:
+            mag = stribeck_magnitude(vr, np.abs(f_des), self.mu_e, self.a2, self.a1, self.a0, self.v_s)
+        return -(mag * sign) * self.radius
+
+    @property
+    def bands(self) -> np.ndarray:
+        """Sign-regularisation bands per joint, m/s at the contact."""
+        return self._bands
+
+    @bands.setter
+    def bands(self, value) -> None:
+        self._bands = np.broadcast_to(np.asarray(value, float), (10,)).copy()
+        self._inv_band = 1.0 / self._bands
 
     def breakaway_torque(self, f_des=0.0) -> np.ndarray:
         """Largest friction each joint can produce, N*m or N (the Stribeck force x radius)."""
@@ -141,6 +170,6 @@ def stable_band(breakaway_force_n, radius_m, inertia, dt, f_des_max=7.0, safety=
 
 
 __all__ = [
-    "StribeckParams", "PITCH_THESIS", "YAW_THESIS", "default_axes", "stribeck_force",
+    "StribeckParams", "PITCH_THESIS", "YAW_THESIS", "default_axes", "stribeck_force", "stribeck_magnitude",
     "stribeck_force_eq316", "JointFriction", "stable_band", "JOINTS",
 ]

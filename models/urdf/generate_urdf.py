@@ -15,7 +15,8 @@ instrument with its handle on a compact spherical mechanism (Fig 3-4):
 - instrument: a 0.40 m stainless shaft (0.08 kg, its centre 0.20 m behind the tip) plus the
   handle (0.22 kg, 0.42 m behind the tip): 0.30 kg with its centre of mass 0.3613 m behind the tip,
   Ixx = Iyy = 4.2e-3 (rod m L^2/12 + handle box, both moved to the common centre), Izz = 2.0e-4.
-- jaw: 0.02 kg at the tip, I = 1e-6 each axis.
+- jaw: the moving handle ring and the jaw it drives, lumped on the grasp joint: 0.02 kg,
+  I = 2e-5 each axis (0.02 kg at a 30 mm lever).
 Joint damping (N*m*s/rad or N*s/m): pitch, yaw 0.002; roll 1e-4; translation 0.5; grasp 1e-4.
 Effort limits: pitch, yaw 5 N*m; roll 0.5 N*m; translation 20 N (3.2.1: 17 N pull); grasp 1 N*m
 (16 N at a 30 mm lever, 3.2.1).
@@ -88,7 +89,7 @@ def arm_links(arm):
     s += visual('<box size="0.008 0.060 0.010"/>', "0 0.03 -0.46", f"{p}_colour")
     s += visual('<box size="0.004 0.004 0.012"/>', "0 0.0015 -0.006", "jaw_steel")
     s += "  </link>\n"
-    s += f'  <link name="{p}_jaw">\n' + inertial(0.02, "0 0 0.006", (1e-6, 1e-6, 1e-6))
+    s += f'  <link name="{p}_jaw">\n' + inertial(0.02, "0 0 0.006", (2e-5, 2e-5, 2e-5))
     s += visual('<box size="0.004 0.004 0.012"/>', "0 -0.0015 0.006", "jaw_steel")
     s += "  </link>\n"
     s += joint("yaw", "revolute", f"{p}_trocar", f"{p}_yaw_link", "0 1 0", p)

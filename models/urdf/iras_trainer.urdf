@@ -32,7 +32,7 @@
     <visual><origin xyz="0 0.0015 -0.006" rpy="0 0 0"/><geometry><box size="0.004 0.004 0.012"/></geometry><material name="jaw_steel"/></visual>
   </link>
   <link name="left_jaw">
-    <inertial><origin xyz="0 0 0.006"/><mass value="0.02"/><inertia ixx="1e-06" ixy="0" ixz="0" iyy="1e-06" iyz="0" izz="1e-06"/></inertial>
+    <inertial><origin xyz="0 0 0.006"/><mass value="0.02"/><inertia ixx="2e-05" ixy="0" ixz="0" iyy="2e-05" iyz="0" izz="2e-05"/></inertial>
     <visual><origin xyz="0 -0.0015 0.006" rpy="0 0 0"/><geometry><box size="0.004 0.004 0.012"/></geometry><material name="jaw_steel"/></visual>
   </link>
   <joint name="left_yaw" type="revolute">
@@ -90,7 +90,7 @@
     <visual><origin xyz="0 0.0015 -0.006" rpy="0 0 0"/><geometry><box size="0.004 0.004 0.012"/></geometry><material name="jaw_steel"/></visual>
   </link>
   <link name="right_jaw">
-    <inertial><origin xyz="0 0 0.006"/><mass value="0.02"/><inertia ixx="1e-06" ixy="0" ixz="0" iyy="1e-06" iyz="0" izz="1e-06"/></inertial>
+    <inertial><origin xyz="0 0 0.006"/><mass value="0.02"/><inertia ixx="2e-05" ixy="0" ixz="0" iyy="2e-05" iyz="0" izz="2e-05"/></inertial>
     <visual><origin xyz="0 -0.0015 0.006" rpy="0 0 0"/><geometry><box size="0.004 0.004 0.012"/></geometry><material name="jaw_steel"/></visual>
   </link>
   <joint name="right_yaw" type="revolute">

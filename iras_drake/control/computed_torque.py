@@ -1,0 +1,69 @@
+"""Computed-torque position control for the active mode (thesis 3.2.5, eq 3.9), pure parts.
+
+Eq 3.9: ``tau = alpha u + beta`` with ``alpha = D(q)`` (mass matrix), ``beta = u(q, qdot) qdot +
+g(q) + f_dis(q, qdot)`` (Coriolis/centrifugal, gravity, friction) and ``u`` the commanded
+acceleration, here the reference acceleration plus PID on the tracking error::
+
+    u = qdd_d + Kd (qdot_d - qdot) + Kp (q_d - q) + Ki integral(q_d - q) dt
+
+The dynamics terms come from the controller's own model of the robot (a MultibodyPlant in the
+LeafSystem), which may differ from the simulated plant: ``inertia_scale`` and
+``friction_scale`` make model mismatch a parameter of every experiment.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from iras_drake.config import check, check_nonneg, check_positive
+
+
+@dataclass
+class ComputedTorqueConfig:
+    """Gains as natural frequency (rad/s) and damping ratio per joint type; rates in Hz.
+
+    ``omega``/``zeta`` give Kp = omega^2, Kd = 2 zeta omega (per unit of acceleration, since
+    eq 3.9 multiplies by D(q)); ``ki`` (1/s^3) is the integral gain; ``integral_limit`` bounds
+    the integral state (rad*s or m*s). ``inertia_scale`` scales every mass and inertia of the
+    controller's model; ``friction_scale`` scales its friction estimate (1 = exact, 0 = none);
+    ``friction_velocity`` picks the velocity the friction estimate uses.
+    """
+
+    rate_hz: float = 1000.0
+    omega: dict[str, float] = field(default_factory=lambda: {
+        "pitch": 120.0, "yaw": 120.0, "roll": 120.0, "translation": 120.0, "grasp": 120.0})
+    zeta: float = 1.0
+    ki: float = 20000.0
+    integral_limit: float = 0.01
+    inertia_scale: float = 1.0
+    friction_scale: float = 1.0
+    friction_velocity: str = "desired"
+
+    def __post_init__(self) -> None:
+        check_positive("controller.rate_hz", self.rate_hz)
+        known = ("pitch", "yaw", "roll", "translation", "grasp")
+        for k, v in self.omega.items():
+            check(k in known, "controller.omega", k, f"unknown joint; known: {list(known)}")
+            check_positive(f"controller.omega.{k}", v)
+            check(v / self.rate_hz < 0.5, f"controller.omega.{k}", v,
+                  f"too high for a {self.rate_hz} Hz loop (need omega / rate < 0.5)")
+        self.omega = {k: float(self.omega.get(k, 120.0)) for k in known}
+        check_positive("controller.zeta", self.zeta)
+        check_nonneg("controller.ki", self.ki)
+        check_nonneg("controller.integral_limit", self.integral_limit)
+        check_positive("controller.inertia_scale", self.inertia_scale)
+        check_nonneg("controller.friction_scale", self.friction_scale)
+        check(self.friction_velocity in ("desired", "measured"), "controller.friction_velocity",
+              self.friction_velocity, "must be 'desired' or 'measured'")
+
+    def gains(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Kp (1/s^2), Kd (1/s), Ki (1/s^3) for the 10 joints in project order."""
+        w = np.tile([self.omega[k] for k in ("pitch", "yaw", "roll", "translation", "grasp")], 2)
+        return w**2, 2 * self.zeta * w, np.full(10, self.ki)
+
+
+def pid_acceleration(q, v, q_d, v_d, a_d, integral, kp, kd, ki) -> np.ndarray:
+    """The commanded acceleration u of eq 3.9 (rad/s^2, m/s^2): reference + PID on the error."""
+    return a_d + kd * (v_d - v) + kp * (q_d - q) + ki * integral

@@ -1,0 +1,131 @@
+"""A user's hand holding the two handles: a spring-damper to the user's intended pose (pure numpy).
+
+The hand acts at the handle, on the shaft axis ``handle_offset_m`` behind the tip (outside the
+patient). In the trocar frame the handle sits at ``s z^(q1, q2)`` with ``s = q4 - handle_offset_m``
+(negative: above the trocar). The Cartesian force at the handle maps to joint torques through the
+handle point's Jacobian (eq 3.2 with q4 replaced by s); roll and grasp get their own springs.
+
+Intent modes (``none``: no hand on the handles):
+
+- ``passive``: the intent follows the handle (no spring force); the hand only damps, as a relaxed
+  hand resting on a handle.
+- ``lagging``: the "with user" condition of 3.4.1 -- a user who holds the handles without knowing
+  the trajectory follows it with a first-order lag ``lag_s``, so the hand resists the motion.
+- ``intent``: the user pushes towards an intended joint configuration given from outside (the
+  synthetic surgeon, haptic-cue practice).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from iras_drake.config import check, check_nonneg, check_positive
+from iras_drake.conventions import N_ARM_JOINTS
+from iras_drake.trainer.kinematics import R_WORLD_TROCAR, jacobian_eq32, rotation
+
+#: Distance from the tip to the point where the hand holds the instrument, m (URDF handle).
+HANDLE_OFFSET_M = 0.43
+
+
+@dataclass
+class HandConfig:
+    """Simulated hand. Stiffness N/m, damping N*s/m, roll/grasp N*m/rad and N*m*s/rad, times s.
+
+    Defaults: a relaxed grip of 100 N/m and 2 N*s/m at the handle (human arm impedance during
+    light holding is of the order of 100-300 N/m), and in the ``lagging`` mode a 0.12 s lag.
+    These were chosen so the peak handle force on the built-in trajectory is about the 3.6 N the
+    thesis measured in its "with user" test (3.4.1). ``leave_at_s``/``return_at_s`` take the
+    hand off the handles (presence sensor off, no force) during that interval.
+    """
+
+    mode: Literal["none", "passive", "lagging", "intent"] = "passive"
+    stiffness: float = 100.0
+    damping: float = 2.0
+    roll_stiffness: float = 0.02
+    roll_damping: float = 0.0005
+    grasp_stiffness: float = 0.05
+    grasp_damping: float = 0.0005
+    lag_s: float = 0.12
+    rate_hz: float = 1000.0
+    handle_offset_m: float = HANDLE_OFFSET_M
+    leave_at_s: float | None = None
+    return_at_s: float | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("stiffness", "damping", "roll_stiffness", "roll_damping", "grasp_stiffness",
+                     "grasp_damping"):
+            check_nonneg(f"hand.{name}", getattr(self, name))
+        check_positive("hand.lag_s", self.lag_s)
+        check_positive("hand.rate_hz", self.rate_hz)
+        check_positive("hand.handle_offset_m", self.handle_offset_m)
+        if self.leave_at_s is not None and self.return_at_s is not None:
+            check(self.return_at_s > self.leave_at_s, "hand.return_at_s", self.return_at_s,
+                  "must be after hand.leave_at_s")
+
+
+def handle_position(q5, offset=HANDLE_OFFSET_M) -> np.ndarray:
+    """Handle point in the trocar frame, m, for one arm's joints ``q5``."""
+    q5 = np.asarray(q5, float)
+    return (q5[..., 3] - offset)[..., None] * rotation(q5)[..., :, 2]
+
+
+def handle_jacobian(q5, offset=HANDLE_OFFSET_M) -> np.ndarray:
+    """d(handle point)/dq in the trocar frame, ``[..., 3, 4]`` (eq 3.2 with q4 -> q4 - offset)."""
+    q = np.array(q5, dtype=float)[..., :4]
+    q[..., 3] -= offset
+    return jacobian_eq32(q)[..., :3, :]
+
+
+def present(cfg: HandConfig, t: float) -> bool:
+    """Whether the hand is on the handles at time ``t`` (s)."""
+    if cfg.leave_at_s is None or t < cfg.leave_at_s:
+        return True
+    return cfg.return_at_s is not None and t >= cfg.return_at_s
+
+
+def _axes(q2x5):
+    """Shaft axis z^ and its derivatives by pitch and yaw, per arm: three (2, 3) arrays."""
+    s1, c1 = np.sin(q2x5[:, 0]), np.cos(q2x5[:, 0])
+    s2, c2 = np.sin(q2x5[:, 1]), np.cos(q2x5[:, 1])
+    z = np.stack([c1 * s2, -s1, c1 * c2], axis=1)
+    dz1 = np.stack([-s1 * s2, -c1, -s1 * c2], axis=1)
+    dz2 = np.stack([c1 * c2, np.zeros(2), -c1 * s2], axis=1)
+    return z, dz1, dz2
+
+
+def hand_forces(cfg: HandConfig, q, v, target_q=None):
+    """Joint torques (10) and world-frame handle wrenches (12) of the hand, both arms at once.
+
+    ``q``, ``v``: joint positions and velocities (10, project order). With ``target_q`` the
+    spring pulls each handle point towards the handle point of ``target_q`` and roll and grasp
+    towards its roll and grasp; without it there is no spring (passive: damping only). The
+    handle point is ``s z^`` with ``s = q4 - handle_offset_m``; its Jacobian columns are
+    ``s dz^/dq1``, ``s dz^/dq2``, 0 (roll) and ``z^`` (eq 3.2 with q4 replaced by s).
+    """
+    qa = np.asarray(q, float).reshape(2, N_ARM_JOINTS)
+    va = np.asarray(v, float).reshape(2, N_ARM_JOINTS)
+    z, dz1, dz2 = _axes(qa)
+    s = (qa[:, 3] - cfg.handle_offset_m)[:, None]
+    xdot = s * (dz1 * va[:, 0:1] + dz2 * va[:, 1:2]) + z * va[:, 3:4]
+    f = -cfg.damping * xdot
+    t_roll = -cfg.roll_damping * va[:, 2]
+    t_grasp = -cfg.grasp_damping * va[:, 4]
+    if target_q is not None:
+        tq = np.asarray(target_q, float).reshape(2, N_ARM_JOINTS)
+        zt = _axes(tq)[0]
+        f = f + cfg.stiffness * ((tq[:, 3] - cfg.handle_offset_m)[:, None] * zt - s * z)
+        t_roll = t_roll + cfg.roll_stiffness * (tq[:, 2] - qa[:, 2])
+        t_grasp = t_grasp + cfg.grasp_stiffness * (tq[:, 4] - qa[:, 4])
+    tau = np.zeros((2, N_ARM_JOINTS))
+    tau[:, 0] = s[:, 0] * np.einsum("ij,ij->i", dz1, f)
+    tau[:, 1] = s[:, 0] * np.einsum("ij,ij->i", dz2, f)
+    tau[:, 2] = t_roll
+    tau[:, 3] = np.einsum("ij,ij->i", z, f)
+    tau[:, 4] = t_grasp
+    wrench = np.zeros((2, 6))
+    wrench[:, :3] = f @ R_WORLD_TROCAR.T
+    wrench[:, 3:] = (z * t_roll[:, None]) @ R_WORLD_TROCAR.T
+    return tau.reshape(-1), wrench.reshape(-1)

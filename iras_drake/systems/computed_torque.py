@@ -1,0 +1,97 @@
+"""LeafSystem of the computed-torque position controller (eq 3.9), with its own robot model."""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import BodyIndex, MultibodyForces, SpatialInertia
+from pydrake.systems.framework import LeafSystem
+
+from iras_drake.control.computed_torque import ComputedTorqueConfig
+from iras_drake.conventions import N_JOINTS
+from iras_drake.trainer.friction import JointFriction
+
+
+def make_model_plant(urdf, inertia_scale: float = 1.0):
+    """The controller's own (continuous) model of the trainer and a context with every mass and
+    inertia scaled by ``inertia_scale``. Returns ``(plant, context, permutation, effort_limits)``."""
+    from iras_drake.systems.trainer_plant import joint_permutation, load_trainer_model
+
+    plant = MultibodyPlant(0.0)
+    load_trainer_model(plant, urdf)
+    plant.Finalize()
+    ctx = plant.CreateDefaultContext()
+    if inertia_scale != 1.0:
+        for i in range(plant.num_bodies()):
+            body = plant.get_body(BodyIndex(i))
+            m = body.default_mass()
+            if m == 0 or not np.isfinite(m):
+                continue
+            s = body.default_spatial_inertia()
+            body.SetSpatialInertiaInBodyFrame(
+                ctx, SpatialInertia(m * inertia_scale, s.get_com(), s.get_unit_inertia()))
+    perm = joint_permutation(plant)
+    limits = perm @ plant.GetEffortUpperLimits()
+    return plant, ctx, perm, limits
+
+
+class ComputedTorqueController(LeafSystem):
+    """Eq 3.9: ``tau = D(q) u + C(q, v) v + g(q) + damping + f_dis``, u = reference + PID
+    (:func:`iras_drake.control.computed_torque.pid_acceleration`, inlined here for speed).
+
+    Inputs ``measured_state`` (20), ``desired_state`` (20), ``desired_acceleration`` (10); output
+    ``actuation`` (10, N*m / N), updated at ``cfg.rate_hz`` and held in between (one sample of
+    computation delay, as on the real controller). The dynamics come from the controller's own
+    model (``inertia_scale``) and friction estimate (``friction``, eq 3.17, possibly
+    mis-identified), so model mismatch is a parameter. A non-finite input holds the last output.
+    """
+
+    def __init__(self, urdf, cfg: ComputedTorqueConfig, friction: JointFriction | None = None) -> None:
+        super().__init__()
+        self._cfg = cfg
+        self._dt = 1.0 / cfg.rate_hz
+        self._plant, self._ctx, self._perm, self._limits = make_model_plant(urdf, cfg.inertia_scale)
+        self._forces = MultibodyForces(self._plant)
+        self._to_plant = np.argmax(self._perm, axis=0)  # x_plant = x_project[_to_plant]
+        self._to_project = np.argmax(self._perm, axis=1)
+        self._to_plant_x = np.concatenate([self._to_plant, self._to_plant + N_JOINTS])
+        self._kp, self._kd, self._ki = cfg.gains()
+        self._friction = friction if cfg.friction_scale > 0 else None
+        self._use_desired_v = cfg.friction_velocity == "desired"
+        self._meas = self.DeclareVectorInputPort("measured_state", 2 * N_JOINTS)
+        self._des = self.DeclareVectorInputPort("desired_state", 2 * N_JOINTS)
+        self._acc = self.DeclareVectorInputPort("desired_acceleration", N_JOINTS)
+        self._x = self.DeclareDiscreteState(2 * N_JOINTS)  # [actuation | error integral]
+        self.DeclarePeriodicDiscreteUpdateEvent(self._dt, 0.0, self._update)
+        self.DeclareVectorOutputPort("actuation", N_JOINTS, self._output,
+                                     prerequisites_of_calc={self.xd_ticket()})
+
+    @property
+    def config(self) -> ComputedTorqueConfig:
+        """The controller's gains and model mismatch."""
+        return self._cfg
+
+    def _output(self, context, output) -> None:
+        output.SetFromVector(context.get_discrete_state(self._x).get_value()[:N_JOINTS])
+
+    def _update(self, context, discrete_state) -> None:
+        xm = self._meas.Eval(context)
+        xd = self._des.Eval(context)
+        ad = self._acc.Eval(context)
+        if not np.isfinite(xm.sum() + xd.sum() + ad.sum()):
+            return  # a bad sample: hold the last actuation and integral
+        n = N_JOINTS
+        x = context.get_discrete_state(self._x).get_value()
+        e = xd[:n] - xm[:n]
+        lim = self._cfg.integral_limit
+        integral = np.clip(x[n:] + e * self._dt, -lim, lim)
+        u = ad + self._kd * (xd[n:] - xm[n:]) + self._kp * e + self._ki * integral  # eq 3.9's u
+        plant, ctx = self._plant, self._ctx
+        plant.SetPositionsAndVelocities(ctx, xm[self._to_plant_x])
+        plant.CalcForceElementsContribution(ctx, self._forces)
+        tau = plant.CalcInverseDynamics(ctx, u[self._to_plant], self._forces)[self._to_project]
+        if self._friction is not None:
+            tau -= self._friction.torque(xd[n:] if self._use_desired_v else xm[n:])
+        out = discrete_state.get_mutable_value(self._x)
+        out[:n] = np.clip(tau, -self._limits, self._limits)
+        out[n:] = integral

@@ -1,0 +1,145 @@
+"""The trainer plant: a discrete MultibodyPlant from the URDF, in the project's joint order.
+
+MultibodyPlant orders the state of each arm as its kinematic chain (yaw, pitch, roll,
+translation, grasp) while the project orders joints as the thesis does (pitch, yaw, ...).
+:func:`add_trainer_plant` hides that: its ``state`` output and its ``generalized_force`` input
+are in project order (permutation gains in C++, no Python per step). The actuators are declared
+in project order in the URDF, so ``actuation`` is the plant's own input.
+
+Friction is not part of MultibodyPlant (URDF friction is ignored): the
+:class:`~iras_drake.systems.stribeck_friction.StribeckFriction` system feeds it back through the
+applied generalized force input, on the velocity sampled at each step of the discrete plant.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import (
+    AddMultibodyPlantSceneGraph,
+    DiscreteContactApproximation,
+    MultibodyPlant,
+)
+from pydrake.multibody.tree import JointIndex
+from pydrake.systems.framework import DiagramBuilder, InputPort, OutputPort
+from pydrake.systems.primitives import Adder, MatrixGain
+
+from iras_drake.config import ConfigError
+from iras_drake.conventions import JOINT_NAMES, N_JOINTS, default_urdf, models_dir
+from iras_drake.trainer.config import PlantConfig
+from iras_drake.trainer.friction import JointFriction, stable_band
+
+
+def resolve_urdf(path: str | Path | None) -> Path:
+    """The URDF to load: ``path`` or the shipped model; a missing file is a clear error."""
+    p = Path(path) if path else default_urdf()
+    if not p.is_file():
+        raise FileNotFoundError(f"plant.urdf = {str(p)!r}: file does not exist")
+    return p
+
+
+def load_trainer_model(plant: MultibodyPlant, urdf: str | Path | None = None) -> None:
+    """Parse the trainer URDF into ``plant`` (not finalised)."""
+    parser = Parser(plant)
+    parser.package_map().Add("iras_drake_models", str(models_dir() / "urdf"))
+    parser.AddModels(str(resolve_urdf(urdf)))
+
+
+def joint_permutation(plant: MultibodyPlant) -> np.ndarray:
+    """P (10 x 10) with ``v_project = P @ v_plant`` (also for positions)."""
+    p = np.zeros((N_JOINTS, plant.num_velocities()))
+    names = {}
+    for i in range(plant.num_joints()):
+        j = plant.get_joint(JointIndex(i))
+        if j.num_velocities() == 1:
+            names[j.name()] = j.velocity_start()
+    missing = [n for n in JOINT_NAMES if n not in names]
+    if missing or plant.num_velocities() != N_JOINTS:
+        raise ConfigError(f"plant.urdf: joints {missing} missing or extra joints present; "
+                          f"need exactly {list(JOINT_NAMES)}")
+    for r, n in enumerate(JOINT_NAMES):
+        p[r, names[n]] = 1.0
+    return p
+
+
+def friction_bands(plant: MultibodyPlant, friction: JointFriction, dt: float, f_des_max: float,
+                   perm: np.ndarray) -> np.ndarray:
+    """Per-joint sign bands (m/s at the contact) that keep the explicit friction step stable.
+
+    Uses the smallest mass-matrix diagonal over the insertion range (the instrument's centre of
+    mass passes near the trocar at full insertion, which makes pitch and yaw lightest there).
+    """
+    ctx = plant.CreateDefaultContext()
+    diag = np.full(N_JOINTS, np.inf)
+    for depth in np.linspace(0.0, 0.35, 8):
+        q = np.zeros(N_JOINTS)
+        q[[3, 8]] = depth
+        plant.SetPositions(ctx, perm.T @ q)
+        diag = np.minimum(diag, perm @ np.diag(plant.CalcMassMatrix(ctx)))
+    force = friction.breakaway_torque(f_des_max) / friction.radius
+    return stable_band(force, friction.radius, diag, dt)
+
+
+@dataclass
+class TrainerParts:
+    """Handles to the trainer plant in a builder (all ports in project joint order)."""
+
+    plant: MultibodyPlant
+    scene_graph: object
+    state: OutputPort  # 20: q (rad, m), v (rad/s, m/s)
+    actuation: InputPort  # 10: N*m, N
+    generalized_force_inputs: list[InputPort]  # each 10: N*m, N, summed into the plant
+    permutation: np.ndarray
+    urdf: Path
+    friction: object | None = None  # StribeckFriction system, if enabled
+
+
+def add_trainer_plant(builder: DiagramBuilder, cfg: PlantConfig, n_force_inputs: int = 1,
+                      name: str = "trainer") -> TrainerParts:
+    """Add plant, scene graph, friction and the joint-order adapters to ``builder``.
+
+    ``n_force_inputs`` extra generalized-force inputs (project order) are summed with friction
+    into the plant's applied generalized force; connect every one of them.
+    """
+    from iras_drake.systems.stribeck_friction import StribeckFriction
+
+    urdf = resolve_urdf(cfg.urdf)
+    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, cfg.time_step_s)
+    plant.set_name(f"{name}_plant")
+    load_trainer_model(plant, urdf)
+    # TAMSI: the plant has no contact, and TAMSI steps it about 4x faster than SAP here.
+    plant.set_discrete_contact_approximation(DiscreteContactApproximation.kTamsi)
+    if not cfg.gravity:
+        plant.mutable_gravity_field().set_gravity_vector([0.0, 0.0, 0.0])
+    plant.Finalize()
+    perm = joint_permutation(plant)
+    big = np.zeros((2 * N_JOINTS, 2 * N_JOINTS))
+    big[:N_JOINTS, :N_JOINTS] = perm
+    big[N_JOINTS:, N_JOINTS:] = perm
+    to_project = builder.AddNamedSystem(f"{name}_state_order", MatrixGain(big))
+    builder.Connect(plant.get_state_output_port(), to_project.get_input_port())
+    to_plant = builder.AddNamedSystem(f"{name}_force_order", MatrixGain(perm.T))
+    builder.Connect(to_plant.get_output_port(), plant.get_applied_generalized_force_input_port())
+    n_sum = n_force_inputs + (1 if cfg.friction.enabled else 0)
+    inputs: list[InputPort] = []
+    friction = None
+    if n_sum == 0:
+        from pydrake.systems.primitives import ConstantVectorSource
+
+        zero = builder.AddNamedSystem(f"{name}_no_force", ConstantVectorSource(np.zeros(N_JOINTS)))
+        builder.Connect(zero.get_output_port(), to_plant.get_input_port())
+    else:
+        adder = builder.AddNamedSystem(f"{name}_force_sum", Adder(n_sum, N_JOINTS))
+        builder.Connect(adder.get_output_port(), to_plant.get_input_port())
+        inputs = [adder.get_input_port(i) for i in range(n_sum)]
+        if cfg.friction.enabled:
+            law = JointFriction(cfg.friction.per_arm())
+            law.bands = friction_bands(plant, law, cfg.time_step_s, cfg.friction.f_des_max_n, perm)
+            friction = builder.AddNamedSystem("friction", StribeckFriction(law))
+            builder.Connect(to_project.get_output_port(), friction.get_input_port(0))
+            builder.Connect(friction.get_output_port(0), inputs.pop())
+    return TrainerParts(plant, scene_graph, to_project.get_output_port(),
+                        plant.get_actuation_input_port(), inputs, perm, urdf, friction)

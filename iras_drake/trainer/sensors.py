@@ -1,0 +1,40 @@
+"""Sensor models of the trainer (3.2.4, Table 3-1), pure numpy.
+
+- Encoders: joint positions quantised to the actuator resolution of Table 3-1
+  (:data:`iras_drake.conventions.ENCODER_RESOLUTION`; translation through the pinion radius).
+- Force sensor: an ATI Nano17 per handle, resolution 0.0125 N and 0.0625 N*mm, with Gaussian noise
+  (standard deviation one resolution step by default) and quantisation.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from iras_drake.conventions import ENCODER_RESOLUTION, FORCE_RESOLUTION_N, TORQUE_RESOLUTION_NM
+
+
+def quantise(x, resolution) -> np.ndarray:
+    """Round ``x`` to the nearest multiple of ``resolution`` (same units); resolution 0 = exact."""
+    r = np.asarray(resolution, dtype=float)
+    if np.all(r > 0):
+        return np.round(np.asarray(x, dtype=float) / r) * r
+    safe = np.where(r > 0, r, 1.0)
+    return np.where(r > 0, np.round(np.asarray(x, dtype=float) / safe) * safe, x)
+
+
+def encoder_positions(q, resolution=ENCODER_RESOLUTION) -> np.ndarray:
+    """Joint positions as the encoders report them (rad, m), Table 3-1."""
+    return quantise(q, resolution)
+
+
+#: Per-arm wrench resolution [fx, fy, fz, tx, ty, tz] of the Nano17 (N, N*m), both arms.
+WRENCH_RESOLUTION = np.tile(np.r_[np.full(3, FORCE_RESOLUTION_N), np.full(3, TORQUE_RESOLUTION_NM)], 2)
+
+
+def force_sensor_reading(wrench, rng: np.random.Generator | None, noise_std=WRENCH_RESOLUTION,
+                         resolution=WRENCH_RESOLUTION) -> np.ndarray:
+    """Handle wrench (12: per arm fx fy fz tx ty tz) as the force sensor reads it: noise + quantisation."""
+    w = np.asarray(wrench, dtype=float)
+    if rng is not None:
+        w = w + rng.normal(0.0, 1.0, w.shape) * noise_std
+    return quantise(w, resolution)

@@ -1,0 +1,120 @@
+"""Recorded joint trajectories: validation, smooth interpolation and the built-in demo path (pure numpy).
+
+A trajectory is a time vector (s, strictly increasing) and joint positions (N, 10) in project
+order. :func:`validate_trajectory` refuses NaN, non-increasing times and joints outside the
+travel limits, naming the sample and the joint. The built-in trajectory is the 3.4.1 kind of
+path: both tips sweep about 0.2 x 0.2 x 0.2 m, roll and grasp move too, starting and ending at
+rest.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from iras_drake.config import ConfigError
+from iras_drake.conventions import JOINT_LOWER, JOINT_NAMES, JOINT_UPPER, N_JOINTS
+from iras_drake.trainer.kinematics import joints_from_tip_world
+
+
+@dataclass
+class JointTrajectory:
+    """Joint positions ``q`` (N, 10; rad, m) at times ``t`` (N,; s)."""
+
+    t: np.ndarray
+    q: np.ndarray
+
+    @property
+    def duration_s(self) -> float:
+        """Duration, s."""
+        return float(self.t[-1] - self.t[0])
+
+
+def validate_trajectory(t, q, name: str = "trajectory", margin: float = 0.0) -> JointTrajectory:
+    """Check a trajectory before any simulation uses it; raises :class:`ConfigError` naming the bad value.
+
+    ``margin`` (rad or m) keeps the samples that far inside the travel limits.
+    """
+    t = np.asarray(t, dtype=float)
+    q = np.asarray(q, dtype=float)
+    if t.ndim != 1 or t.size < 2:
+        raise ConfigError(f"{name}.time: shape {t.shape}: need at least 2 samples")
+    if q.shape != (t.size, N_JOINTS):
+        raise ConfigError(f"{name}.positions: shape {q.shape}: expected ({t.size}, {N_JOINTS})")
+    bad_t = np.flatnonzero(~np.isfinite(t))
+    if bad_t.size:
+        raise ConfigError(f"{name}.time[{bad_t[0]}] = {t[bad_t[0]]}: not a finite number")
+    bad = np.argwhere(~np.isfinite(q))
+    if bad.size:
+        i, j = bad[0]
+        raise ConfigError(f"{name}.positions[{i}] {JOINT_NAMES[j]} = {q[i, j]}: not a finite number")
+    dt = np.diff(t)
+    if np.any(dt <= 0):
+        i = int(np.flatnonzero(dt <= 0)[0]) + 1
+        raise ConfigError(f"{name}.time[{i}] = {t[i]} s: times must increase (previous {t[i - 1]} s)")
+    lo, hi = JOINT_LOWER + margin, JOINT_UPPER - margin
+    out = np.argwhere((q < lo) | (q > hi))
+    if out.size:
+        i, j = out[0]
+        raise ConfigError(
+            f"{name}.positions[{i}] {JOINT_NAMES[j]} = {q[i, j]:.6g}: outside the joint limits "
+            f"[{lo[j]:.6g}, {hi[j]:.6g}] (t = {t[i]:.3f} s)"
+        )
+    return JointTrajectory(t, q)
+
+
+def _smooth_window(t, total, ramp):
+    """0 -> 1 -> 0 window with zero first and second derivative at both ends (quintic ramps)."""
+    def s(x):
+        x = np.clip(x, 0.0, 1.0)
+        return 10 * x**3 - 15 * x**4 + 6 * x**5
+    return s(t / ramp) * s((total - t) / ramp)
+
+
+def builtin_trajectory(duration_s: float = 20.0, rate_hz: float = 100.0) -> JointTrajectory:
+    """The demo's two-arm trajectory, sampled at ``rate_hz`` (the thesis recorded at 100 Hz).
+
+    Each tip moves about a centre 0.2 m below its trocar on a smooth closed path spanning about
+    0.2 m on every axis (world frame), roll sweeps +-45 deg and the grasp opens to 40 deg; the
+    path starts and ends at rest (quintic ramps of 2 s).
+    """
+    t = np.arange(0.0, duration_s + 0.5 / rate_hz, 1.0 / rate_hz)
+    t = t[t <= duration_s + 1e-12]
+    w = 2 * np.pi / (duration_s - 4.0)
+    tau = np.clip(t - 2.0, 0.0, None)
+    win = _smooth_window(t, duration_s, 2.0)
+    q = np.zeros((t.size, N_JOINTS))
+    for a, (arm, sx) in enumerate((("left", -1.0), ("right", 1.0))):
+        centre = np.array([0.05 * sx, 0.0, -0.20])
+        d = np.stack([
+            sx * 0.10 * np.sin(w * tau),
+            0.10 * np.sin(2 * w * tau + 0.3 * a),
+            0.10 * np.sin(w * tau + np.pi / 2 * (1 + a)),
+        ], axis=-1)
+        p = centre + win[:, None] * d
+        roll = np.deg2rad(45.0) * win * np.sin(0.5 * w * tau + a)
+        grasp = np.deg2rad(20.0) * win * (1 - np.cos(1.5 * w * tau))
+        q[:, 5 * a : 5 * a + 5] = joints_from_tip_world(p, arm, roll=roll, grasp=grasp)
+    return validate_trajectory(t, q, "builtin_trajectory")
+
+
+def load_trajectory_csv(path) -> JointTrajectory:
+    """A trajectory from CSV: header ``time,left_pitch,...,right_grasp`` (s, rad, m)."""
+    from pathlib import Path
+
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"trajectory file {str(path)!r} does not exist")
+    header = path.read_text().splitlines()[0].split(",")
+    expected = ["time", *JOINT_NAMES]
+    if [h.strip() for h in header] != expected:
+        raise ConfigError(f"{path}: header {header}: expected {expected}")
+    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    return validate_trajectory(data[:, 0], data[:, 1:], str(path))
+
+
+def save_trajectory_csv(traj: JointTrajectory, path) -> None:
+    """Write a trajectory as CSV (see :func:`load_trajectory_csv`)."""
+    np.savetxt(path, np.column_stack([traj.t, traj.q]), delimiter=",",
+               header=",".join(["time", *JOINT_NAMES]), comments="")
