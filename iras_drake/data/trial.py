@@ -17,6 +17,8 @@ field               shape           meaning
 ``subtask``         (N,) / None     int label per frame (index into ``meta.subtask_names``), -1 unknown
 ``primitive``       (N, 2) / None   int label per frame and arm, -1 unknown
 ``events``          list[Event]     surgical events, timestamped
+``extra_arrays``    dict            optional further per-frame arrays ``(N, ...)`` (e.g. the raw
+                                    JIGSAWS poses of an imported trial), float, SI
 ==================  ==============  ===========================================================
 """
 
@@ -93,6 +95,7 @@ class Trial:
     subtask: np.ndarray | None = None
     primitive: np.ndarray | None = None
     events: list[Event] = field(default_factory=list)
+    extra_arrays: dict[str, np.ndarray] = field(default_factory=dict)
 
     @property
     def n_frames(self) -> int:
