@@ -66,11 +66,19 @@ class ExpertModelConfig:
     def __post_init__(self) -> None:
         from iras_drake.config import check, check_positive
 
-        check(isinstance(self.n_states, int) and self.n_states >= 0, "n_states", self.n_states,
-              "must be an integer >= 0 (0 = choose by cross-validation)")
+        check(
+            isinstance(self.n_states, int) and self.n_states >= 0,
+            "n_states",
+            self.n_states,
+            "must be an integer >= 0 (0 = choose by cross-validation)",
+        )
         self.candidate_states = tuple(self.candidate_states)
-        check(len(self.candidate_states) > 0 and all(int(k) >= 1 for k in self.candidate_states),
-              "candidate_states", self.candidate_states, "must be integers >= 1")
+        check(
+            len(self.candidate_states) > 0 and all(int(k) >= 1 for k in self.candidate_states),
+            "candidate_states",
+            self.candidate_states,
+            "must be integers >= 1",
+        )
         check(self.cv_folds >= 2, "cv_folds", self.cv_folds, "must be >= 2")
         check(self.n_iter >= 1, "n_iter", self.n_iter, "must be >= 1")
         check_positive("tol_per_frame", self.tol_per_frame)
@@ -158,10 +166,20 @@ def _make_hmm(n_states: int, cfg: ExpertModelConfig, n_frames: int, n_features: 
     d = n_features
     prior = np.broadcast_to(cfg.min_covar * (n_frames / n_states) * np.eye(d), (n_states, d, d)).copy()
     return GaussianHMM(
-        n_components=n_states, covariance_type="full", min_covar=cfg.min_covar, n_iter=cfg.n_iter,
-        tol=cfg.tol_per_frame * n_frames, random_state=seed, init_params="stmc", params="stmc",
-        covars_prior=prior, covars_weight=d + 1.0, startprob_prior=2.0, transmat_prior=2.0,
-        means_prior=0.0, means_weight=1e-3,
+        n_components=n_states,
+        covariance_type="full",
+        min_covar=cfg.min_covar,
+        n_iter=cfg.n_iter,
+        tol=cfg.tol_per_frame * n_frames,
+        random_state=seed,
+        init_params="stmc",
+        params="stmc",
+        covars_prior=prior,
+        covars_weight=d + 1.0,
+        startprob_prior=2.0,
+        transmat_prior=2.0,
+        means_prior=0.0,
+        means_weight=1e-3,
     )
 
 
@@ -179,15 +197,21 @@ def fit_gaussian_hmm(sequences: list[np.ndarray], n_states: int, cfg: ExpertMode
             model.fit(x, lengths)
         if _healthy(model):
             return model
-    raise ValueError(f"n_states = {n_states}: EM ended with an empty state or a degenerate covariance on "
-                     f"{len(x)} frames in 3 attempts; use fewer states or more expert data")
+    raise ValueError(
+        f"n_states = {n_states}: EM ended with an empty state or a degenerate covariance on "
+        f"{len(x)} frames in 3 attempts; use fewer states or more expert data"
+    )
 
 
 def _healthy(model) -> bool:
     """Finite parameters, stochastic rows and positive-definite covariances."""
     try:
-        ok = (np.all(np.isfinite(model.means_)) and np.all(np.isfinite(model.transmat_))
-              and np.allclose(model.transmat_.sum(axis=1), 1.0) and np.isclose(model.startprob_.sum(), 1.0))
+        ok = (
+            np.all(np.isfinite(model.means_))
+            and np.all(np.isfinite(model.transmat_))
+            and np.allclose(model.transmat_.sum(axis=1), 1.0)
+            and np.isclose(model.startprob_.sum(), 1.0)
+        )
         if ok:
             np.linalg.cholesky(model.covars_)
         return bool(ok)
@@ -271,9 +295,14 @@ class TrialScore:
     def to_json(self) -> dict:
         """Plain data."""
         return {
-            "subject": self.subject, "trial_number": self.trial_number, "skill_level": self.skill_level,
-            "duration_s": self.duration_s, "in_model": self.in_model, "loglik": self.loglik,
-            "loglik_per_frame": self.loglik_per_frame, "megali": self.megali,
+            "subject": self.subject,
+            "trial_number": self.trial_number,
+            "skill_level": self.skill_level,
+            "duration_s": self.duration_s,
+            "in_model": self.in_model,
+            "loglik": self.loglik,
+            "loglik_per_frame": self.loglik_per_frame,
+            "megali": self.megali,
             "subtasks": [vars(s).copy() for s in self.subtasks],
         }
 
@@ -308,7 +337,8 @@ class ExpertModel:
         if cfg.n_states == 0 and n_tr < cfg.cv_folds:
             raise ValueError(
                 f"expert trials = {n_tr}: choosing the number of states by {cfg.cv_folds}-fold "
-                f"cross-validation needs at least {cfg.cv_folds} trials (or set n_states)")
+                f"cross-validation needs at least {cfg.cv_folds} trials (or set n_states)"
+            )
         models: dict[int, SubtaskModel] = {}
         for st in sorted(common):
             name = subtask_name(trials[0], st)
@@ -329,7 +359,8 @@ class ExpertModel:
                     f"expert trials = {n_tr} ({len(x_all)} frames of subtask {name!r} after "
                     f"decimate={cfg.decimate}): {k} states x {d} features need at least {need(k)} "
                     f"training frames ({cfg.min_frames_per_parameter} per free parameter); "
-                    "record more expert trials or use fewer states")
+                    "record more expert trials or use fewer states"
+                )
             mean = x_all.mean(axis=0)
             std = np.maximum(x_all.std(axis=0), 1e-3)  # floor: 1 mm, 1 mrad
             seqs = [(r - mean) / std for r in raw]
@@ -355,32 +386,50 @@ class ExpertModel:
                 k_best = max(cv_table, key=cv_table.get)
             hmm = fit_gaussian_hmm(seqs, k_best, cfg, cfg.seed)
             models[st] = SubtaskModel(
-                st, name, mean, std, hmm, int(len(x_all)), bool(hmm.monitor_.converged),
-                int(hmm.monitor_.iter), cv_table)
+                st,
+                name,
+                mean,
+                std,
+                hmm,
+                int(len(x_all)),
+                bool(hmm.monitor_.converged),
+                int(hmm.monitor_.iter),
+                cv_table,
+            )
             if progress:
                 progress(f"subtask {name}: {k_best} states, {len(x_all)} frames, EM {hmm.monitor_.iter} it")
         return cls(models, cfg, subjects)
 
     # -- scoring ---------------------------------------------------------------------------------
 
-    def score_trial(self, trial: Trial, rng: np.random.Generator | int | None = None,
-                    allow_training_subject: bool = False) -> TrialScore:
+    def score_trial(
+        self, trial: Trial, rng: np.random.Generator | int | None = None, allow_training_subject: bool = False
+    ) -> TrialScore:
         """log P(O | lambda_st) per subtask: raw, per frame and Megali-normalised (eq 2.26)."""
         in_model = trial.meta.subject in self.training_subjects
         if in_model and not allow_training_subject:
             raise ValueError(
                 f"{_trial_label(trial)}: subject {trial.meta.subject!r} trained the expert model; "
-                "score it with a model built without that subject (leave-subject-out)")
+                "score it with a model built without that subject (leave-subject-out)"
+            )
         present = set(subtasks_present(trial))
         missing = [self.models[s].name for s in self.models if s not in present]
         if missing:
-            raise ValueError(f"{_trial_label(trial)}: subtask(s) {missing} of the expert model have no "
-                             "frames in this trial")
+            raise ValueError(
+                f"{_trial_label(trial)}: subtask(s) {missing} of the expert model have no "
+                "frames in this trial"
+            )
         rng = np.random.default_rng(rng if rng is not None else self.config.seed)
         with threadpool_limits(1):
             out = self._score_subtasks(trial, rng)
-        return TrialScore(trial.meta.subject, int(trial.meta.trial_number), str(trial.meta.skill_level),
-                          float(trial.duration_s), out, in_model)
+        return TrialScore(
+            trial.meta.subject,
+            int(trial.meta.trial_number),
+            str(trial.meta.skill_level),
+            float(trial.duration_s),
+            out,
+            in_model,
+        )
 
     def _score_subtasks(self, trial: Trial, rng: np.random.Generator) -> list[SubtaskScore]:
         cfg = self.config
@@ -402,24 +451,49 @@ class ExpertModel:
     def to_json(self) -> dict:
         """The model as plain data (schema :data:`SCHEMA`)."""
         c = self.config
-        cfg = {k: getattr(c, k) for k in (
-            "n_states", "cv_folds", "n_iter", "tol_per_frame", "min_covar", "decimate", "megali_samples",
-            "min_frames_per_parameter", "seed")}
+        cfg = {
+            k: getattr(c, k)
+            for k in (
+                "n_states",
+                "cv_folds",
+                "n_iter",
+                "tol_per_frame",
+                "min_covar",
+                "decimate",
+                "megali_samples",
+                "min_frames_per_parameter",
+                "seed",
+            )
+        }
         cfg["candidate_states"] = list(c.candidate_states)
         cfg["features"] = c.features.to_json()
         subs = []
         for m in self.models.values():
             h = m.hmm
-            subs.append({
-                "index": m.index, "name": m.name, "n_states": m.n_states,
-                "feature_mean": m.mean.tolist(), "feature_std": m.std.tolist(),
-                "startprob": h.startprob_.tolist(), "transmat": h.transmat_.tolist(),
-                "means": h.means_.tolist(), "covars": h.covars_.tolist(),
-                "n_frames_trained": m.n_frames_trained, "converged": m.converged,
-                "n_iter_run": m.n_iter_run, "cv_table": {str(k): v for k, v in m.cv_table.items()},
-            })
-        return {"schema": SCHEMA, "training_subjects": self.training_subjects, "config": cfg,
-                "columns": c.features.column_names(), "subtasks": subs}
+            subs.append(
+                {
+                    "index": m.index,
+                    "name": m.name,
+                    "n_states": m.n_states,
+                    "feature_mean": m.mean.tolist(),
+                    "feature_std": m.std.tolist(),
+                    "startprob": h.startprob_.tolist(),
+                    "transmat": h.transmat_.tolist(),
+                    "means": h.means_.tolist(),
+                    "covars": h.covars_.tolist(),
+                    "n_frames_trained": m.n_frames_trained,
+                    "converged": m.converged,
+                    "n_iter_run": m.n_iter_run,
+                    "cv_table": {str(k): v for k, v in m.cv_table.items()},
+                }
+            )
+        return {
+            "schema": SCHEMA,
+            "training_subjects": self.training_subjects,
+            "config": cfg,
+            "columns": c.features.column_names(),
+            "subtasks": subs,
+        }
 
     def save(self, path: str | Path) -> Path:
         """Write the model as JSON."""
@@ -447,9 +521,16 @@ class ExpertModel:
             h.means_ = np.array(s["means"])
             h.covars_ = np.array(s["covars"])
             models[int(s["index"])] = SubtaskModel(
-                int(s["index"]), s["name"], np.array(s["feature_mean"]), np.array(s["feature_std"]), h,
-                int(s["n_frames_trained"]), bool(s["converged"]), int(s["n_iter_run"]),
-                {int(k): float(v) for k, v in s["cv_table"].items()})
+                int(s["index"]),
+                s["name"],
+                np.array(s["feature_mean"]),
+                np.array(s["feature_std"]),
+                h,
+                int(s["n_frames_trained"]),
+                bool(s["converged"]),
+                int(s["n_iter_run"]),
+                {int(k): float(v) for k, v in s["cv_table"].items()},
+            )
         return cls(models, cfg, d["training_subjects"])
 
     @classmethod
@@ -464,8 +545,13 @@ class ExpertModel:
 # --- ranking (Table 6-1) ---------------------------------------------------------------------------
 
 
-def top_n_shares(scores: np.ndarray, groups: list[str], group: str, top_n: tuple[int, ...] = (20, 40, 60),
-                 higher_is_better: bool = True) -> dict[int, float]:
+def top_n_shares(
+    scores: np.ndarray,
+    groups: list[str],
+    group: str,
+    top_n: tuple[int, ...] = (20, 40, 60),
+    higher_is_better: bool = True,
+) -> dict[int, float]:
     """Share of ``group`` among the best N of ``scores`` for each N (Table 6-1), 0..1.
 
     Ties are broken by order of appearance (stable sort). N larger than the number of scores

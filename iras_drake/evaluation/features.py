@@ -39,8 +39,15 @@ from iras_drake.patient.landmarks import Landmarks, default_landmarks
 
 #: Feature groups of eq 6.1 in order, with their column counts.
 GROUPS: tuple[tuple[str, int], ...] = (
-    ("P_LO", 3), ("P_RO", 3), ("PO_L", 4), ("alpha_L", 1), ("PO_R", 4), ("alpha_R", 1),
-    ("beta_L", 1), ("beta_R", 1), ("P_LR", 3),
+    ("P_LO", 3),
+    ("P_RO", 3),
+    ("PO_L", 4),
+    ("alpha_L", 1),
+    ("PO_R", 4),
+    ("alpha_R", 1),
+    ("beta_L", 1),
+    ("beta_R", 1),
+    ("P_LR", 3),
 )
 GROUP_NAMES: tuple[str, ...] = tuple(g for g, _ in GROUPS)
 
@@ -156,18 +163,24 @@ def observation_features(
     lm = landmarks or default_landmarks()
     if frames is None:
         if trial.subtask is None:
-            raise ValueError(f"trial {trial.meta.subject!r} #{trial.meta.trial_number}: subtask = None "
-                             "(no per-frame subtask labels)")
+            raise ValueError(
+                f"trial {trial.meta.subject!r} #{trial.meta.trial_number}: subtask = None "
+                "(no per-frame subtask labels)"
+            )
         frames = np.flatnonzero(np.asarray(trial.subtask) == subtask)
         if frames.size == 0:
-            raise ValueError(f"trial {trial.meta.subject!r} #{trial.meta.trial_number}: subtask = "
-                             f"{subtask} ({subtask_name(trial, subtask)}) has no frames")
+            raise ValueError(
+                f"trial {trial.meta.subject!r} #{trial.meta.trial_number}: subtask = "
+                f"{subtask} ({subtask_name(trial, subtask)}) has no frames"
+            )
     name = subtask_name(trial, subtask)
     pl_name, pr_name = config.organ_points.get(name, ("reference_point", "reference_point"))
     ov = lm.vectors.get(config.organ_vectors.get(name, "liver_normal"))
     if ov is None:
-        raise KeyError(f"organ_vectors[{name!r}] = {config.organ_vectors.get(name)!r}: landmark vector "
-                       f"not defined; known: {sorted(lm.vectors)}")
+        raise KeyError(
+            f"organ_vectors[{name!r}] = {config.organ_vectors.get(name)!r}: landmark vector "
+            f"not defined; known: {sorted(lm.vectors)}"
+        )
     cp = np.asarray(trial.measured_cp, dtype=float)[frames]
     tip_l, tip_r = cp[:, 0, :3], cp[:, 1, :3]
     ax_l, ax_r = shaft_axis(cp[:, 0, 3:]), shaft_axis(cp[:, 1, 3:])

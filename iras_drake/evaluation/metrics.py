@@ -50,8 +50,10 @@ def frame_mask(trial: Trial, subtask: int | None = None) -> np.ndarray:
     if subtask is None:
         return np.ones(n, dtype=bool)
     if trial.subtask is None:
-        raise ValueError(f"subtask = {subtask}: trial {trial.meta.subject!r} #{trial.meta.trial_number} "
-                         "has no per-frame subtask labels")
+        raise ValueError(
+            f"subtask = {subtask}: trial {trial.meta.subject!r} #{trial.meta.trial_number} "
+            "has no per-frame subtask labels"
+        )
     return np.asarray(trial.subtask) == subtask
 
 
@@ -100,8 +102,9 @@ def economy_of_motion(trial: Trial, subtask: int | None = None) -> float:
     return path_length(trial, 0, subtask) + path_length(trial, 1, subtask)
 
 
-def idle_time(trial: Trial, tool: str | int | None = None, subtask: int | None = None,
-              idle_speed: float = IDLE_SPEED) -> float:
+def idle_time(
+    trial: Trial, tool: str | int | None = None, subtask: int | None = None, idle_speed: float = IDLE_SPEED
+) -> float:
     """Time in which the tip of ``tool`` (``None``: both tips) moves slower than ``idle_speed``, s."""
     if not idle_speed > 0:
         raise ValueError(f"idle_speed = {idle_speed!r}: must be > 0 m/s")
@@ -176,19 +179,25 @@ def bleeding_events(trial: Trial, subtask: int | None = None) -> int:
 #: Metrics of :func:`trial_metrics`, with their units, in report order.
 METRIC_UNITS: dict[str, str] = {
     "task_time": "s",
-    "path_length_left": "m", "path_length_right": "m",
-    "mean_speed_left": "m/s", "mean_speed_right": "m/s",
-    "peak_speed_left": "m/s", "peak_speed_right": "m/s",
+    "path_length_left": "m",
+    "path_length_right": "m",
+    "mean_speed_left": "m/s",
+    "mean_speed_right": "m/s",
+    "peak_speed_left": "m/s",
+    "peak_speed_right": "m/s",
     "economy_of_motion": "m",
     "idle_time": "s",
-    "rms_jerk_left": "m/s^3", "rms_jerk_right": "m/s^3",
-    "dimensionless_jerk_left": "1", "dimensionless_jerk_right": "1",
+    "rms_jerk_left": "m/s^3",
+    "rms_jerk_right": "m/s^3",
+    "dimensionless_jerk_left": "1",
+    "dimensionless_jerk_right": "1",
     "bleeding_events": "count",
 }
 
 
-def trial_metrics(trial: Trial, subtask: int | None = None,
-                  idle_speed: float = IDLE_SPEED) -> dict[str, float]:
+def trial_metrics(
+    trial: Trial, subtask: int | None = None, idle_speed: float = IDLE_SPEED
+) -> dict[str, float]:
     """All metrics of :data:`METRIC_UNITS` for the whole trial or one subtask."""
     out: dict[str, float] = {"task_time": task_time(trial, subtask)}
     for a in ARMS:
