@@ -129,10 +129,12 @@ class HapticCueLaw:
                 t_hi = path.times[min(lo, n - 1)] + cfg.window_s
                 hi = int(np.clip(np.searchsorted(path.times, t_hi, side="right"), lo + 1, n - 1))
             out[a], idx = nearest_on_segments(path.points[:, a], tips[a], lo, hi)
-            if cfg.reference_point == "progress":
-                self._idx[a] = max(self._idx[a], idx)
-            else:
-                self._idx[a] = idx
+            if cfg.reference_point == "progress" and idx < self._idx[a]:
+                idx = self._idx[a]  # never backwards: stay at the last matched point
+                j = min(int(np.floor(idx)), n - 2)
+                s = idx - j
+                out[a] = (1 - s) * path.points[j, a] + s * path.points[j + 1, a]
+            self._idx[a] = idx
         return out
 
     def step(self, t: float, tips) -> np.ndarray:

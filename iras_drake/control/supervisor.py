@@ -88,6 +88,10 @@ class SupervisorLaw:
 
     def step(self, command, q, v, presence=(1.0, 1.0), estop=0.0, bias=None, inertia=None) -> np.ndarray:
         """Safe actuation (10,), N*m / N; also sets :attr:`flags`."""
+        with np.errstate(all="ignore"):  # overflow of absurd inputs is caught below, not warned
+            return self._step(command, q, v, presence, estop, bias, inertia)
+
+    def _step(self, command, q, v, presence, estop, bias, inertia) -> np.ndarray:
         cfg = self.config
         flags = np.zeros(len(FLAG_NAMES))
         command = np.broadcast_to(np.asarray(command, dtype=float), (N_JOINTS,))
