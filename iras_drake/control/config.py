@@ -212,7 +212,9 @@ class FrictionIdConfig:
     ``m a`` to the friction). ``hand_stiffness`` (N/m) and ``hand_damping`` (N*s/m) are the user's
     grip at the contact (a firm, well-damped push). ``sample_period_s`` spaces the kept samples. The
     measurements are binned by velocity in ``bin_width_mps``. ``methods`` are the compensation
-    methods to run (``none`` is the identification run). ``seed`` drives all randomness.
+    methods to run (``none`` is the identification run). The fit of eq 3.17 uses the samples faster
+    than ``fit_v_min_mps`` and fits the Stribeck velocity too when ``fit_v_s``. ``seed`` drives all
+    randomness.
     """
 
     levels_n: tuple[float, ...] = (1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0)
@@ -231,6 +233,7 @@ class FrictionIdConfig:
     bin_width_mps: float = 0.005
     methods: tuple[str, ...] = COMPENSATION_METHODS
     fit_v_s: bool = True
+    fit_v_min_mps: float = 0.002
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -248,6 +251,7 @@ class FrictionIdConfig:
         check_positive("friction_id.ramp_s", self.ramp_s)
         check_positive("friction_id.steady_s", self.steady_s)
         check_nonneg("friction_id.settle_s", self.settle_s)
+        _check_range("friction_id.fit_v_min_mps", self.fit_v_min_mps, 0.0, 0.5 * self.v_max_mps)
         check_positive("friction_id.hand_stiffness", self.hand_stiffness)
         check_nonneg("friction_id.hand_damping", self.hand_damping)
         _check_range("friction_id.sample_period_s", self.sample_period_s, 1e-4, 1.0)

@@ -296,19 +296,21 @@ def eq317(theta, v, f_des) -> np.ndarray:
 
 
 def fit_eq317(samples: FrictionSamples, fit_v_s: bool = True, v_s0: float = 0.02,
-              radius_m: float = 0.06) -> FitResult:
+              radius_m: float = 0.06, v_min: float = 0.0) -> FitResult:
     """Nonlinear least squares fit of eq 3.17 to the samples (scipy ``least_squares``, trust region).
 
-    Only samples with ``v > 0`` enter. With ``fit_v_s`` False the Stribeck velocity stays ``v_s0``
+    Only samples with ``v > v_min`` enter (m/s; above the plant's sign band, where eq 3.17 with a
+    true ``sgn`` holds: the first millimetres per second are the handle breaking away). With ``fit_v_s`` False the Stribeck velocity stays ``v_s0``
     (the thesis reports four parameters). R^2 = 1 - SS_res/SS_tot; adjusted R^2 with n - p - 1
     degrees of freedom; RMSE = sqrt(SS_res / (n - p)) (the Matlab curve fitting toolbox's).
     """
     from scipy.optimize import least_squares
 
-    sel = samples.v > 0
+    sel = samples.v > max(v_min, 0.0)
     v, f, y = samples.v[sel], samples.f_des[sel], samples.friction[sel]
     if v.size < 10:
-        raise ConfigError(f"friction samples = {v.size}: need at least 10 with v > 0 to fit eq 3.17")
+        raise ConfigError(f"friction samples = {v.size}: need at least 10 with v > {v_min} m/s "
+                          "to fit eq 3.17")
 
     def model(th):
         full = th if fit_v_s else np.append(th, v_s0)
