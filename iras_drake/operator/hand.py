@@ -17,14 +17,14 @@ Intent modes (``none``: no hand on the handles):
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
 
 from iras_drake.config import check, check_nonneg, check_positive
-from iras_drake.conventions import N_ARM_JOINTS
-from iras_drake.trainer.kinematics import R_WORLD_TROCAR, jacobian_eq32, rotation
+from iras_drake.trainer.kinematics import jacobian_eq32, rotation
 
 #: Distance from the tip to the point where the hand holds the instrument, m (URDF handle).
 HANDLE_OFFSET_M = 0.43
@@ -86,46 +86,48 @@ def present(cfg: HandConfig, t: float) -> bool:
     return cfg.return_at_s is not None and t >= cfg.return_at_s
 
 
-def _axes(q2x5):
-    """Shaft axis z^ and its derivatives by pitch and yaw, per arm: three (2, 3) arrays."""
-    s1, c1 = np.sin(q2x5[:, 0]), np.cos(q2x5[:, 0])
-    s2, c2 = np.sin(q2x5[:, 1]), np.cos(q2x5[:, 1])
-    z = np.stack([c1 * s2, -s1, c1 * c2], axis=1)
-    dz1 = np.stack([-s1 * s2, -c1, -s1 * c2], axis=1)
-    dz2 = np.stack([c1 * c2, np.zeros(2), -c1 * s2], axis=1)
-    return z, dz1, dz2
-
-
 def hand_forces(cfg: HandConfig, q, v, target_q=None):
-    """Joint torques (10) and world-frame handle wrenches (12) of the hand, both arms at once.
+    """Joint torques (10) and world-frame handle wrenches (12) of the hand, both arms.
 
     ``q``, ``v``: joint positions and velocities (10, project order). With ``target_q`` the
     spring pulls each handle point towards the handle point of ``target_q`` and roll and grasp
     towards its roll and grasp; without it there is no spring (passive: damping only). The
-    handle point is ``s z^`` with ``s = q4 - handle_offset_m``; its Jacobian columns are
-    ``s dz^/dq1``, ``s dz^/dq2``, 0 (roll) and ``z^`` (eq 3.2 with q4 replaced by s).
+    handle point is ``s z^`` with ``s = q4 - handle_offset_m`` and z^ = (c1 s2, -s1, c1 c2); its
+    Jacobian columns are ``s dz^/dq1``, ``s dz^/dq2``, 0 (roll) and ``z^`` (eq 3.2 with q4
+    replaced by s). Scalar arithmetic: this runs in a 1 kHz callback, where numpy's per-call
+    overhead on 3-vectors would cost ten times more.
     """
-    qa = np.asarray(q, float).reshape(2, N_ARM_JOINTS)
-    va = np.asarray(v, float).reshape(2, N_ARM_JOINTS)
-    z, dz1, dz2 = _axes(qa)
-    s = (qa[:, 3] - cfg.handle_offset_m)[:, None]
-    xdot = s * (dz1 * va[:, 0:1] + dz2 * va[:, 1:2]) + z * va[:, 3:4]
-    f = -cfg.damping * xdot
-    t_roll = -cfg.roll_damping * va[:, 2]
-    t_grasp = -cfg.grasp_damping * va[:, 4]
-    if target_q is not None:
-        tq = np.asarray(target_q, float).reshape(2, N_ARM_JOINTS)
-        zt = _axes(tq)[0]
-        f = f + cfg.stiffness * ((tq[:, 3] - cfg.handle_offset_m)[:, None] * zt - s * z)
-        t_roll = t_roll + cfg.roll_stiffness * (tq[:, 2] - qa[:, 2])
-        t_grasp = t_grasp + cfg.grasp_stiffness * (tq[:, 4] - qa[:, 4])
-    tau = np.zeros((2, N_ARM_JOINTS))
-    tau[:, 0] = s[:, 0] * np.einsum("ij,ij->i", dz1, f)
-    tau[:, 1] = s[:, 0] * np.einsum("ij,ij->i", dz2, f)
-    tau[:, 2] = t_roll
-    tau[:, 3] = np.einsum("ij,ij->i", z, f)
-    tau[:, 4] = t_grasp
-    wrench = np.zeros((2, 6))
-    wrench[:, :3] = f @ R_WORLD_TROCAR.T
-    wrench[:, 3:] = (z * t_roll[:, None]) @ R_WORLD_TROCAR.T
-    return tau.reshape(-1), wrench.reshape(-1)
+    q = [float(x) for x in q]
+    v = [float(x) for x in v]
+    tq = None if target_q is None else [float(x) for x in target_q]
+    off, k, d = cfg.handle_offset_m, cfg.stiffness, cfg.damping
+    tau = [0.0] * 10
+    wrench = [0.0] * 12
+    for a in (0, 5):
+        s1, c1, s2, c2 = math.sin(q[a]), math.cos(q[a]), math.sin(q[a + 1]), math.cos(q[a + 1])
+        z = (c1 * s2, -s1, c1 * c2)
+        dz1 = (-s1 * s2, -c1, -s1 * c2)
+        dz2 = (c1 * c2, 0.0, -c1 * s2)
+        s = q[a + 3] - off
+        v1, v2, v4 = v[a], v[a + 1], v[a + 3]
+        f = [-d * (s * (dz1[i] * v1 + dz2[i] * v2) + z[i] * v4) for i in range(3)]
+        t_roll = -cfg.roll_damping * v[a + 2]
+        t_grasp = -cfg.grasp_damping * v[a + 4]
+        if tq is not None:
+            ts1, tc1 = math.sin(tq[a]), math.cos(tq[a])
+            ts2, tc2 = math.sin(tq[a + 1]), math.cos(tq[a + 1])
+            st = tq[a + 3] - off
+            zt = (tc1 * ts2, -ts1, tc1 * tc2)
+            for i in range(3):
+                f[i] += k * (st * zt[i] - s * z[i])
+            t_roll += cfg.roll_stiffness * (tq[a + 2] - q[a + 2])
+            t_grasp += cfg.grasp_stiffness * (tq[a + 4] - q[a + 4])
+        tau[a] = s * (dz1[0] * f[0] + dz1[1] * f[1] + dz1[2] * f[2])
+        tau[a + 1] = s * (dz2[0] * f[0] + dz2[2] * f[2])
+        tau[a + 2] = t_roll
+        tau[a + 3] = z[0] * f[0] + z[1] * f[1] + z[2] * f[2]
+        tau[a + 4] = t_grasp
+        w = 6 * (a // 5)
+        # world frame: R_WT = diag(1, -1, -1)
+        wrench[w : w + 6] = [f[0], -f[1], -f[2], z[0] * t_roll, -z[1] * t_roll, -z[2] * t_roll]
+    return np.array(tau), np.array(wrench)

@@ -5,38 +5,35 @@ from __future__ import annotations
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from iras_drake.trainer.sensors import WRENCH_RESOLUTION, force_sensor_reading
+from iras_drake.trainer.sensors import force_sensor_reading
+
+#: Length of the pre-drawn noise table (samples); at 1 kHz it repeats after 131 s.
+NOISE_TABLE_LEN = 1 << 17
 
 
 class ForceSensors(LeafSystem):
     """Input ``wrench`` (12: per arm fx fy fz (N) tx ty tz (N*m), world frame); output
-    ``handle_wrench`` (12), sampled at ``rate_hz`` with Gaussian noise (``noise_std`` per
-    component) and quantised to the Nano17 resolution. Seeded: the same seed gives the same noise.
+    ``handle_wrench`` (12): the wrench plus Gaussian noise (``noise_std`` per component),
+    quantised to the Nano17 resolution, sampled at ``rate_hz`` (sample k = floor(t * rate)).
+
+    The noise is drawn once from ``seed`` into a table indexed by the sample number, so the
+    reading is a pure function of time and input: repeatable, and computed only when someone
+    reads it (no per-step cost when nothing does).
     """
 
     def __init__(self, rate_hz: float, noise_std: np.ndarray, seed: int = 0) -> None:
         super().__init__()
-        self._rng = np.random.default_rng(seed)
-        self._seed = seed
-        self._std = np.asarray(noise_std, float)
+        rng = np.random.default_rng(seed)
+        self._noise = rng.normal(0.0, 1.0, (NOISE_TABLE_LEN, 12)) * np.asarray(noise_std, float)
+        self._rate = float(rate_hz)
         self._in = self.DeclareVectorInputPort("wrench", 12)
-        idx = self.DeclareDiscreteState(12)
-        self.DeclarePeriodicDiscreteUpdateEvent(1.0 / rate_hz, 0.0, self._update)
-        self.DeclareStateOutputPort("handle_wrench", idx)
+        self.DeclareVectorOutputPort("handle_wrench", 12, self._calc)
 
-    def reset_noise(self) -> None:
-        """Restart the noise sequence from the seed (for a repeated simulation)."""
-        self._rng = np.random.default_rng(self._seed)
-
-    def _update(self, context, discrete_state) -> None:
-        w = self._in.Eval(context)
-        discrete_state.get_mutable_vector().SetFromVector(
-            force_sensor_reading(w, self._rng, self._std, WRENCH_RESOLUTION))
+    def _calc(self, context, output: BasicVector) -> None:
+        k = int(context.get_time() * self._rate + 1e-9) % NOISE_TABLE_LEN
+        output.SetFromVector(force_sensor_reading(self._in.Eval(context), self._noise[k]))
 
 
 def noise_vector(force_std_n: float, torque_std_nm: float) -> np.ndarray:
     """Per-component noise standard deviations (12) from force (N) and torque (N*m) values."""
     return np.tile(np.r_[np.full(3, force_std_n), np.full(3, torque_std_nm)], 2)
-
-
-__all__ = ["ForceSensors", "noise_vector", "BasicVector"]

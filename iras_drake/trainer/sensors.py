@@ -31,10 +31,6 @@ def encoder_positions(q, resolution=ENCODER_RESOLUTION) -> np.ndarray:
 WRENCH_RESOLUTION = np.tile(np.r_[np.full(3, FORCE_RESOLUTION_N), np.full(3, TORQUE_RESOLUTION_NM)], 2)
 
 
-def force_sensor_reading(wrench, rng: np.random.Generator | None, noise_std=WRENCH_RESOLUTION,
-                         resolution=WRENCH_RESOLUTION) -> np.ndarray:
-    """Handle wrench (12: per arm fx fy fz tx ty tz) as the force sensor reads it: noise + quantisation."""
-    w = np.asarray(wrench, dtype=float)
-    if rng is not None:
-        w = w + rng.normal(0.0, 1.0, w.shape) * noise_std
-    return quantise(w, resolution)
+def force_sensor_reading(wrench, noise, resolution=WRENCH_RESOLUTION) -> np.ndarray:
+    """Handle wrench (12: per arm fx fy fz tx ty tz) as the force sensor reads it: + noise, quantised."""
+    return quantise(np.asarray(wrench, dtype=float) + noise, resolution)
