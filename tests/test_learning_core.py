@@ -278,7 +278,8 @@ def test_projection_back_eq_4_9_is_the_linear_map_of_the_latent_gmm():
     for k in range(3):
         s = rng.multivariate_normal(g.means[k], g.covariances[k], 200_000)
         orig = np.column_stack([s[:, 0], p.inverse_transform(s[:, 1:])])
-        np.testing.assert_allclose(orig.mean(0), back.means[k], atol=0.05 * np.sqrt(back.covariances[k].max()))
+        tol = 0.05 * np.sqrt(back.covariances[k].max())
+        np.testing.assert_allclose(orig.mean(0), back.means[k], atol=tol)
         np.testing.assert_allclose(np.cov(orig, rowvar=False), back.covariances[k],
                                    atol=0.03 * np.abs(back.covariances[k]).max())
     np.testing.assert_allclose(back.priors, g.priors)

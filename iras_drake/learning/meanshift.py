@@ -188,6 +188,9 @@ def adaptive_mean_shift(z: np.ndarray, h0: float, adaptive: bool = True, bin_fra
         xb, cnt, inv = bin_points(z, bin_fraction * h0)
     else:
         xb, cnt, inv = z, np.ones(len(z)), np.arange(len(z))
+    if len(xb) == 1:  # every point in one cell: one mode
+        return MeanShiftResult(xb.copy(), np.zeros(len(z), dtype=int), np.array([float(len(z))]),
+                               np.full(len(z), float(h0)), 0, 1)
     hb = adaptive_bandwidths(xb, h0, cnt) if adaptive else np.full(len(xb), float(h0))
     res = mean_shift(xb, hb, cnt, **kw)
     sizes = np.bincount(res.labels[inv], minlength=res.n_clusters)

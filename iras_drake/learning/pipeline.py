@@ -62,6 +62,7 @@ class LearningConfig:
     n_clusters: int | None = None
     cluster_features: Literal["latent", "time_latent"] = "latent"
     bin_fraction: float = 0.25
+    meanshift_max_iter: int = 300
     min_cluster_fraction: float = 0.01
     max_components: int = 40
     reg_covar: float = 1e-6
@@ -92,6 +93,8 @@ class LearningConfig:
         if self.n_clusters is not None:
             check(isinstance(self.n_clusters, int) and self.n_clusters >= 2, "n_clusters", self.n_clusters,
                   "must be an integer >= 2")
+        check(isinstance(self.meanshift_max_iter, int) and self.meanshift_max_iter >= 1, "meanshift_max_iter",
+              self.meanshift_max_iter, "must be an integer >= 1")
         check(0 <= self.bin_fraction < 1, "bin_fraction", self.bin_fraction, "must be in [0, 1)")
         check(0 <= self.min_cluster_fraction < 0.5, "min_cluster_fraction", self.min_cluster_fraction,
               "must be in [0, 0.5)")
@@ -337,7 +340,7 @@ def cluster(z: np.ndarray, cfg: LearningConfig, h0: float, n_clusters: int | Non
     """Cluster latent rows ``z`` by ``cfg.clustering`` (adaptive / fixed mean shift, K-means)."""
     if cfg.clustering in ("adaptive", "fixed"):
         return adaptive_mean_shift(z, h0, adaptive=cfg.clustering == "adaptive",
-                                   bin_fraction=cfg.bin_fraction)
+                                   bin_fraction=cfg.bin_fraction, max_iter=cfg.meanshift_max_iter)
     from sklearn.cluster import KMeans
 
     k = n_clusters or cfg.n_clusters
