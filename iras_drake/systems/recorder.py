@@ -1,0 +1,284 @@
+"""LeafSystem that records the plant into a trial file (acquisition mode, thesis 1.2 / 3.2.5).
+
+:class:`Recorder` -- input ``state`` (20: q (10, project order, rad / m), v (10)) and the optional
+inputs ``handle_wrench`` (12: per arm fx fy fz N, tx ty tz N*m), ``tool_id`` (2), ``footswitch``
+(1, pressed > 0.5), ``subtask`` (1) and ``primitive`` (2) (ground-truth labels, -1 unknown) and
+``events`` (abstract: the cumulative tuple of patient events, objects with ``time``, ``kind``,
+``arm``, ``position``). Unconnected optional inputs record their defaults (zeros, tool 0, not
+pressed, no labels). A periodic publish at ``rate_hz`` (100, 14 or 8.3 Hz in the thesis) samples
+what the plant did -- not what the operator intended -- and appends one frame to the current
+:class:`~iras_drake.data.format.TrialWriter`; between :meth:`Recorder.start` and
+:meth:`Recorder.stop` nothing else is needed. Frame times are simulation times (s).
+
+:func:`build_acquisition` wires acquisition in simulation: a synthetic surgeon's hand (the
+``intent`` mode of :class:`~iras_drake.systems.hand.SimulatedHand`, pulled towards the planned
+joint trajectory of a synthetic trial) drives the passive trainer plant (friction, gravity held by
+the passive-mode :class:`~iras_drake.systems.force_controller.ForceController` with zero desired
+haptic force), the force sensors measure the hand's wrench, and the recorder records the plant
+with the plan's labels, tools and footswitch.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import LeafSystem
+
+from iras_drake.conventions import N_JOINTS
+from iras_drake.data.format import TrialWriter, cp_from_js
+from iras_drake.data.trial import Event, Trial, TrialMeta
+
+
+class Recorder(LeafSystem):
+    """Samples the plant at ``rate_hz`` and writes frames; see the module docstring for ports."""
+
+    def __init__(self, rate_hz: float = 100.0) -> None:
+        super().__init__()
+        if not (isinstance(rate_hz, int | float) and np.isfinite(rate_hz) and rate_hz > 0):
+            raise ValueError(f"rate_hz = {rate_hz!r}: must be a finite number > 0")
+        self.rate_hz = float(rate_hz)
+        self._state = self.DeclareVectorInputPort("state", 2 * N_JOINTS)
+        self._wrench = self.DeclareVectorInputPort("handle_wrench", 12)
+        self._tool = self.DeclareVectorInputPort("tool_id", 2)
+        self._foot = self.DeclareVectorInputPort("footswitch", 1)
+        self._subtask = self.DeclareVectorInputPort("subtask", 1)
+        self._prim = self.DeclareVectorInputPort("primitive", 2)
+        self._events = self.DeclareAbstractInputPort("events", AbstractValue.Make(()))
+        self.DeclarePeriodicPublishEvent(1.0 / self.rate_hz, 0.0, self._sample)
+        self._writer: TrialWriter | None = None
+        self._n_events = 0
+        self.frames_recorded = 0
+
+    @property
+    def writer(self) -> TrialWriter | None:
+        """The writer of the trial being recorded (None between trials)."""
+        return self._writer
+
+    def start(self, path: str | Path, meta: TrialMeta, labels: bool = False, **writer_kw) -> TrialWriter:
+        """Begin a trial at ``path``; ``labels`` records the ``subtask``/``primitive`` inputs."""
+        if self._writer is not None:
+            raise RuntimeError(f"a trial is being recorded to {self._writer.path}; stop it first")
+        meta = dataclasses.replace(meta, rate_hz=self.rate_hz, extra=dict(meta.extra))
+        optional = ("subtask", "primitive") if labels else ()
+        self._writer = TrialWriter(path, meta, optional=optional, **writer_kw)
+        self._n_events = 0
+        self.frames_recorded = 0
+        return self._writer
+
+    def stop(self, meta: TrialMeta | None = None, events: list[Event] | None = None) -> Path:
+        """Finish the trial (extra ``events`` are added first); returns its path."""
+        if self._writer is None:
+            raise RuntimeError("no trial is being recorded")
+        w, self._writer = self._writer, None
+        for e in events or ():
+            w.add_event(e)
+        return w.close(meta)
+
+    def abort(self) -> None:
+        """Stop without marking the trial complete."""
+        if self._writer is not None:
+            self._writer.abort()
+            self._writer = None
+
+    def _sample(self, context) -> None:
+        w = self._writer
+        if w is None:
+            return
+        x = self._state.Eval(context)
+        q, v = x[:N_JOINTS], x[N_JOINTS:]
+        wrench = self._wrench.Eval(context).reshape(2, 6) if self._wrench.HasValue(context) else None
+        tool = np.rint(self._tool.Eval(context)) if self._tool.HasValue(context) else (0, 0)
+        foot = bool(self._foot.Eval(context)[0] > 0.5) if self._foot.HasValue(context) else False
+        extra = {}
+        if "subtask" in w.fields:
+            has_s, has_p = self._subtask.HasValue(context), self._prim.HasValue(context)
+            extra["subtask"] = np.rint(self._subtask.Eval(context)[0]) if has_s else -1
+            extra["primitive"] = np.rint(self._prim.Eval(context)) if has_p else (-1, -1)
+        if self._events.HasValue(context):
+            evs = self._events.Eval(context)
+            for e in list(evs)[self._n_events:]:
+                w.add_event(Event(float(e.time), str(e.kind), str(getattr(e, "arm", "")),
+                                  tuple(float(p) for p in getattr(e, "position", (0.0, 0.0, 0.0))),
+                                  dict(getattr(e, "info", {}) or {})))
+            self._n_events = len(evs)
+        w.append(context.get_time(), q, v, cp_from_js(q[None])[0], wrench, foot, tool, **extra)
+        self.frames_recorded += 1
+
+
+# --- acquisition in simulation ---------------------------------------------------------------
+
+
+@dataclass
+class Acquisition:
+    """The acquisition diagram and handles: ``recorder``, ``plan`` (the synthetic trial driven),
+    ``plant``, ``permutation`` (project order -> plant order), ``systems`` by name."""
+
+    diagram: object
+    recorder: Recorder
+    plan: Trial
+    plant: object
+    permutation: np.ndarray
+    systems: dict = field(default_factory=dict)
+
+    def create_context(self):
+        """A root context with the plant at rest at the plan's first frame."""
+        ctx = self.diagram.CreateDefaultContext()
+        pc = self.plant.GetMyMutableContextFromRoot(ctx)
+        self.plant.SetPositions(pc, self.permutation.T @ self.plan.measured_js[0])
+        self.plant.SetVelocities(pc, np.zeros(N_JOINTS))
+        return ctx
+
+
+def _zoh_source(builder, name: str, t: np.ndarray, values: np.ndarray):
+    from pydrake.systems.primitives import TrajectorySource
+    from pydrake.trajectories import PiecewisePolynomial
+
+    tt = np.append(t, t[-1] + 1.0)
+    vv = np.vstack([values, values[-1:]]).T.astype(float)
+    return builder.AddNamedSystem(name, TrajectorySource(PiecewisePolynomial.ZeroOrderHold(tt, vv)))
+
+
+def build_acquisition(plan: Trial, rate_hz: float = 100.0, plant_cfg=None, hand_cfg=None,
+                      force_cfg=None, sensor_noise: bool = True, meshcat=None,
+                      passive: str = "gravity_off") -> Acquisition:
+    """Wire a synthetic surgeon's hand driving the passive trainer, recorded at ``rate_hz``.
+
+    ``plan``: a synthetic trial (its joints are the intent; its labels, tools and footswitch are
+    fed to the recorder). ``plant_cfg``: :class:`iras_drake.trainer.config.PlantConfig` (default:
+    friction and gravity on); ``hand_cfg``: :class:`iras_drake.operator.hand.HandConfig` (default: a
+    firm ``intent`` grip of 400 N/m, 8 N*s/m at the handle). ``passive``: how the unpowered
+    trainer holds its instruments against gravity -- ``gravity_off`` (perfect gravity
+    compensation: the plant without gravity and zero actuation; fast) or ``force_control`` (the
+    passive-mode force controller of eq 3.10-3.12 with zero desired haptic force; about 3x slower).
+    """
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import ConstantVectorSource, Demultiplexer, TrajectorySource
+    from pydrake.trajectories import PiecewisePolynomial
+
+    from iras_drake.operator.hand import HandConfig
+    from iras_drake.systems.force_controller import ForceController, PlantModel
+    from iras_drake.systems.force_sensor import ForceSensors, noise_vector
+    from iras_drake.systems.hand import SimulatedHand
+    from iras_drake.systems.trainer_plant import add_trainer_plant
+    from iras_drake.trainer.config import PlantConfig
+
+    if passive not in ("gravity_off", "force_control"):
+        raise ValueError(f"passive = {passive!r}: must be 'gravity_off' or 'force_control'")
+    plant_cfg = plant_cfg or PlantConfig()
+    if passive == "gravity_off":
+        plant_cfg = dataclasses.replace(plant_cfg, gravity=False)
+    hand_cfg = hand_cfg or HandConfig(mode="intent", stiffness=400.0, damping=8.0, roll_stiffness=0.2,
+                                      roll_damping=0.004, grasp_stiffness=0.2, grasp_damping=0.002)
+    if hand_cfg.mode != "intent":
+        raise ValueError(f"hand.mode = {hand_cfg.mode!r}: acquisition needs the 'intent' mode")
+    b = DiagramBuilder()
+    trainer = add_trainer_plant(b, plant_cfg, n_force_inputs=1)
+    systems: dict = {"plant": trainer.plant}
+    t = plan.time
+    spline = PiecewisePolynomial.CubicWithContinuousSecondDerivatives(
+        t, plan.measured_js.T, np.zeros(N_JOINTS), np.zeros(N_JOINTS))
+    intent = b.AddNamedSystem("surgeon_intent", TrajectorySource(spline, output_derivative_order=1))
+    hand = b.AddNamedSystem("hand", SimulatedHand(hand_cfg))
+    b.Connect(trainer.state, hand.GetInputPort("state"))
+    b.Connect(intent.get_output_port(), hand.GetInputPort("intended_state"))
+    b.Connect(hand.GetOutputPort("hand_force"), trainer.generalized_force_inputs[0])
+    noise = noise_vector(0.0125, 0.0625e-3) if sensor_noise else np.zeros(12)
+    sensors = b.AddNamedSystem("force_sensors", ForceSensors(1000.0, noise, 0))
+    b.Connect(hand.GetOutputPort("hand_wrench"), sensors.GetInputPort("wrench"))
+    zero = b.AddNamedSystem("no_haptic_force", ConstantVectorSource(np.zeros(N_JOINTS)))
+    ctrl = None
+    if passive == "force_control":
+        model = PlantModel(trainer.plant, trainer.permutation)
+        ctrl = b.AddNamedSystem("force_controller", ForceController(model, force_cfg))
+        b.Connect(trainer.state, ctrl.GetInputPort("measured_state"))
+        b.Connect(sensors.GetOutputPort("handle_wrench"), ctrl.GetInputPort("handle_wrench"))
+        b.Connect(zero.get_output_port(), ctrl.GetInputPort("haptic_force_desired"))
+        b.Connect(zero.get_output_port(), ctrl.GetInputPort("friction_compensation"))
+        b.Connect(ctrl.GetOutputPort("actuation_command"), trainer.actuation)
+    else:
+        b.Connect(zero.get_output_port(), trainer.actuation)
+    if trainer.friction is not None:
+        b.Connect(zero.get_output_port(), trainer.friction.GetInputPort("haptic_force_desired"))
+    rec = b.AddNamedSystem("recorder", Recorder(rate_hz))
+    b.Connect(trainer.state, rec.GetInputPort("state"))
+    b.Connect(sensors.GetOutputPort("handle_wrench"), rec.GetInputPort("handle_wrench"))
+    n = plan.n_frames
+    sub = plan.subtask if plan.subtask is not None else np.full(n, -1)
+    prim = plan.primitive if plan.primitive is not None else np.full((n, 2), -1)
+    labels = np.column_stack([sub, prim, plan.tool_id, plan.footswitch.astype(float)])
+    lab = _zoh_source(b, "plan_labels", t, labels)
+    split = b.AddNamedSystem("plan_labels_split", Demultiplexer([1, 2, 2, 1]))
+    b.Connect(lab.get_output_port(), split.get_input_port())
+    for i, port in enumerate(("subtask", "primitive", "tool_id", "footswitch")):
+        b.Connect(split.get_output_port(i), rec.GetInputPort(port))
+    systems.update(hand=hand, force_sensors=sensors, surgeon_intent=intent, recorder=rec)
+    if ctrl is not None:
+        systems["force_controller"] = ctrl
+    if trainer.friction is not None:
+        systems["friction"] = trainer.friction
+    if meshcat is not None:
+        from pydrake.geometry import MeshcatVisualizer
+
+        systems["visualizer"] = MeshcatVisualizer.AddToBuilder(b, trainer.scene_graph, meshcat)
+    diagram = b.Build()
+    diagram.set_name("acquisition")
+    return Acquisition(diagram, rec, plan, trainer.plant, trainer.permutation, systems)
+
+
+def acquire(acq: Acquisition, path: str | Path, meta: TrialMeta | None = None,
+            duration_s: float | None = None, progress=None) -> Path:
+    """Run one acquisition and record it to ``path``; returns the path.
+
+    ``meta`` defaults to the plan's (its ``extra`` gains ``"acquired": True``); the plan's events
+    are written with the trial. ``progress(t, total)`` is called about once per simulated second.
+    """
+    from pydrake.systems.analysis import Simulator
+
+    plan = acq.plan
+    total = float(plan.time[-1] if duration_s is None else min(duration_s, plan.time[-1]))
+    m = meta or TrialMeta(**{**vars(plan.meta), "extra": dict(plan.meta.extra)})
+    m.extra["acquired"] = True
+    m.extra["plan_rate_hz"] = plan.meta.rate_hz
+    m.extra.pop("segments", None)  # frame numbers of the plan do not apply at the recorder's rate
+    ctx = acq.create_context()
+    sim = Simulator(acq.diagram, ctx)
+    acq.recorder.start(path, m, labels=True)
+    try:
+        sim.Initialize()
+        t = 0.0
+        while t < total - 1e-12:
+            t = min(total, t + 1.0)
+            sim.AdvanceTo(t)
+            if progress:
+                progress(t, total)
+    except BaseException:
+        acq.recorder.abort()
+        raise
+    events = [e for e in plan.events if e.time <= total]
+    m.landmarks = _rescaled_landmarks(plan, acq.recorder.rate_hz, acq.recorder.frames_recorded)
+    return acq.recorder.stop(m, events)
+
+
+def _rescaled_landmarks(plan: Trial, rate_hz: float, n_frames: int) -> dict[str, int]:
+    """The plan's ``<subtask>_start``/``_end`` frames at the recorder's rate: a subtask starting at
+    plan frame k starts at the first recorded frame at or after time k / plan rate (the labels are
+    held from the plan's frames)."""
+    p = plan.meta.rate_hz
+    starts = {}
+    for name in plan.meta.subtask_names:
+        k = plan.meta.landmarks.get(f"{name}_start")
+        if k is not None:
+            j = int(np.ceil(plan.time[k] * rate_hz - 1e-9))
+            if j < n_frames:
+                starts[name] = j
+    out: dict[str, int] = {}
+    order = sorted(starts, key=starts.get)
+    for i, name in enumerate(order):
+        out[f"{name}_start"] = starts[name]
+        out[f"{name}_end"] = (starts[order[i + 1]] - 1) if i + 1 < len(order) else n_frames - 1
+    del p
+    return out

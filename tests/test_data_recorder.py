@@ -1,0 +1,91 @@
+"""Recorder LeafSystem on a real plant: rates, agreement with Drake's logger, acquisition in simulation."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
+
+from iras_drake.data import synthetic as S
+from iras_drake.data.format import load_trial
+from iras_drake.systems.recorder import Recorder, acquire, build_acquisition
+from iras_drake.systems.trainer_plant import add_trainer_plant
+from iras_drake.trainer.config import PlantConfig
+from iras_drake.trainer.kinematics import tip_position_world
+
+RATES = (100.0, 14.0, 8.3)
+
+
+@pytest.fixture(scope="module")
+def free_plant():
+    """A trainer plant coasting from an initial velocity, three recorders and Drake loggers."""
+    b = DiagramBuilder()
+    trainer = add_trainer_plant(b, PlantConfig(gravity=False), n_force_inputs=0)
+    zero = b.AddNamedSystem("zero", ConstantVectorSource(np.zeros(10)))
+    b.Connect(zero.get_output_port(), trainer.actuation)
+    if trainer.friction is not None:
+        b.Connect(zero.get_output_port(), trainer.friction.GetInputPort("haptic_force_desired"))
+    recs, logs = [], []
+    for r in RATES:
+        rec = b.AddNamedSystem(f"recorder_{r}", Recorder(r))
+        b.Connect(trainer.state, rec.GetInputPort("state"))
+        recs.append(rec)
+        logs.append(LogVectorOutput(trainer.state, b, 1.0 / r))
+    return b.Build(), trainer, recs, logs
+
+
+def test_recorder_rates_match_drakes_logger(free_plant, tmp_path):
+    diagram, trainer, recs, logs = free_plant
+    ctx = diagram.CreateDefaultContext()
+    pc = trainer.plant.GetMyMutableContextFromRoot(ctx)
+    q0 = np.array([0.1, 0.2, 0.0, 0.15, 0.2, -0.1, -0.2, 0.3, 0.16, 0.1])
+    trainer.plant.SetPositions(pc, trainer.permutation.T @ q0)
+    v0 = np.array([0.3, -0.2, 1.0, 0.02, 0.0, -0.3, 0.2, -1.0, -0.02, 0.0])
+    trainer.plant.SetVelocities(pc, trainer.permutation.T @ v0)
+    meta = S.generate_trial("tissue_division", S.make_profile("S1", 0.85, 101), 0).meta
+    for i, rec in enumerate(recs):
+        rec.start(tmp_path / f"r{i}.h5", meta)
+    sim = Simulator(diagram, ctx)
+    sim.AdvanceTo(2.0)
+    for i, (rec, log, r) in enumerate(zip(recs, logs, RATES, strict=True)):
+        rec.stop()
+        t = load_trial(tmp_path / f"r{i}.h5")
+        ref = log.FindLog(ctx)
+        n = t.n_frames
+        assert t.meta.rate_hz == r
+        assert n >= int(np.floor(2.0 * r))
+        assert np.allclose(t.time, np.arange(n) / r)
+        assert np.allclose(ref.sample_times()[:n], t.time)
+        x = ref.data()[:, :n].T
+        assert np.allclose(t.measured_js, x[:, :10]) and np.allclose(t.measured_jv, x[:, 10:])
+        assert np.allclose(t.measured_cp[..., :3], tip_position_world(x[:, :10]))
+        assert np.all(t.measured_cf == 0) and np.all(t.tool_id == 0)  # unconnected optional inputs
+    assert np.ptp(t.measured_js[:, 2]) > 0.5  # the plant moved: roll turned
+
+
+@pytest.fixture(scope="module")
+def acquisition():
+    plan = S.generate_trial("tissue_division", S.make_profile("S1", 0.85, 101), 0, rate_hz=100.0)
+    return build_acquisition(plan, rate_hz=100.0)
+
+
+def test_acquisition_records_the_plant_driven_by_the_synthetic_hand(acquisition, tmp_path):
+    acq = acquisition
+    plan = acq.plan
+    p = acquire(acq, tmp_path / "acq.h5", duration_s=4.0)
+    t = load_trial(p)
+    assert t.meta.extra["complete"] and t.meta.extra["acquired"]
+    n = t.n_frames
+    assert n == 401
+    # the plant follows the surgeon's plan closely but not exactly (dynamics, friction)
+    tip_err = np.linalg.norm(t.measured_cp[..., :3] - plan.measured_cp[:n, :, :3], axis=-1)
+    assert tip_err.max() < 0.005
+    assert tip_err.max() > 1e-5
+    # labels, tools and footswitch come from the plan at the same times
+    assert np.array_equal(t.primitive, plan.primitive[:n])
+    assert np.array_equal(t.tool_id, plan.tool_id[:n])
+    # the hand's wrench is measured at the handles
+    assert np.abs(t.measured_cf[:, :, :3]).max() > 0.05
+    assert t.meta.landmarks == {"tissue_division_start": 0, "tissue_division_end": n - 1}
