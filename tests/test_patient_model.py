@@ -188,8 +188,10 @@ def test_grasp_pull_stretches_duct_and_release(model):
     u = tip - tip_position_world(frames[4][0][:10])[0]
     assert np.allclose(s.displacement, u)
     a, b = LM.point("duct_start"), LM.point("duct_end")
-    assert s.duct_strain == pytest.approx(np.linalg.norm(a + u - b) / np.linalg.norm(a - b) - 1)
-    assert s.duct_strain > 0.1
+    # The duct stretches along its axis by the pull's component along it (8 mm of 38 mm here).
+    axis = (a - b) / np.linalg.norm(a - b)
+    assert s.duct_strain == pytest.approx(float(u @ axis) / np.linalg.norm(a - b))
+    assert s.duct_strain == pytest.approx(0.008 / 0.038)
     k_hold = model.scene.organs["hartmann_pouch"].tissue.hold_stiffness_n_per_m
     assert np.allclose(s.tissue_wrench[0], -k_hold * u)
     assert kinds(out[7]) == ["grasp", "release"] and out[7].events[1].info["reason"] == "open"
@@ -308,3 +310,25 @@ def test_tool_change_is_an_event(model):
     e = out[-1].events
     assert [ev.kind for ev in e] == ["tool_change"] and e[0].arm == "right"
     assert e[0].info == {"from": "hook_electrode", "to": "curved_forceps"}
+
+
+def test_synthetic_expert_cholecystectomy_gives_the_planned_events(model):
+    """The data helper's synthetic expert (tips aimed at the landmarks) run through the patient:
+    the physics-detected events are those the surgeon planned, with no bleeding or perfusion."""
+    from iras_drake.data.synthetic import generate_trial, make_profile
+
+    tr = generate_trial("cholecystectomy", make_profile("expert", 1.0, 3), 0, rate_hz=42.0)
+    s = model.initial_state(tuple(tr.tool_id[0]))
+    for k in range(tr.n_frames):
+        x = np.concatenate([tr.measured_js[k], tr.measured_jv[k]])
+        s = model.update(s, tr.time[k], x, bool(tr.footswitch[k]), tuple(tr.tool_id[k]))
+    detected = [e.kind for e in s.events if e.kind in ("grasp", "release", "clip", "cut")]
+    planned = [e.kind for e in tr.events if e.kind in ("grasp", "release", "clip", "cut")]
+    assert detected == planned == ["grasp", "clip", "clip", "clip", "cut", "release"]
+    assert not [e for e in s.events if e.kind in ("bleeding", "perfusion", "clip_missed")]
+    clips = [e.info["site"] for e in s.events if e.kind == "clip"]
+    assert clips == ["clip_site_1", "clip_site_2", "clip_site_3"]
+    cut = next(e for e in s.events if e.kind == "cut")
+    assert cut.info["between_clips"] and cut.info["clips_gallbladder_side"] == 1
+    n_cautery = sum(e.kind == "cautery" for e in tr.events)
+    assert sum(e.kind == "cautery" for e in s.events) == n_cautery > 0

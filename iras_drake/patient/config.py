@@ -23,13 +23,18 @@ class PatientConfig:
     Contact (k_hap of eq 3.11 per tissue lives in the scene file): the tissue force on each tool
     tip saturates at ``force_limit_n`` (N), so a tool pushed deep never gets an unbounded force.
 
-    Events: a grasp tool closing below ``grasp_close_rad`` within ``capture_m`` of graspable
-    tissue grasps it, opening beyond ``release_open_rad`` releases; a grasp pulled further than
-    ``slip_m`` from where it took hold slips. Clips and cuts count on the duct within ``capture_m``
-    of its surface. Bleeding: a tip deeper than ``collision_depth_m`` in a vascular structure
-    (collision), or a handle opened beyond ``handle_open_threshold_rad`` with the jaws in tissue.
-    Perfusion: contact pressure (force over the tip's cross-section) beyond
-    ``pressure_threshold_pa``.
+    Events: a grasp tool closing below ``grasp_close_rad`` with its tip sphere at least
+    ``grasp_bite_m`` into graspable tissue grasps it, opening beyond ``release_open_rad``
+    releases; a grasp pulled further than ``slip_m`` from where it took hold slips. Clips and cuts
+    count on the duct when its surface passes within ``duct_capture_m`` of the jaws (a segment of
+    the tool's jaw length from the tip back along the shaft). Bleeding: a tip deeper than
+    ``collision_depth_m`` (sharp or energised tools:
+    scissors, hook) or ``blunt_collision_depth_m`` (the others; none while they hold tissue) in a
+    vascular structure (collision), or a grasp tool's handle opened beyond
+    ``handle_open_threshold_rad`` with the jaws in tissue. Perfusion: contact pressure (force over
+    the tip's cross-section) beyond ``pressure_threshold_pa``. Each trigger fires once on its
+    rising edge and re-arms only after its condition clearly ended (hysteresis: the tip out of
+    that organ, the pressure below half the threshold, the handle 5 deg below the threshold).
 
     Rates: ``update_period_s`` is the interaction's sample period (s; 500 Hz by default, as one
     sample costs about 0.2-0.4 ms of Python); ``scene_period_s`` the Meshcat drawing period (s).
@@ -44,7 +49,8 @@ class PatientConfig:
     update_period_s: float = 0.002
     scene_period_s: float = 1.0 / 30.0
     force_limit_n: float = 8.0
-    capture_m: float = 0.003
+    grasp_bite_m: float = 0.0015
+    duct_capture_m: float = 0.003
     slip_m: float = 0.06
     grasp_close_rad: float = math.radians(10.0)
     release_open_rad: float = math.radians(20.0)
@@ -52,12 +58,15 @@ class PatientConfig:
     cut_open_rad: float = math.radians(15.0)
     handle_open_threshold_rad: float = math.radians(45.0)
     collision_depth_m: float = 0.003
+    blunt_collision_depth_m: float = 0.010
     pressure_threshold_pa: float = 2.5e5
 
     def __post_init__(self) -> None:
-        for name in ("update_period_s", "scene_period_s", "force_limit_n", "capture_m", "slip_m",
-                     "grasp_close_rad", "release_open_rad", "clip_open_rad", "cut_open_rad",
-                     "handle_open_threshold_rad", "collision_depth_m", "pressure_threshold_pa"):
+        for name in ("update_period_s", "scene_period_s", "force_limit_n", "grasp_bite_m",
+                     "duct_capture_m",
+                     "slip_m", "grasp_close_rad", "release_open_rad", "clip_open_rad", "cut_open_rad",
+                     "handle_open_threshold_rad", "collision_depth_m", "blunt_collision_depth_m",
+                     "pressure_threshold_pa"):
             check_positive(name, getattr(self, name))
         check(self.update_period_s <= 0.01, "update_period_s", self.update_period_s,
               "must be <= 0.01 s (a haptic loop needs at least 100 Hz)")

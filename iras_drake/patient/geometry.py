@@ -212,6 +212,34 @@ class GridSDF:
 Shape = Sphere | Ellipsoid | Capsule | Box | GridSDF
 
 
+def segment_segment(p0: np.ndarray, p1: np.ndarray, q0: np.ndarray, q1: np.ndarray
+                    ) -> tuple[float, float, float]:
+    """Closest approach of segments p0-p1 and q0-q1: distance (m) and the parameters s, t in [0, 1].
+
+    The standard clamped solution (minimise |p0 + s d1 - q0 - t d2| over the unit square).
+    """
+    d1, d2, r = p1 - p0, q1 - q0, p0 - q0
+    a, e, f = float(d1 @ d1), float(d2 @ d2), float(d2 @ r)
+    if a <= _EPS and e <= _EPS:
+        return _norm(r), 0.0, 0.0
+    if a <= _EPS:
+        s, t = 0.0, min(max(f / e, 0.0), 1.0)
+    else:
+        c = float(d1 @ r)
+        if e <= _EPS:
+            s, t = min(max(-c / a, 0.0), 1.0), 0.0
+        else:
+            b = float(d1 @ d2)
+            den = a * e - b * b
+            s = min(max((b * f - c * e) / den, 0.0), 1.0) if den > _EPS else 0.0
+            t = (b * s + f) / e
+            if t < 0.0:
+                s, t = min(max(-c / a, 0.0), 1.0), 0.0
+            elif t > 1.0:
+                s, t = min(max((b - c) / a, 0.0), 1.0), 1.0
+    return _norm(p0 + s * d1 - q0 - t * d2), s, t
+
+
 def rotation_from_axis(axis: np.ndarray) -> np.ndarray:
     """A rotation whose first column is the unit ``axis`` (the other two complete a right-handed frame)."""
     x = _unit(np.asarray(axis, float))

@@ -10,29 +10,35 @@ frame) and appends the events whose condition became true:
 event ``kind``      fires when
 ==================  ==========================================================================
 ``tool_change``     the tool of a port changes (``info``: ``from``, ``to``)
-``grasp``           a grasp tool's handle closes below ``grasp_close_rad`` within ``capture_m``
-                    of graspable tissue (``info.tissue``)
+``grasp``           a grasp tool's handle, closing from open, is below ``grasp_close_rad``
+                    and still closing with its tip sphere at least ``grasp_bite_m`` into
+                    graspable tissue (``info.tissue``)
 ``release``         a held grasp opens beyond ``release_open_rad``, is pulled beyond ``slip_m``
                     (``info.reason`` ``open``/``slip``/``tool_change``)
 ``cautery``         the footswitch is pressed with the hook inside the dissection zone (only
                     these count as dissection; ``info.zone_time_s`` accumulates)
 ``cautery_outside`` the footswitch is pressed with the hook outside the dissection zone
-``clip``            the clip applicator, opened past ``clip_open_rad``, is squeezed shut within
-                    ``capture_m`` of the duct (``info``: ``s`` along the duct from the
-                    gallbladder end, 0..1, nearest ``site`` and its ``site_distance_m``)
+``clip``            the clip applicator, opened past ``clip_open_rad``, is squeezed shut with
+                    the duct within ``duct_capture_m`` of its jaws (a segment of the tool's jaw
+                    length from the tip back along the shaft) (``info``: ``s`` along the duct from the
+                    gallbladder end, 0..1; the nearest clip-site landmark ``site`` and its
+                    distance ``site_distance_m``)
 ``clip_missed``     the same away from the duct (the clip falls)
 ``cut``             the scissors, opened past ``cut_open_rad``, close over the duct (``info``:
                     ``s``, ``between_clips``, ``clips_gallbladder_side``, ``clips_common_side``,
                     ``cut_site_distance_m``); the first cut divides the duct
-``bleeding``        a tip deeper than ``collision_depth_m`` in a vascular structure
-                    (``info.trigger`` ``collision``), or a handle opened beyond
+``bleeding``        a tip deeper than ``collision_depth_m`` (scissors, hook; blunt tools
+                    ``blunt_collision_depth_m``, none while holding tissue) in a vascular
+                    structure (``info.trigger`` ``collision``), or a grasp tool's handle opened beyond
                     ``handle_open_threshold_rad`` with the jaws in tissue (``handle_opening``)
 ``perfusion``       the contact pressure exceeds ``pressure_threshold_pa`` (``pressure``)
 ==================  ==========================================================================
 
-Every condition fires on its rising edge only (one event per occurrence, not per sample).
+Every condition fires on its rising edge only (one event per occurrence, not per sample) and
+re-arms after a hysteresis (see :class:`~iras_drake.patient.config.PatientConfig`). The landmarks
+give the anatomy as exposed for the procedure; clip and cut sites are named by the nearest one.
 Pulling a held gallbladder displaces the gallbladder group with the tip and stretches the cystic
-duct, whose common-duct end stays fixed (``duct_strain``).
+duct along its axis, whose common-duct end stays fixed (``duct_strain``).
 """
 
 from __future__ import annotations
@@ -46,10 +52,10 @@ from iras_drake.conventions import ARMS, N_ARM_JOINTS, N_JOINTS
 from iras_drake.data.trial import TOOLS, Event
 from iras_drake.patient.config import PatientConfig
 from iras_drake.patient.contact import contact_force, contact_pressure, hold_force, saturate
-from iras_drake.patient.geometry import Capsule
+from iras_drake.patient.geometry import Capsule, segment_segment
 from iras_drake.patient.scene import DUCT, Scene
 from iras_drake.patient.tools import LIBRARY, Tool, tool_by_id, tool_by_name
-from iras_drake.trainer.kinematics import arm_jacobian_world, tip_position_world
+from iras_drake.trainer.kinematics import arm_jacobian_world, tip_position_world, trocar_position
 
 #: The group of organs the cystic duct's gallbladder end is attached to.
 DUCT_ATTACHED_GROUP = "gallbladder"
@@ -125,18 +131,31 @@ class PatientModel:
         self.zone_radius = float(lm.radii.get("dissection_zone", 0.012))
         duct = scene.duct()
         self.duct0 = duct
-        self._site_s = {n: duct.closest(lm.point(n))[0] for n in CLIP_SITES + ("cut_site",)
-                        if n in lm.points}
+        self._duct_len = _norm3(duct.a - duct.b)
+        self._duct_dir = (duct.a - duct.b) / self._duct_len  # from the common duct to the gallbladder
+        # Named sites (world, m): the landmarks give the anatomy as exposed for the procedure.
+        self._clip_sites = {n: lm.point(n) for n in CLIP_SITES if n in lm.points} or {"duct": duct.a}
+        self._cut_site = lm.points.get("cut_site")
         self._groups = {name: o.group for name, o in scene.organs.items()}
+        self._trocars = [trocar_position(arm) for arm in ARMS]
         self._bounds = {name: o.shape.bound() for name, o in scene.organs.items()}
-        self._reach = max(t.tip_radius_m for t in LIBRARY.values()) + self.config.capture_m + 1e-3
+        self._reach = max(t.tip_radius_m for t in LIBRARY.values()) + 1e-3
 
     # -- geometry of the current (displaced, stretched) anatomy ---------------------------------
 
     def duct_now(self, displacement: np.ndarray) -> Capsule:
-        """The cystic duct with its gallbladder end moved by the gallbladder's ``displacement`` (m)."""
+        """The cystic duct stretched by the gallbladder's ``displacement`` (m).
+
+        The duct's gallbladder end follows the component of the displacement along the duct (the
+        pull stretches it; the sideways part is taken up by the pouch and the peritoneum), so the
+        duct stays on its line through the landmarks; it shortens to half its length at most.
+        """
         d = self.duct0
-        return Capsule(d.a + displacement, d.b, d.radius)
+        if not displacement.any():
+            return d
+        along = float(displacement @ self._duct_dir)
+        along = max(along, -0.5 * self._duct_len)
+        return Capsule(d.a + along * self._duct_dir, d.b, d.radius)
 
     def shape_now(self, name: str, displacement: np.ndarray):
         """Contact shape of organ ``name`` in the current state."""
@@ -161,6 +180,14 @@ class PatientModel:
             d, n = self.shape_now(name, disp).signed_distance(p)
             out.append(_Contact(name, d, n, tool.tip_radius_m - d))
         return out
+
+    def _displacement(self, tips: np.ndarray, holds) -> np.ndarray:
+        """Displacement of the gallbladder group (m): its holder's pull (the mean if both hold it)."""
+        pulls = [tips[i] - h.anchor for i, h in enumerate(holds)
+                 if h is not None and self._groups.get(h.organ) == DUCT_ATTACHED_GROUP]
+        if not pulls:
+            return np.zeros(3)
+        return pulls[0] if len(pulls) == 1 else 0.5 * (pulls[0] + pulls[1])
 
     def _union_by_group(self, contacts: list[_Contact]) -> list[_Contact]:
         """Organs of one group form one body (their union): keep only its deepest contact."""
@@ -202,10 +229,12 @@ class PatientModel:
         def emit(kind: str, arm: str, pos, **info) -> None:
             events.append(Event(float(t), kind, arm, tuple(float(c) for c in pos), info))
 
-        def rising(key: str, cond: bool) -> bool:
-            if cond:
+        def rising(key: str, cond: bool, hold: bool | None = None) -> bool:
+            """True when ``cond`` starts; the trigger stays latched while ``hold`` (default ``cond``)."""
+            was = key in s.active
+            if cond or (was and (cond if hold is None else hold)):
                 active.add(key)
-            return cond and key not in s.active
+            return cond and not was
 
         for i, arm in enumerate(ARMS):
             if s.time >= 0 and tools[i] != s.tools[i]:
@@ -216,9 +245,7 @@ class PatientModel:
                 armed[i] = False
 
         # Displacement of the gallbladder group by whichever arm holds it (mean if both).
-        pulls = [tips[i] - h.anchor for i, h in enumerate(holds)
-                 if h is not None and self._groups.get(h.organ) == DUCT_ATTACHED_GROUP]
-        disp = np.mean(pulls, axis=0) if pulls else np.zeros(3)
+        disp = self._displacement(tips, holds)
 
         wrench = np.zeros((2, 3))
         tau = np.zeros(N_JOINTS)
@@ -253,13 +280,20 @@ class PatientModel:
             # Grasp and release.
             if tool.action == "grasp":
                 if hold is None:
-                    closing = prev_handle >= cfg.grasp_close_rad > handle
-                    near = [c for c in contacts if self.scene.organs[c.organ].tissue.graspable
-                            and c.d - tool.tip_radius_m < cfg.capture_m]
-                    if closing and near:
-                        c = min(near, key=lambda c: c.d)
-                        holds[i] = Hold(c.organ, p.copy())
-                        emit("grasp", arm, p, tissue=c.organ)
+                    # A closing stroke: armed while open; below the threshold the jaws take hold as
+                    # soon as they bite into tissue while still closing; a finished stroke disarms.
+                    if handle >= cfg.grasp_close_rad:
+                        armed[i] = True
+                    elif armed[i]:
+                        near = [c for c in contacts if self.scene.organs[c.organ].tissue.graspable
+                                and c.delta >= cfg.grasp_bite_m]
+                        if handle >= prev_handle:
+                            armed[i] = False
+                        elif near:
+                            c = min(near, key=lambda c: c.d)
+                            holds[i] = Hold(c.organ, p.copy())
+                            armed[i] = False
+                            emit("grasp", arm, p, tissue=c.organ)
                 else:
                     pulled = _norm3(p - hold.anchor)
                     if handle > cfg.release_open_rad or pulled > cfg.slip_m:
@@ -270,7 +304,8 @@ class PatientModel:
             # Cautery with the footswitch.
             if tool.action == "cautery":
                 in_zone = _norm3(p - self.zone_centre) <= self.zone_radius
-                if rising(f"cautery:{arm}", footswitch and in_zone):
+                near_zone = _norm3(p - self.zone_centre) <= 1.2 * self.zone_radius
+                if rising(f"cautery:{arm}", footswitch and in_zone, footswitch and near_zone):
                     emit("cautery", arm, p, zone_time_s=zone_time)
                 if rising(f"cautery_outside:{arm}", footswitch and not in_zone):
                     emit("cautery_outside", arm, p, tissue=deepest.organ if deepest else "")
@@ -285,15 +320,18 @@ class PatientModel:
                     armed[i] = True
                 elif armed[i] and handle < cfg.grasp_close_rad:
                     armed[i] = False
+                    # The jaws: a segment from the tip back along the shaft; the duct is between
+                    # them when it passes within duct_capture_m of that segment.
                     duct = self.duct_now(disp)
-                    sd, _ = duct.signed_distance(p)
-                    on_duct = sd - tool.tip_radius_m < cfg.capture_m
-                    s_duct, axis_pt = duct.closest(p)
+                    shaft = p - self._trocars[i]
+                    heel = p - tool.jaw_length_m * shaft / max(_norm3(shaft), 1e-9)
+                    gap, _, s_duct = segment_segment(heel, p, duct.a, duct.b)
+                    on_duct = gap - duct.radius < cfg.duct_capture_m
+                    axis_pt = duct.a + s_duct * (duct.b - duct.a)
                     if tool.action == "clip":
                         if on_duct:
-                            site = min(self._site_s, key=lambda n: abs(self._site_s[n] - s_duct)
-                                       if n != "cut_site" else np.inf)
-                            dist = abs(self._site_s[site] - s_duct) * _norm3(duct.b - duct.a)
+                            site = min(self._clip_sites, key=lambda n: _norm3(self._clip_sites[n] - axis_pt))
+                            dist = _norm3(self._clip_sites[site] - axis_pt)
                             clips.append(Clip(s_duct, arm, float(t)))
                             emit("clip", arm, axis_pt, s=s_duct, site=site, site_distance_m=dist)
                         else:
@@ -301,8 +339,7 @@ class PatientModel:
                     elif on_duct:
                         gb = sum(c.s < s_duct for c in clips)
                         cd = sum(c.s > s_duct for c in clips)
-                        length = _norm3(duct.b - duct.a)
-                        cut_d = abs(self._site_s.get("cut_site", s_duct) - s_duct) * length
+                        cut_d = _norm3(self._cut_site - axis_pt) if self._cut_site is not None else 0.0
                         emit("cut", arm, axis_pt, s=s_duct, between_clips=bool(gb and cd),
                              clips_gallbladder_side=int(gb), clips_common_side=int(cd),
                              cut_site_distance_m=cut_d, divides=divided_at is None)
@@ -310,23 +347,27 @@ class PatientModel:
                             divided_at = s_duct
 
             # Bleeding and perfusion triggers.
+            traumatic = tool.sharp or tool.action == "cautery"
+            depth = cfg.collision_depth_m if traumatic else cfg.blunt_collision_depth_m
             for c in contacts:
-                if self.scene.organs[c.organ].tissue.vascular:
-                    if rising(f"collision:{arm}:{c.organ}", c.delta > cfg.collision_depth_m):
+                if self.scene.organs[c.organ].tissue.vascular and (traumatic or hold is None):
+                    if rising(f"collision:{arm}:{c.organ}", c.delta > depth, c.delta > 0):
                         emit("bleeding", arm, p - c.d * c.n, trigger="collision", tissue=c.organ)
             in_tissue = deepest is not None or hold is not None
-            opened = tool.jaw_ratio > 0 and handle > cfg.handle_open_threshold_rad and in_tissue
-            if rising(f"handle:{arm}", opened):
+            # Only jaws that hold or spread tissue tear it: scissors and clip applicator open
+            # wide around the duct by design.
+            opened = tool.action == "grasp" and handle > cfg.handle_open_threshold_rad and in_tissue
+            hyst = cfg.handle_open_threshold_rad - np.radians(5.0)
+            if rising(f"handle:{arm}", opened, tool.action == "grasp" and handle > hyst and in_tissue):
                 organ = hold.organ if hold is not None else deepest.organ
                 emit("bleeding", arm, p, trigger="handle_opening", tissue=organ)
             pressure = contact_pressure(_norm3(f_contact), tool.tip_radius_m)
-            if rising(f"pressure:{arm}", pressure > cfg.pressure_threshold_pa and deepest is not None):
+            if rising(f"pressure:{arm}", pressure > cfg.pressure_threshold_pa and deepest is not None,
+                      pressure > 0.5 * cfg.pressure_threshold_pa):
                 emit("perfusion", arm, p - deepest.d * deepest.n, trigger="pressure",
                      tissue=deepest.organ, pressure_pa=pressure)
 
-        pulls = [tips[i] - h.anchor for i, h in enumerate(holds)
-                 if h is not None and self._groups.get(h.organ) == DUCT_ATTACHED_GROUP]
-        disp = np.mean(pulls, axis=0) if pulls else np.zeros(3)  # after this sample's releases
+        disp = self._displacement(tips, holds)  # after this sample's releases
         duct = self.duct_now(disp)
         length0 = _norm3(self.duct0.b - self.duct0.a)
         strain = _norm3(duct.b - duct.a) / length0 - 1.0
