@@ -372,7 +372,9 @@ class SkillLearner:
         """Learn the skill model from demonstrations of one task (bad input raises before work)."""
         from threadpoolctl import threadpool_limits
 
-        with threadpool_limits(1, user_api="blas"):
+        # One thread for BLAS and OpenMP: these problems are small, and threads on a shared
+        # machine cost far more than they give (KMeans: 11.6 s with threads vs 0.34 s without).
+        with threadpool_limits(1):
             return self._fit(trials)
 
     def _fit(self, trials: Sequence) -> SkillLearner:
