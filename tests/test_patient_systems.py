@@ -67,9 +67,12 @@ def run():
     builder.Connect(tools.get_output_port(), h.tool_id)
     diagram = builder.Build()
     sim = Simulator(diagram)
+    meshcat.StartRecording(frames_per_second=30.0)
     sim.Initialize()
     ctx = sim.get_mutable_context()
     sim.AdvanceTo(1.2)
+    meshcat.StopRecording()
+    meshcat.PublishRecording()
     events = h.events.Eval(h.interaction.GetMyContextFromRoot(ctx))
     return dict(h=h, sim=sim, ctx=ctx, events=events, meshcat=meshcat, src=src)
 
@@ -103,6 +106,11 @@ def test_tissue_force_output_is_jacobian_transpose_of_tip_force(run):
         assert np.allclose(tau[5 * i:5 * i + 5], arm_jacobian_world(q[5 * i:5 * i + 5]).T @ f[i])
     # The held pouch stays where the left jaws took hold: no retraction force at rest.
     assert np.linalg.norm(f[0]) < 1e-9
+    # Per-axis haptic output for the force controller: torque over each axis' contact radius.
+    from iras_drake.control.force_control import axis_radii
+
+    f_axis = h.haptic_force_desired.Eval(h.haptic_force_desired.get_system().GetMyContextFromRoot(ctx))
+    assert np.allclose(f_axis * axis_radii(), tau)
 
 
 def test_meshcat_draws_organs_marks_and_clips(run):
@@ -110,6 +118,9 @@ def test_meshcat_draws_organs_marks_and_clips(run):
     for path in ("/patient/organs/liver", "/patient/gallbladder/gallbladder", "/patient/duct/segment_0",
                  "/patient/clips/0", "/patient/marks/bleeding_0", "/patient/smoke", "/patient/tips/right"):
         assert mc.HasPath(path), path
+    # The recorded replay page carries the scene and its animation (far more than an empty one).
+    empty = Meshcat(MeshcatParams(host="localhost", port=0)).StaticHtml()
+    assert len(mc.StaticHtml()) > len(empty) + 10_000
 
 
 def test_tissue_force_pushes_the_trainer_out_of_the_liver():

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Literal
 
 from iras_drake.config import check, check_nonneg, check_positive
 from iras_drake.data.trial import TOOLS
@@ -22,6 +23,10 @@ class PatientConfig:
 
     Contact (k_hap of eq 3.11 per tissue lives in the scene file): the tissue force on each tool
     tip saturates at ``force_limit_n`` (N), so a tool pushed deep never gets an unbounded force.
+    ``rendering`` says how the diagram lets the user feel it: ``direct`` adds ``tissue_force`` to
+    the plant's applied forces (an ideal haptic device, any mode); ``force_control`` feeds it, as
+    per-axis forces (``haptic_force_desired``), to the passive-mode force controller (eq 3.10-3.12)
+    whose motors render it, as on the real trainer.
 
     Events: a grasp tool closing below ``grasp_close_rad`` with its tip sphere at least
     ``grasp_bite_m`` into graspable tissue grasps it, opening beyond ``release_open_rad``
@@ -41,6 +46,7 @@ class PatientConfig:
     """
 
     scene: str = ""
+    rendering: Literal["direct", "force_control"] = "direct"
     volume: str = ""
     labels: dict[str, int] = field(default_factory=dict)
     volume_pose: list[float] = field(default_factory=list)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
 from pydrake.systems.framework import DiagramBuilder, InputPort, OutputPort
 
 from iras_drake.patient.config import PatientConfig
@@ -25,6 +26,7 @@ class PatientHandles:
     duct_strain: OutputPort  # 1
     events: OutputPort  # abstract: tuple of Event
     patient_state: OutputPort  # abstract: InteractionState
+    haptic_force_desired: OutputPort  # 10: tissue_force per axis (N; joint torque / contact radius)
 
 
 def add_patient(builder: DiagramBuilder, plant_parts, meshcat=None,
@@ -34,14 +36,23 @@ def add_patient(builder: DiagramBuilder, plant_parts, meshcat=None,
     ``plant_parts`` is the trainer's handle object with a ``state`` output port (20: q, v in
     project order; e.g. :class:`~iras_drake.systems.trainer_plant.TrainerParts`) or that port
     itself. ``meshcat`` (optional) gets the scene drawing. ``scene`` overrides the one the
-    config names. The caller connects ``tissue_force`` to one of the plant's generalized-force
-    inputs and, if it has them, the footswitch and tool-id sources.
+    config names. The caller connects, per ``config.rendering``, ``tissue_force`` to one of the
+    plant's generalized-force inputs (``direct``) or ``haptic_force_desired`` (per-axis N, the
+    force at each axis' contact radius of :func:`iras_drake.control.force_control.axis_radii`) to
+    the force controller (``force_control``); and, if it has them, the footswitch and tool-id
+    sources and the recorder's ``events`` input.
     """
     config = config or PatientConfig()
     scene = scene or scene_for(config)
     state = plant_parts if isinstance(plant_parts, OutputPort) else plant_parts.state
     inter = builder.AddNamedSystem("patient_interaction", PatientInteraction(scene, config))
     builder.Connect(state, inter.GetInputPort("state"))
+    from pydrake.systems.primitives import MatrixGain
+
+    from iras_drake.control.force_control import axis_radii
+
+    per_axis = builder.AddNamedSystem("patient_haptic_force", MatrixGain(np.diag(1.0 / axis_radii())))
+    builder.Connect(inter.GetOutputPort("tissue_force"), per_axis.get_input_port())
     drawing = None
     if meshcat is not None:
         from iras_drake.systems.patient_scene import PatientScene
@@ -52,5 +63,5 @@ def add_patient(builder: DiagramBuilder, plant_parts, meshcat=None,
         scene, inter, drawing, inter.GetInputPort("footswitch"), inter.GetInputPort("tool_id"),
         inter.GetOutputPort("tissue_force"), inter.GetOutputPort("tissue_wrench"),
         inter.GetOutputPort("duct_strain"), inter.GetOutputPort("events"),
-        inter.GetOutputPort("patient_state"),
+        inter.GetOutputPort("patient_state"), per_axis.get_output_port(),
     )
