@@ -45,9 +45,14 @@ def skill_validity() -> dict:
     hi, lo = skill == 1.0, skill == 0.0
     out["baseline_duration_spearman"] = spearman(-dur, skill)
     out["baseline_duration_auc"] = auc(-dur[hi], -dur[lo])
-    for name, fcfg in (("no_identity", FeatureConfig().without(IDENTITY_BEARING)), ("eq6_1", FeatureConfig())):
+    for name, fcfg in (
+        ("no_identity", FeatureConfig().without(IDENTITY_BEARING)),
+        ("eq6_1", FeatureConfig()),
+    ):
         t0 = time.perf_counter()
-        model = ExpertModel.fit(expert, ExpertModelConfig(features=fcfg), progress=lambda m: log(f"{name}: {m}"))
+        model = ExpertModel.fit(
+            expert, ExpertModelConfig(features=fcfg), progress=lambda m, name=name: log(f"{name}: {m}")
+        )
         rng = np.random.default_rng(0)
         sc = [model.score_trial(t, rng) for t in trials]
         pf = np.array([s.loglik_per_frame for s in sc])
@@ -72,8 +77,10 @@ def study() -> dict:
     st = ev.score_table()
     return {
         "study_s": wall,
-        "study_trained_skill_mean": {g: float(np.mean([data.trained_skill[s] for s, gg in data.groups.items()
-                                                        if gg == g])) for g in ("A", "B")},
+        "study_trained_skill_mean": {
+            g: float(np.mean([data.trained_skill[s] for s, gg in data.groups.items() if gg == g]))
+            for g in ("A", "B")
+        },
         "study_top_n_share_A_no_identity": ev.top_n("no_identity"),
         "study_path_length_right_p": mt["path_length_right"]["test"]["p"],
         "study_path_length_left_p": mt["path_length_left"]["test"]["p"],

@@ -19,10 +19,18 @@ def make_trial(tips_left, tips_right, time, subtask=None, events=(), footswitch=
     cp[:, 0, :3], cp[:, 1, :3] = tl, tr
     cp[:, :, 3] = 1.0
     meta = TrialMeta("s", "novice", "cholecystectomy", 0, 10.0, ("a", "b"))
-    return Trial(np.asarray(time, float), np.zeros((n, 10)), np.zeros((n, 10)), cp, np.zeros((n, 2, 6)),
-                 np.zeros(n, bool) if footswitch is None else np.asarray(footswitch, bool),
-                 np.zeros((n, 2), int), meta,
-                 subtask=None if subtask is None else np.asarray(subtask), events=list(events))
+    return Trial(
+        np.asarray(time, float),
+        np.zeros((n, 10)),
+        np.zeros((n, 10)),
+        cp,
+        np.zeros((n, 2, 6)),
+        np.zeros(n, bool) if footswitch is None else np.asarray(footswitch, bool),
+        np.zeros((n, 2), int),
+        meta,
+        subtask=None if subtask is None else np.asarray(subtask),
+        events=list(events),
+    )
 
 
 @pytest.fixture()
@@ -136,4 +144,6 @@ def test_group_table_and_mean_sd():
     assert (m, s) == pytest.approx((2.5, np.std([1, 2, 3, 4], ddof=1)))
     tab = group_table({"time": {"A": [1.0, 2.0, 3.0], "B": [4.0, 5.0, 7.0]}}, "A", "B")
     assert tab["time"]["A"] == pytest.approx((2.0, 1.0))
-    assert tab["time"]["test"]["p"] == pytest.approx(sst.ttest_ind([1, 2, 3], [4, 5, 7], equal_var=False).pvalue)
+    assert tab["time"]["test"]["p"] == pytest.approx(
+        sst.ttest_ind([1, 2, 3], [4, 5, 7], equal_var=False).pvalue
+    )

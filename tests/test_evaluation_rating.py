@@ -22,9 +22,13 @@ from iras_drake.evaluation.rating import (
 
 
 def sheet_dict(reviewer="R1", subject="T01", goals=(3, 3, 3, 3, 3), checklist=(1,) * 10, group=None):
-    d = {"schema": "iras-rating/1", "reviewer": reviewer, "subject": subject,
-         "goals": dict(zip(GOALS_ITEMS, goals, strict=True)),
-         "checklist": {i + 1: v for i, v in enumerate(checklist)}}
+    d = {
+        "schema": "iras-rating/1",
+        "reviewer": reviewer,
+        "subject": subject,
+        "goals": dict(zip(GOALS_ITEMS, goals, strict=True)),
+        "checklist": {i + 1: v for i, v in enumerate(checklist)},
+    }
     if group:
         d["group"] = group
     return d
@@ -59,23 +63,31 @@ def test_template_lists_every_item_and_a_filled_template_loads(tmp_path):
 
 
 def test_round_trip(tmp_path):
-    s = RatingSheet("R2", "T02", dict(zip(GOALS_ITEMS, (1, 2, 3, 4, 5), strict=True)),
-                    {i: i % 2 for i in range(1, 11)}, group="A")
+    s = RatingSheet(
+        "R2",
+        "T02",
+        dict(zip(GOALS_ITEMS, (1, 2, 3, 4, 5), strict=True)),
+        {i: i % 2 for i in range(1, 11)},
+        group="A",
+    )
     t = load_sheet(save_sheet(s, tmp_path / "s.yaml"))
     assert t.goals == s.goals and t.checklist == s.checklist and t.group == "A"
 
 
-@pytest.mark.parametrize("mutate, message", [
-    (lambda d: d["goals"].__setitem__("efficiency", 6), "goals.efficiency = 6: must be an integer 1-5"),
-    (lambda d: d["goals"].__setitem__("autonomy", 0), "goals.autonomy = 0"),
-    (lambda d: d["goals"].pop("tissue_handling"), "goals.tissue_handling: missing"),
-    (lambda d: d["goals"].__setitem__("speed", 3), "goals.speed: unknown GOALS item"),
-    (lambda d: d["checklist"].pop(7), "checklist.7: missing"),
-    (lambda d: d["checklist"].__setitem__(3, 2), "checklist.3 = 2: must be 0"),
-    (lambda d: d["checklist"].__setitem__(11, 1), "checklist.11: unknown item"),
-    (lambda d: d.__setitem__("score", 1), "score: unknown key"),
-    (lambda d: d.__setitem__("schema", "x"), "schema = 'x'"),
-])
+@pytest.mark.parametrize(
+    "mutate, message",
+    [
+        (lambda d: d["goals"].__setitem__("efficiency", 6), "goals.efficiency = 6: must be an integer 1-5"),
+        (lambda d: d["goals"].__setitem__("autonomy", 0), "goals.autonomy = 0"),
+        (lambda d: d["goals"].pop("tissue_handling"), "goals.tissue_handling: missing"),
+        (lambda d: d["goals"].__setitem__("speed", 3), "goals.speed: unknown GOALS item"),
+        (lambda d: d["checklist"].pop(7), "checklist.7: missing"),
+        (lambda d: d["checklist"].__setitem__(3, 2), "checklist.3 = 2: must be 0"),
+        (lambda d: d["checklist"].__setitem__(11, 1), "checklist.11: unknown item"),
+        (lambda d: d.__setitem__("score", 1), "score: unknown key"),
+        (lambda d: d.__setitem__("schema", "x"), "schema = 'x'"),
+    ],
+)
 def test_bad_sheets_are_named(tmp_path, mutate, message):
     d = sheet_dict()
     mutate(d)
@@ -84,8 +96,9 @@ def test_bad_sheets_are_named(tmp_path, mutate, message):
 
 
 def test_aggregation_per_reviewer_and_group_hand_computed():
-    mk = lambda r, s, g, c, grp: RatingSheet(r, s, dict(zip(GOALS_ITEMS, g, strict=True)),  # noqa: E731
-                                             {i + 1: v for i, v in enumerate(c)}, group=grp)
+    def mk(r, s, g, c, grp):
+        return RatingSheet(r, s, dict(zip(GOALS_ITEMS, g, strict=True)), {i + 1: v for i, v in enumerate(c)},
+                           group=grp)
     sheets = [
         mk("R1", "T1", (2, 2, 2, 2, 2), (1,) * 5 + (0,) * 5, "control"),
         mk("R1", "T2", (4, 4, 4, 4, 4), (1,) * 10, "control"),
@@ -119,7 +132,10 @@ def test_simulated_reviewers_rate_higher_skill_higher():
 
 
 def test_iras_rate_cli(tmp_path, capsys):
-    assert main(["rate", "template", "--reviewer", "R1", "--subject", "T1", "--out", str(tmp_path / "t.yaml")]) == 0
+    assert (
+        main(["rate", "template", "--reviewer", "R1", "--subject", "T1", "--out", str(tmp_path / "t.yaml")])
+        == 0
+    )
     assert (tmp_path / "t.yaml").exists()
     p1 = write(tmp_path, "a.yaml", sheet_dict("R1", "T1", (2, 3, 2, 3, 2)))
     p2 = write(tmp_path, "b.yaml", sheet_dict("R1", "T2", (4, 4, 5, 4, 4), (0,) * 10))

@@ -64,12 +64,17 @@ def test_features_follow_eq_6_1_against_kinematics(expert_trials):
     col = {n: x[:, i] for i, n in enumerate(names)}
     # shaft axis = third column of the tip rotation of eq 3.1 computed from the joints
     pose = tip_pose_world(tr.measured_js[frames])
-    np.testing.assert_allclose(np.c_[col["PO_R.axis_x"], col["PO_R.axis_y"], col["PO_R.axis_z"]],
-                               pose[:, 1, :3, 2], atol=1e-9)
+    np.testing.assert_allclose(
+        np.c_[col["PO_R.axis_x"], col["PO_R.axis_y"], col["PO_R.axis_z"]], pose[:, 1, :3, 2], atol=1e-9
+    )
     np.testing.assert_allclose(col["PO_L.roll"], tr.measured_js[frames, 2])
     tip_l, tip_r = tr.measured_cp[frames, 0, :3], tr.measured_cp[frames, 1, :3]
-    np.testing.assert_allclose(np.c_[col["P_LO.x"], col["P_LO.y"], col["P_LO.z"]], tip_l - lm.point("grasp_point"))
-    np.testing.assert_allclose(np.c_[col["P_RO.x"], col["P_RO.y"], col["P_RO.z"]], tip_r - lm.point("clip_site_2"))
+    np.testing.assert_allclose(
+        np.c_[col["P_LO.x"], col["P_LO.y"], col["P_LO.z"]], tip_l - lm.point("grasp_point")
+    )
+    np.testing.assert_allclose(
+        np.c_[col["P_RO.x"], col["P_RO.y"], col["P_RO.z"]], tip_r - lm.point("clip_site_2")
+    )
     np.testing.assert_allclose(np.c_[col["P_LR.x"], col["P_LR.y"], col["P_LR.z"]], tip_r - tip_l)
     np.testing.assert_allclose(col["alpha_R"], tr.measured_js[frames, 9])
     cosb = np.cos(col["beta_R"])
@@ -200,8 +205,15 @@ def test_too_few_expert_trials_for_the_states_is_named(expert_trials):
 
 
 def test_number_of_states_by_cross_validation(expert_trials):
-    cfg = ExpertModelConfig(n_states=0, candidate_states=(1, 3), cv_folds=3, decimate=6, n_iter=10,
-                            megali_samples=0, features=FeatureConfig(groups=("P_RO", "alpha_R")))
+    cfg = ExpertModelConfig(
+        n_states=0,
+        candidate_states=(1, 3),
+        cv_folds=3,
+        decimate=6,
+        n_iter=10,
+        megali_samples=0,
+        features=FeatureConfig(groups=("P_RO", "alpha_R")),
+    )
     m = ExpertModel.fit(expert_trials, cfg)
     for sm in m.models.values():
         assert set(sm.cv_table) == {1, 3}
@@ -229,7 +241,9 @@ def test_score_without_identity_bearing_features(expert_trials):
     pushed below novices by the orientation features; without them, it ranks above them."""
     base = ExpertModelConfig(n_states=2, decimate=4, megali_samples=0, n_iter=15)
     full = ExpertModel.fit(expert_trials, base)
-    noid = ExpertModel.fit(expert_trials, dataclasses.replace(base, features=FeatureConfig().without(IDENTITY_BEARING)))
+    noid = ExpertModel.fit(
+        expert_trials, dataclasses.replace(base, features=FeatureConfig().without(IDENTITY_BEARING))
+    )
     odd = dataclasses.replace(make_profile("odd", 1.0, 777), roll_bias=0.6)
     novice = make_profile("novice", 0.1, 778)
     trials_odd = [generate_trial(TASK, odd, j) for j in range(2)]

@@ -69,6 +69,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default="both",
         help="HMM feature sets to score with (default both)",
     )
+    parser.add_argument(
+        "--all-sessions",
+        action="store_true",
+        help="score practice trials too (default: only trials marked as tests, when marked)",
+    )
     parser.add_argument("--seed", type=int, default=0, help="random seed (group split, sampling)")
     parser.add_argument("--json", action="store_true", help="print the figures as one JSON object")
 
@@ -160,6 +165,13 @@ def run(args: argparse.Namespace) -> int:
             known = sorted({t.meta.subject for t in trials})
             raise ValueError(f"--expert = {args.expert!r}: no trials of that subject; subjects: {known}")
         trainees = [t for t in trials if t.meta.subject != args.expert]
+        kinds = {(t.meta.extra or {}).get("session_kind") for t in trainees}
+        if "test" in kinds and not args.all_sessions:
+            trainees = [t for t in trainees if (t.meta.extra or {}).get("session_kind") == "test"]
+            notes.append(
+                "Only the trials recorded as test sessions are scored (as in thesis 6.1.3); "
+                "--all-sessions scores practice trials too."
+            )
         groups = _groups_for(trainees, args)
         mcfg = ExpertModelConfig(seed=args.seed, **overrides)
     ev = evaluate(expert, trainees, groups, mcfg, feature_sets, progress=_progress, seed=args.seed)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 NAME = "rate"
-HELP = "reviewer rating sheets: GOALS 5 items (1-5) and the 10-item checklist (0/1); aggregate like Tables 6-5/6-6"
+HELP = "rating sheets: GOALS 5 items (1-5), the 10-item checklist (0/1); aggregate as Tables 6-5/6-6"
 DESCRIPTION = """\
 Manual evaluation of thesis 2.5 / 6.2. A reviewer fills in one YAML sheet per subject (or trial):
 the five GOALS items of Table 2-1 (depth perception, bimanual dexterity, efficiency, tissue handling,

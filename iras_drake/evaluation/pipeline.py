@@ -19,7 +19,7 @@ from iras_drake.data.trial import Trial
 from iras_drake.evaluation.expert_model import ExpertModel, ExpertModelConfig, TrialScore, top_n_shares
 from iras_drake.evaluation.features import IDENTITY_BEARING
 from iras_drake.evaluation.metrics import METRIC_UNITS, trial_metrics
-from iras_drake.evaluation.stats import auc, group_table, mean_sd, spearman
+from iras_drake.evaluation.stats import auc, group_table, mean_sd, spearman, t_test
 
 #: Names of the two HMM feature sets.
 FULL, NO_IDENTITY = "eq6.1", "no_identity"
@@ -86,37 +86,44 @@ class Evaluation:
                 out[name][g] = rows
         return out
 
+    def _tables(self, per_trial: dict[str, list[float]]) -> dict:
+        """Per quantity: mean/sd per group over trials, Welch's t-test over trials (as the thesis),
+        and Welch's t-test over the per-subject means (``test_subject_means``: the trials of one
+        subject are not independent, so this is the more cautious p-value)."""
+        g = self.group_of_trials()
+        subj = [t["subject"] for t in self.trainee_trials]
+        a, b = self.groups[0], self.groups[-1]
+        vals = {
+            k: {gr: [x for x, gg in zip(v, g, strict=True) if gg == gr] for gr in self.groups}
+            for k, v in per_trial.items()
+        }
+        table = group_table(vals, a, b)
+        for k, v in per_trial.items():
+            means: dict[str, list[float]] = {gr: [] for gr in self.groups}
+            for s in sorted(set(subj)):
+                idx = [i for i, ss in enumerate(subj) if ss == s]
+                means[g[idx[0]]].append(float(np.mean([v[i] for i in idx])))
+            if a != b and len(means[a]) >= 2 and len(means[b]) >= 2:
+                table[k]["test_subject_means"] = t_test(means[a], means[b]).to_json()
+        return table
+
     def metric_table(self) -> dict:
-        """Tables 6-2/6-3: per metric, mean/sd per group (and the expert) and Welch's t-test A vs B."""
-        vals: dict[str, dict[str, list[float]]] = {}
-        for m in METRIC_UNITS:
-            vals[m] = {g: [] for g in self.groups}
-            for t, row in zip(self.trainee_trials, self.metrics, strict=True):
-                vals[m][t["group"]].append(row[m])
-        table = (
-            group_table(vals, self.groups[0], self.groups[1])
-            if len(self.groups) >= 2
-            else group_table(vals, self.groups[0], self.groups[0])
-        )
+        """Tables 6-2/6-3: per metric, mean/sd per group (and the expert) and Welch's t-tests A vs B."""
+        table = self._tables({m: [r[m] for r in self.metrics] for m in METRIC_UNITS})
         for m in METRIC_UNITS:
             table[m]["expert"] = mean_sd([r[m] for r in self.expert_metrics])
         return table
 
     def score_table(self) -> dict:
-        """Per score (HMM feature sets, Megali, duration baseline): mean/sd per group and the t-test."""
-        vals: dict[str, dict[str, list[float]]] = {}
-        g = self.group_of_trials()
+        """Per score (HMM feature sets, Megali, duration baseline): mean/sd per group and the t-tests."""
+        per_trial = {}
         for fs in self.scores:
             for kind in ("loglik_per_frame", "megali"):
                 v = [getattr(s, kind) for s in self.scores[fs]]
-                vals[f"{fs}:{kind}"] = {
-                    k: [x for x, gg in zip(v, g, strict=True) if gg == k] for k in self.groups
-                }
-        d = [t["duration_s"] for t in self.trainee_trials]
-        vals["baseline:duration_s"] = {
-            k: [x for x, gg in zip(d, g, strict=True) if gg == k] for k in self.groups
-        }
-        return group_table(vals, self.groups[0], self.groups[-1])
+                if np.all(np.isfinite(v)):  # Megali is NaN when megali_samples = 0
+                    per_trial[f"{fs}:{kind}"] = v
+        per_trial["baseline:duration_s"] = [t["duration_s"] for t in self.trainee_trials]
+        return self._tables(per_trial)
 
     def skill_validity(self) -> dict[str, dict[str, float]]:
         """Spearman rho of each score with the true skill (synthetic data only), duration beside it.

@@ -31,6 +31,7 @@ _SET_LABEL = {FULL: "all features of eq 6.1", NO_IDENTITY: "identity-bearing fea
 
 
 def _plt():
+    """pyplot on the Agg backend. Figures use fixed margins, not tight_layout (which draws twice)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -58,6 +59,8 @@ def _table(head: list[str], rows: list[list[str]], cls: str = "") -> str:
 def plot_session_curves(ev: Evaluation, path: Path, feature_set: str = FULL) -> Path:
     """Fig 6-4: mean raw log-likelihood per test session and group with sd bars, one panel per subtask."""
     plt = _plt()
+    from matplotlib.ticker import MaxNLocator
+
     curves = ev.session_curves(feature_set)
     n = len(curves)
     cols = 2 if n > 1 else 1
@@ -79,13 +82,14 @@ def plot_session_curves(ev: Evaluation, path: Path, feature_set: str = FULL) -> 
                 label=f"group {g}",
             )
         ax.set_title(f"subtask {name}")
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
         ax.set_xlabel("test session")
         ax.set_ylabel("log-likelihood (nats)")
         ax.legend(fontsize=8)
     for ax in axes.ravel()[n:]:
         ax.axis("off")
     fig.suptitle(f"Mean log-likelihood per test session ({_SET_LABEL.get(feature_set, feature_set)})")
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.1, right=0.98, bottom=0.09, top=0.9, wspace=0.3, hspace=0.45)
     fig.savefig(path, dpi=90)
     plt.close(fig)
     return path
@@ -116,7 +120,7 @@ def plot_metric_distributions(ev: Evaluation, path: Path) -> Path:
         ax.boxplot(data, tick_labels=[f"group {k}" for k in ev.groups] + ["expert"])
         ax.set_title(m.replace("_", " "))
         ax.set_ylabel(unit)
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.07, right=0.98, bottom=0.07, top=0.94, wspace=0.3, hspace=0.35)
     fig.savefig(path, dpi=90)
     plt.close(fig)
     return path
@@ -137,7 +141,7 @@ def plot_score_vs_duration(ev: Evaluation, path: Path) -> Path:
         ax.set_ylabel("log-likelihood per frame (nats/frame)")
         ax.set_title(_SET_LABEL.get(fs, fs))
         ax.legend(fontsize=8)
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.1, right=0.97, bottom=0.13, top=0.9, wspace=0.3)
     fig.savefig(path, dpi=90)
     plt.close(fig)
     return path
@@ -162,14 +166,15 @@ def plot_card(ev: Evaluation, subject: str, path: Path) -> Path:
     a2.set_ylabel("task time (s)")
     a2.legend(fontsize=7)
     fig.suptitle(f"{subject}")
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.1, right=0.98, bottom=0.2, top=0.85, wspace=0.35)
     fig.savefig(path, dpi=80)
     plt.close(fig)
     return path
 
 
 _CSS = """body{font-family:sans-serif;max-width:1100px;margin:2em auto;color:#222}
-table{border-collapse:collapse;margin:0.6em 0 1.4em}td,th{border:1px solid #bbb;padding:3px 8px;text-align:right}
+table{border-collapse:collapse;margin:0.6em 0 1.4em}
+td,th{border:1px solid #bbb;padding:3px 8px;text-align:right}
 th{background:#eee}.note{background:#fff4d6;border:1px solid #e0b84a;padding:0.6em 1em}
 .card{display:inline-block;border:1px solid #ccc;margin:6px;padding:6px;vertical-align:top}
 img{max-width:100%}"""
@@ -195,8 +200,8 @@ def write_report(
         parts.append(f'<p class="note">{html.escape(n)}</p>')
     parts.append(
         f"<p>Expert model: subject <b>{html.escape(ev.expert_subject)}</b>, one Gaussian HMM per subtask "
-        "(full transition, full covariance, K-means initialisation, EM); the expert's subject is not among the "
-        f"scored trials. {len(ev.trainee_trials)} trainee trials in groups {', '.join(ev.groups)}. "
+        "(full transition, full covariance, K-means initialisation, EM); the expert's subject is not "
+        f"among the scored trials. {len(ev.trainee_trials)} trainee trials in groups {', '.join(ev.groups)}. "
         "Log-likelihoods are in nats of the standardised features of eq 6.1; Megali's S<sub>m</sub> "
         "(eq 2.26) is lower when closer to the expert.</p>"
     )
@@ -235,11 +240,16 @@ def write_report(
             [k]
             + [_fmt(*row[g], digits=3 if "megali" not in k else 2) for g in ev.groups]
             + ([f"{t['t']:.2f}", _p(t["p"])] if t else ["-", "-"])
+            + [_p(row["test_subject_means"]["p"]) if "test_subject_means" in row else "-"]
         )
     parts.append(
         "<h2>Skill scores beside the duration baseline</h2><p>Trial duration alone is reported as a "
         "baseline score beside every skill score (DESIGN.md); a skill score that does not beat it adds "
-        "little.</p>" + _table(["score"] + [f"group {g}" for g in ev.groups] + ["Welch t", "p"], rows)
+        "little.</p>"
+        + _table(
+            ["score"] + [f"group {g}" for g in ev.groups] + ["Welch t", "p (trials)", "p (subject means)"],
+            rows,
+        )
     )
     sv = ev.skill_validity()
     if sv:
@@ -265,10 +275,18 @@ def write_report(
         cells.append(_fmt(row["expert"][0] * scale, row["expert"][1] * scale, dig))
         t = row.get("test")
         cells += [_p(t["p"]) if t else "-"]
+        cells += [_p(row["test_subject_means"]["p"]) if "test_subject_means" in row else "-"]
         rows.append([f"{m} ({unit})"] + cells)
     parts.append(
-        "<h2>Tables 6-2 / 6-3: motion metrics (test sessions, mean &plusmn; sd)</h2>"
-        + _table(["metric"] + [f"group {g}" for g in ev.groups] + ["expert", "Welch p (A vs B)"], rows)
+        "<h2>Tables 6-2 / 6-3: motion metrics (test sessions, mean &plusmn; sd)</h2><p>p-values: Welch's "
+        "t-test over all test trials (as the thesis) and over the per-subject means (the trials of one "
+        "subject are not independent; this one is the cautious figure).</p>"
+        + _table(
+            ["metric"]
+            + [f"group {g}" for g in ev.groups]
+            + ["expert", "Welch p (trials)", "p (subject means)"],
+            rows,
+        )
     )
     parts.append('<img src="metrics_by_group.png" alt="metric distributions">')
     # per subtask metrics (compact: time and path lengths)

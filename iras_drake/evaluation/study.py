@@ -162,7 +162,8 @@ def describe_model(cfg: StudyConfig) -> str:
     gains = ", ".join(f"group {g}: {v:.2f}" for g, v in e.gain.items() if g in cfg.groups)
     return (
         "SIMULATED STUDY. The effect of training on a trainee is a parameterised MODEL, not a finding: "
-        f"initial skill uniform in [{e.initial_skill[0]:.2f}, {e.initial_skill[1]:.2f}] (0 novice, 1 expert); "
+        f"initial skill uniform in [{e.initial_skill[0]:.2f}, {e.initial_skill[1]:.2f}] "
+        "(0 novice, 1 expert); "
         f"each training session closes a fraction of the gap to expert skill ({gains}), each practice "
         f"session {e.practice_gain:.2f}, each test {e.test_gain:.3f}; per-trial skill noise sd "
         f"{e.trial_noise:.2f}. {cfg.n_trainees} trainees split at random into {cfg.groups[0]} (complete "
