@@ -737,5 +737,5 @@ def load_trial(path: str | Path, allow_incomplete: bool = True) -> Trial:
 
 def trial_filename(meta: TrialMeta) -> str:
     """A file name for a trial: ``<task>_<subject>_<trial:03d>.h5`` (unsafe characters replaced)."""
-    safe = lambda s: "".join(c if c.isalnum() or c in "-." else "-" for c in str(s))  # noqa: E731
+    safe = lambda s: "".join(c if c.isalnum() or c in "-." else "-" for c in str(s).replace("_", "-"))  # noqa: E731
     return f"{safe(meta.task)}_{safe(meta.subject)}_{int(meta.trial_number):03d}{SUFFIX}"

@@ -74,6 +74,8 @@ class Recorder(LeafSystem):
         if self._writer is None:
             raise RuntimeError("no trial is being recorded")
         w, self._writer = self._writer, None
+        if meta is not None:
+            meta = dataclasses.replace(meta, rate_hz=self.rate_hz)
         for e in events or ():
             w.add_event(e)
         return w.close(meta)

@@ -1,0 +1,71 @@
+"""``iras export``: write trials as CSV or in the JIGSAWS text layout."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+NAME = "export"
+HELP = "export a dataset or trial files to CSV or to the JIGSAWS text layout"
+DESCRIPTION = (
+    "SOURCE is a dataset folder (with index.json) or one or more trial files (.h5). --format csv "
+    "writes one <name>.csv per trial (SI units, header row) with a <name>.json sidecar of metadata "
+    "and events. --format jigsaws writes <out>/<Task>/kinematics/AllGestures/*.txt (76 columns at "
+    "30 Hz: tool-tip position m, rotation matrix, velocities m/s and rad/s, gripper angle rad, the "
+    "trainer's handle serving as master and slave), transcriptions/*.txt from the right arm's "
+    "primitive labels, and meta_file_<Task>.txt (skill code; GRS when known, else NA)."
+)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Register the options."""
+    parser.add_argument("source", metavar="SOURCE", nargs="+", help="dataset folder or trial files")
+    parser.add_argument("--format", required=True, choices=["csv", "jigsaws"], help="output format")
+    parser.add_argument("--out", required=True, help="output folder (created)")
+    parser.add_argument("--task-name", default=None,
+                        help="JIGSAWS task folder name (default: from the trials)")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Load and write."""
+    from pathlib import Path
+
+    from iras_drake.data.dataset import Dataset
+    from iras_drake.data.format import load_trial, trial_filename
+    from iras_drake.data.progress import Counter
+
+    trials = []
+    for s in args.source:
+        p = Path(s)
+        if p.is_dir():
+            trials.extend(Dataset(p))
+        elif p.is_file():
+            trials.append(load_trial(p))
+        else:
+            raise FileNotFoundError(f"{p}: no such dataset folder or trial file")
+    if not trials:
+        raise ValueError(f"source = {args.source}: no trials found")
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    written = []
+    if args.format == "csv":
+        from iras_drake.data.csv_io import write_csv
+
+        bar = Counter("export", len(trials))
+        for t in trials:
+            written.append(str(write_csv(t, out / Path(trial_filename(t.meta)).with_suffix(".csv"))))
+            bar.step()
+    else:
+        from iras_drake.data.jigsaws import export_jigsaws
+
+        tasks = sorted({t.meta.task for t in trials})
+        for task in tasks:
+            group = [t for t in trials if t.meta.task == task]
+            name = args.task_name if len(tasks) == 1 else None
+            written.append(str(export_jigsaws(group, out, name)))
+    if args.json:
+        print(json.dumps({"format": args.format, "trials": len(trials), "written": written}))
+    else:
+        print(f"exported {len(trials)} trials as {args.format} into {out}")
+    return 0

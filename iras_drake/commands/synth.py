@@ -1,0 +1,105 @@
+"""``iras synth``: write the thesis' cohorts of synthetic demonstrations as datasets."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+NAME = "synth"
+HELP = "write the thesis' synthetic cohorts (tissue division, clip deployment, cholecystectomy)"
+DESCRIPTION = (
+    "Generate synthetic surgeons' demonstrations (iras_drake.data.synthetic) and write them as a "
+    "dataset folder (one HDF5 file per trial plus index.json). Cohorts: tissue_division (22 trials "
+    "of subject S1, 8.3 Hz, thesis 4.2.1), clip_deployment (22 of S2 + 24 of S3, 8.3 Hz), "
+    "cholecystectomy_expert (10 trials of one expert, 42 Hz, thesis 5.3.1) and "
+    "cholecystectomy_trainees (12 subjects T01..T12 x 10 trials, 42 Hz, skills spread from novice "
+    "to intermediate); 'all' writes every one into its own subfolder. By default the trials are "
+    "the surgeon's planned motion (kinematics only, seconds for all cohorts). With --acquire each "
+    "trial is acquired in simulation: the synthetic hand drives the passive trainer plant (its "
+    "dynamics and friction) and the recorder records the plant -- about real time per trial, so "
+    "use --limit for a quick run. Printed figures: trials, frames, total duration (s)."
+)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Register the options."""
+    from iras_drake.data.synthetic import COHORTS
+
+    parser.add_argument("--cohort", default="all", choices=[*COHORTS, "all"],
+                        help="cohort to write (default all)")
+    parser.add_argument("--out", required=True,
+                        help="dataset folder (created; 'all' adds one subfolder per cohort)")
+    parser.add_argument("--rate", type=float, default=None,
+                        help="sampling rate, Hz (default: 8.3 for the learning tasks, 42 for "
+                             "cholecystectomy)")
+    parser.add_argument("--acquire", action="store_true",
+                        help="acquire each trial through the trainer plant in simulation (slow)")
+    parser.add_argument("--limit", type=int, default=None, help="at most this many trials per cohort")
+    parser.add_argument("--overwrite", action="store_true", help="replace existing trial files")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Generate and write."""
+    from pathlib import Path
+
+    from iras_drake.data.dataset import Dataset
+    from iras_drake.data.progress import Counter
+    from iras_drake.data.synthetic import COHORTS, cohort_profiles, generate_trial
+
+    if args.rate is not None and not args.rate > 0:
+        raise ValueError(f"--rate = {args.rate!r}: must be > 0 Hz")
+    if args.limit is not None and args.limit < 1:
+        raise ValueError(f"--limit = {args.limit!r}: must be >= 1")
+    names = list(COHORTS) if args.cohort == "all" else [args.cohort]
+    out = Path(args.out)
+    summary = {}
+    for name in names:
+        root = out / name if args.cohort == "all" else out
+        ds = Dataset(root, create=True)
+        jobs = [(prof, i, task) for prof, n, task in cohort_profiles(name) for i in range(n)]
+        if args.limit:
+            jobs = jobs[: args.limit]
+        bar = Counter(f"synth {name}", len(jobs))
+        frames = 0
+        dur = 0.0
+        for prof, i, task in jobs:
+            if args.acquire:
+                path = _acquire_one(ds, task, prof, i, args.rate, args.overwrite)
+                entry = ds.register(path)
+                frames += entry["n_frames"]
+                dur += entry["duration_s"]
+            else:
+                trial = generate_trial(task, prof, i, args.rate)
+                ds.add(trial, overwrite=args.overwrite)
+                frames += trial.n_frames
+                dur += trial.duration_s
+            bar.step()
+        summary[name] = {"folder": str(root), "trials": len(jobs), "frames": frames, "duration_s": dur}
+    if args.json:
+        print(json.dumps({"cohorts": summary, "acquired": bool(args.acquire)}))
+    else:
+        for name, s in summary.items():
+            print(f"{name}: {s['trials']} trials, {s['frames']} frames, {s['duration_s']:.1f} s "
+                  f"-> {s['folder']}")
+    return 0
+
+
+def _acquire_one(ds, task, prof, i, rate, overwrite):
+    """One trial acquired through the plant; the plan is sampled at 100 Hz for a smooth intent."""
+    from iras_drake.data.synthetic import TASKS, generate_trial
+    from iras_drake.systems.recorder import acquire, build_acquisition
+
+    plan = generate_trial(task, prof, i, 100.0)
+    acq = build_acquisition(plan, rate_hz=rate or TASKS[task].rate_hz)
+    path = ds.path_for(plan.meta)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if path.exists() and overwrite:
+        path.unlink()
+    def progress(t, total):
+        print(f"  {plan.meta.subject} #{i}: {t:.0f}/{total:.0f} s simulated", end="\r", file=sys.stderr)
+
+    p = acquire(acq, path, progress=progress)
+    print(file=sys.stderr)
+    return p
