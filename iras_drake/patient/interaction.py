@@ -55,7 +55,7 @@ from iras_drake.patient.contact import contact_force, contact_pressure, hold_for
 from iras_drake.patient.geometry import Capsule, segment_segment
 from iras_drake.patient.scene import DUCT, Scene
 from iras_drake.patient.tools import LIBRARY, Tool, tool_by_id, tool_by_name
-from iras_drake.trainer.kinematics import arm_jacobian_world, tip_position_world, trocar_position
+from iras_drake.trainer.kinematics import arm_jacobian_world, trocar_position
 
 #: The group of organs the cystic duct's gallbladder end is attached to.
 DUCT_ATTACHED_GROUP = "gallbladder"
@@ -138,7 +138,12 @@ class PatientModel:
         self._cut_site = lm.points.get("cut_site")
         self._groups = {name: o.group for name, o in scene.organs.items()}
         self._trocars = [trocar_position(arm) for arm in ARMS]
-        self._bounds = {name: o.shape.bound() for name, o in scene.organs.items()}
+        self._trocar_array = np.stack(self._trocars)
+        self._names = list(scene.organs)
+        bounds = [scene.organs[n].shape.bound() for n in self._names]
+        self._bound_c = np.array([b[0] for b in bounds], float).reshape(-1, 3)
+        self._bound_r = np.array([b[1] for b in bounds], float)
+        self._tools = [tool_by_id(i) for i in range(len(TOOLS))]
         self._reach = max(t.tip_radius_m for t in LIBRARY.values()) + 1e-3
 
     # -- geometry of the current (displaced, stretched) anatomy ---------------------------------
@@ -169,14 +174,13 @@ class PatientModel:
     def _contacts(self, p: np.ndarray, tool: Tool, disp: np.ndarray, skip_group: str | None,
                   skip_organ: str | None) -> list[_Contact]:
         out = []
-        moved = bool(disp.any())
-        for name in self.scene.organs:
+        slack = _norm3(disp)  # a displaced organ's bound moved at most this far
+        # One vectorised test against every organ's bounding sphere skips the far ones.
+        gap = np.sqrt(((self._bound_c - p) ** 2).sum(axis=1)) - self._bound_r - slack
+        for k in np.flatnonzero(gap <= self._reach):
+            name = self._names[k]
             if name == skip_organ or (skip_group and self._groups[name] == skip_group):
                 continue
-            c, r = self._bounds[name]
-            slack = _norm3(disp) if moved else 0.0  # a displaced organ's bound moved at most this far
-            if _norm3(p - c) - r - slack > self._reach:
-                continue  # too far for any contact, grasp or trigger
             d, n = self.shape_now(name, disp).signed_distance(p)
             out.append(_Contact(name, d, n, tool.tip_radius_m - d))
         return out
@@ -215,9 +219,10 @@ class PatientModel:
         x = np.asarray(x, float)
         q, v = x[:N_JOINTS], x[N_JOINTS:]
         tools = tuple(int(round(float(i))) for i in tools)
-        tool_objs = [tool_by_id(i) for i in tools]
-        tips = tip_position_world(q)
+        tool_objs = [self._tools[i] if 0 <= i < len(self._tools) else tool_by_id(i) for i in tools]
         jacs = arm_jacobian_world(q.reshape(2, N_ARM_JOINTS))  # (2, 3, 5)
+        # Eq 3.1: E = q4 * (c1 s2, -s1, c1 c2), which is q4 times the translation column of eq 3.2.
+        tips = self._trocar_array + q[[3, 8], None] * jacs[:, :, 3]
         events: list[Event] = []
         active: set[str] = set()
         holds = list(s.holds)
