@@ -82,8 +82,7 @@ def stribeck_magnitude(speed, f_des_abs, mu_e, a2, a1, a0, v_s, exp=np.exp):
     """Magnitude of eq 3.17, N: ``mu_e f + ((a2 f^2 + a1 f + a0) - mu_e f) exp(-(v/v_s)^2)``.
 
     ``f_des_abs`` >= 0 is the magnitude of the desired haptic output (N); ``speed`` the contact
-    velocity (m/s; its sign does not matter). ``exp`` lets the same formula build symbolic
-    expressions (pydrake.symbolic.exp) for the compiled friction system of the plant.
+    velocity (m/s; its sign does not matter). ``exp`` may be replaced (e.g. by a symbolic exp).
     """
     f = f_des_abs
     fs = a2 * f * f + a1 * f + a0
