@@ -51,7 +51,10 @@ KNOTS = [
 
 
 @pytest.fixture(scope="module")
-def run():
+def run(tmp_path_factory):
+    from iras_drake.data.trial import TrialMeta
+    from iras_drake.systems.recorder import Recorder
+
     builder = DiagramBuilder()
     times = [k[0] for k in KNOTS]
     xs = np.stack([k[1] for k in KNOTS], axis=1)
@@ -65,7 +68,14 @@ def run():
     h = add_patient(builder, src.get_output_port(), meshcat, cfg)
     builder.Connect(foot.get_output_port(), h.footswitch)
     builder.Connect(tools.get_output_port(), h.tool_id)
+    rec = builder.AddSystem(Recorder(100.0))
+    builder.Connect(src.get_output_port(), rec.GetInputPort("state"))
+    builder.Connect(foot.get_output_port(), rec.GetInputPort("footswitch"))
+    builder.Connect(tools.get_output_port(), rec.GetInputPort("tool_id"))
+    builder.Connect(h.events, rec.GetInputPort("events"))
     diagram = builder.Build()
+    trial_path = tmp_path_factory.mktemp("trial") / "scripted.h5"
+    rec.start(trial_path, TrialMeta("scripted", "expert", "cholecystectomy", 0, 100.0))
     sim = Simulator(diagram)
     meshcat.StartRecording(frames_per_second=30.0)
     sim.Initialize()
@@ -74,7 +84,8 @@ def run():
     meshcat.StopRecording()
     meshcat.PublishRecording()
     events = h.events.Eval(h.interaction.GetMyContextFromRoot(ctx))
-    return dict(h=h, sim=sim, ctx=ctx, events=events, meshcat=meshcat, src=src)
+    rec.stop()
+    return dict(h=h, sim=sim, ctx=ctx, events=events, meshcat=meshcat, src=src, trial=trial_path)
 
 
 def test_events_fire_at_scripted_times(run):
@@ -145,3 +156,21 @@ def test_tissue_force_pushes_the_trainer_out_of_the_liver():
     x = parts.state.Eval(parts.state.get_system().GetMyContextFromRoot(ctx))
     d_end = load_scene().organs["liver"].shape.signed_distance(tip_position_world(x[:10])[1])[0]
     assert d_end > -0.005  # pushed most of the way out (started at -10 mm)
+
+
+def test_events_are_in_the_recorded_trial_and_assessed(run, capsys):
+    import json
+
+    from iras_drake.cli import main
+    from iras_drake.data.format import load_trial
+
+    trial = load_trial(run["trial"])
+    recorded = [(e.kind, e.time) for e in trial.events]
+    live = [(e.kind, e.time) for e in run["events"] if e.time <= trial.time[-1]]
+    assert [k for k, _ in recorded] == [k for k, _ in live]
+    assert np.allclose([t for _, t in recorded], [t for _, t in live])
+    assert main(["assess", str(run["trial"]), "--json"]) == 0
+    a = json.loads(capsys.readouterr().out)
+    assert a["bleeding_sites"] == sum(e.kind == "bleeding" for e in trial.events) >= 1
+    assert a["clips"] == 1 and a["cautery_in_zone"] == 1
+    assert set(a["tools"]) == {"grasping_forceps", "hook_electrode", "clip_applicator"}
