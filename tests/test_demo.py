@@ -19,7 +19,8 @@ def test_demo_end_to_end(tmp_path):
     for label in ("no_user", "with_user"):
         for arm in ("left", "right"):
             assert 0.0 < figs["tip_error_mm"][label][arm] < 5.0
-            assert set(figs["joint_error_max"][label][arm]) == {"pitch", "yaw", "roll", "translation", "grasp"}
+            joints = {"pitch", "yaw", "roll", "translation", "grasp"}
+            assert set(figs["joint_error_max"][label][arm]) == joints
     png = out / "guidance.png"
     html = out / "replay.html"
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -35,7 +35,8 @@ def test_forward_kinematics_matches_plant_frames(model):
                 ctx, plant.GetFrameByName(f"{arm}_trocar"), plant.GetFrameByName(f"{arm}_instrument"))
             t = kin.forward_kinematics(q[5 * a : 5 * a + 5])
             np.testing.assert_allclose(t, x_te.GetAsMatrix4(), atol=1e-9)
-            x_we = plant.CalcRelativeTransform(ctx, plant.world_frame(), plant.GetFrameByName(f"{arm}_instrument"))
+            tip = plant.GetFrameByName(f"{arm}_instrument")
+            x_we = plant.CalcRelativeTransform(ctx, plant.world_frame(), tip)
             np.testing.assert_allclose(kin.tip_pose_world(q)[a], x_we.GetAsMatrix4(), atol=1e-9)
 
 

@@ -59,7 +59,8 @@ def figures(runs) -> dict:
         "tip_error_mm": {lab: r.errors.tip_max_mm() for lab, r in runs.items()},
         "joint_error_max": {lab: r.errors.joint_max for lab, r in runs.items()},
         "joint_error_max_units": "rad (translation: m)",
-        "peak_handle_force_n": {lab: float(abs(r.wrench[:, [0, 1, 2, 6, 7, 8]]).max()) for lab, r in runs.items()},
+        "peak_handle_force_n": {lab: float(abs(r.wrench[:, [0, 1, 2, 6, 7, 8]]).max())
+                                for lab, r in runs.items()},
         "rtf": {lab: r.rtf for lab, r in runs.items()},
     }
 
