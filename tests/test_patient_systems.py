@@ -127,7 +127,8 @@ def test_tissue_force_output_is_jacobian_transpose_of_tip_force(run):
 def test_meshcat_draws_organs_marks_and_clips(run):
     mc = run["meshcat"]
     for path in ("/patient/organs/liver", "/patient/gallbladder/gallbladder", "/patient/duct/segment_0",
-                 "/patient/clips/0", "/patient/marks/bleeding_0", "/patient/smoke", "/patient/tips/right"):
+                 "/patient/clips/0", "/patient/marks/bleeding_0", "/patient/smoke", "/patient/tips/right",
+                 "/patient/tips/left/jaw_0/blade", "/patient/tips/right/hook"):
         assert mc.HasPath(path), path
     # The recorded replay page carries the scene and its animation (far more than an empty one).
     empty = Meshcat(MeshcatParams(host="localhost", port=0)).StaticHtml()

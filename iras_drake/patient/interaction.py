@@ -100,6 +100,7 @@ class InteractionState:
     tissue_force: np.ndarray = field(default_factory=lambda: np.zeros(N_JOINTS))
     tissue_wrench: np.ndarray = field(default_factory=lambda: np.zeros((2, 3)))
     tips: np.ndarray = field(default_factory=lambda: np.zeros((2, 3)))
+    q: np.ndarray = field(default_factory=lambda: np.zeros(N_JOINTS))
     displacement: np.ndarray = field(default_factory=lambda: np.zeros(3))
     duct_strain: float = 0.0
     smoke: bool = False
@@ -380,5 +381,5 @@ class PatientModel:
             s, time=float(t), tools=tools, handle=(float(q[4]), float(q[9])), armed=tuple(armed),
             holds=tuple(holds), clips=tuple(clips), divided_at=divided_at, active=frozenset(active),
             events=s.events + tuple(events), zone_time_s=zone_time, tissue_force=tau,
-            tissue_wrench=wrench, tips=tips, displacement=disp, duct_strain=strain, smoke=smoke,
+            tissue_wrench=wrench, tips=tips, q=q.copy(), displacement=disp, duct_strain=strain, smoke=smoke,
         )

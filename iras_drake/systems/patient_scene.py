@@ -23,11 +23,12 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import LeafSystem
 
 from iras_drake.conventions import ARMS
-from iras_drake.data.trial import TOOLS
 from iras_drake.patient.config import PatientConfig
 from iras_drake.patient.geometry import Box, Capsule, Ellipsoid, GridSDF, Sphere, rotation_from_axis
 from iras_drake.patient.interaction import DUCT_ATTACHED_GROUP, InteractionState, PatientModel
 from iras_drake.patient.scene import DUCT, Scene
+from iras_drake.patient.tools import tool_by_id
+from iras_drake.trainer.kinematics import tip_pose_world
 
 TOOL_COLORS = {
     "grasping_forceps": Rgba(0.2, 0.4, 0.9, 1.0),
@@ -157,9 +158,36 @@ class PatientScene(LeafSystem):
             for k in range(SMOKE_PUFFS):
                 rise = 0.003 * (k + 1) + 0.002 * ((t * 4 + 0.25 * k) % 1.0)
                 mc.SetTransform(f"{root}/smoke/puff_{k}", RigidTransform(right_tip + [0, 0, rise]), t)
+        poses = tip_pose_world(s.q)
         for i, arm in enumerate(ARMS):
             path = f"{root}/tips/{arm}"
+            tool = tool_by_id(s.tools[i])
             if self._tools[i] != s.tools[i]:
-                mc.SetObject(path, MSphere(0.002), TOOL_COLORS[TOOLS[s.tools[i]]])
+                self._draw_tool(path, tool)
                 self._tools[i] = s.tools[i]
-            mc.SetTransform(path, RigidTransform(s.tips[i]), t)
+            mc.SetTransform(path, RigidTransform(RotationMatrix(poses[i, :3, :3]), s.tips[i]), t)
+            # Jaws open by jaw_ratio x the handle angle (Tool.jaw_angle).
+            if tool.jaw_ratio > 0:
+                half = 0.5 * tool.jaw_angle(float(s.q[5 * i + 4]))
+                hinge = [0.0, 0.0, -tool.jaw_length_m]
+                for k, sign in enumerate((1.0, -1.0)):
+                    rot = RotationMatrix.MakeXRotation(sign * half)
+                    mc.SetTransform(f"{path}/jaw_{k}", RigidTransform(rot, hinge), t)
+
+    def _draw_tool(self, path: str, tool) -> None:
+        """The tip of ``tool`` in its frame (z along the shaft into the patient, tip at the origin):
+        the contact sphere and, for tools with jaws, two jaws of its jaw length, hinged one jaw
+        length behind the tip and opened about the tip frame's x axis by the handle."""
+        mc = self._meshcat
+        mc.Delete(path)
+        rgba = TOOL_COLORS[tool.name]
+        mc.SetObject(f"{path}/tip", MSphere(tool.tip_radius_m), Rgba(rgba.r(), rgba.g(), rgba.b(), 0.5))
+        if tool.jaw_ratio > 0:
+            for k, sign in enumerate((1.0, -1.0)):
+                jaw = f"{path}/jaw_{k}/blade"
+                mc.SetObject(jaw, MBox(0.0015, 0.0008, tool.jaw_length_m), rgba)
+                # Hinge at the heel: the blade extends from the hinge to the tip, offset to its side.
+                mc.SetTransform(jaw, RigidTransform([0.0, sign * 0.0006, 0.5 * tool.jaw_length_m]))
+        else:  # the hook: a short bent wire
+            mc.SetObject(f"{path}/hook", MBox(0.0008, 0.004, 0.0008), rgba)
+            mc.SetTransform(f"{path}/hook", RigidTransform([0.0, 0.002, 0.0]))
