@@ -39,6 +39,7 @@ from pathlib import Path
 
 import h5py
 import numpy as np
+from h5py import h5s
 
 from iras_drake.data.trial import TOOLS, Event, Trial, TrialMeta
 from iras_drake.trainer.kinematics import tip_pose_world
@@ -69,6 +70,7 @@ _EVENT_DTYPE = np.dtype([("time", "f8"), ("kind", "S32"), ("arm", "S16"), ("posi
                          ("info", "S1024")])
 
 
+_GROWTH_ROWS = 8192  # the frames dataset grows by this many rows at a time
 _BROKEN: list = []  # h5py files whose write failed (closing them can crash HDF5)
 
 
@@ -263,6 +265,14 @@ class TrialWriter:
         self.fields = fields
         self.columns = _columns(fields)
         self.width = max(c["stop"] for c in self.columns.values())
+        self._time_col = self.columns["time"]["start"]
+        cols = lambda k: np.arange(self.columns[k]["start"], self.columns[k]["stop"])  # noqa: E731
+        self._int_cols = np.concatenate([cols(k) for k, c in self.columns.items() if c["dtype"] != "f8"])
+        self._int_limits = [(cols("tool_id"), 0, len(TOOLS))]
+        if "subtask" in fields:
+            self._int_limits.append((cols("subtask"), -1, len(meta.subtask_names) or None))
+        if "primitive" in fields:
+            self._int_limits.append((cols("primitive"), -1, len(meta.primitive_names) or None))
         self._cap = 0
         self._table = np.zeros((0, self.width))
         self._bufs: dict[str, np.ndarray] = {}
@@ -275,6 +285,7 @@ class TrialWriter:
         self._flushed_time: float | None = None
         self._wall = _time.monotonic()
         self._closed = False
+        self._extent = 0
         self._failed: RecordingError | None = None
         try:
             self._f = h5py.File(self.path, "w", libver="latest")
@@ -309,30 +320,36 @@ class TrialWriter:
             self._table, self._cap = table, cap
             self._bufs = {k: table[:, c["start"]: c["stop"]].reshape((cap, *c["shape"]))
                           for k, c in self.columns.items()}
+            self._views = [self._bufs[k] for k in REQUIRED_FIELDS]
 
     def append(self, time: float, measured_js, measured_jv, measured_cp=None, measured_cf=None,
-               footswitch: bool = False, tool_id=(0, 0), **optional) -> None:
-        """Append one frame (SI units; shapes as in :mod:`iras_drake.data.trial`)."""
+               footswitch: bool = False, tool_id=(0, 0), subtask=None, primitive=None, setpoint_js=None,
+               **extra) -> None:
+        """Append one frame (SI units; shapes as in :mod:`iras_drake.data.trial`). ``subtask``,
+        ``primitive``, ``setpoint_js`` and ``extra`` arrays only when the recording declared them."""
         if self._closed or self._failed is not None:
             self._check_open()
         i = self._nbuf
         if i >= self._cap:
             self._grow(i + 1)
-        b = self._bufs
-        b["time"][i] = time
-        b["measured_js"][i] = measured_js
-        b["measured_jv"][i] = measured_jv
-        if measured_cp is None:
-            measured_cp = _cp_from_js(np.asarray(measured_js, float)[None])[0]
-        b["measured_cp"][i] = measured_cp
-        b["measured_cf"][i] = 0.0 if measured_cf is None else measured_cf
-        b["footswitch"][i] = bool(footswitch)
-        b["tool_id"][i] = tool_id
-        for k, v in optional.items():
-            key = k if k in self.fields else EXTRA_PREFIX + k
-            if key not in self.fields:
-                raise ValueError(f"{k} = ...: not a field of this recording; fields {sorted(self.fields)}")
-            b[key][i] = v
+        v = self._views
+        v[0][i] = time
+        v[1][i] = measured_js
+        v[2][i] = measured_jv
+        v[3][i] = _cp_from_js(np.asarray(measured_js, float)[None])[0] if measured_cp is None else measured_cp
+        v[4][i] = 0.0 if measured_cf is None else measured_cf
+        v[5][i] = footswitch
+        v[6][i] = tool_id
+        try:
+            if subtask is not None:
+                self._bufs["subtask"][i] = subtask
+            if primitive is not None:
+                self._bufs["primitive"][i] = primitive
+        except KeyError as exc:
+            raise ValueError(f"{exc.args[0]} = ...: not a field of this recording; declare it in "
+                             f"optional (fields {sorted(self.fields)})") from None
+        if setpoint_js is not None or extra:
+            self._append_optional(i, setpoint_js=setpoint_js, **extra)
         self._nbuf = i + 1
         self._last_time = t = float(time)
         if self._flushed_time is None:
@@ -340,6 +357,16 @@ class TrialWriter:
         iv = self.flush_interval_s
         if t - self._flushed_time >= iv or _time.monotonic() - self._wall >= iv:
             self.flush()
+
+    def _append_optional(self, i: int, **values) -> None:
+        b = self._bufs
+        for k, v in values.items():
+            if v is None:
+                continue
+            key = k if k in self.fields else EXTRA_PREFIX + k
+            if key not in self.fields:
+                raise ValueError(f"{k} = ...: not a field of this recording; fields {sorted(self.fields)}")
+            b[key][i] = v
 
     def append_many(self, arrays: dict[str, np.ndarray]) -> None:
         """Append a block of frames given as field name -> ``(n, ...)`` array."""
@@ -428,22 +455,15 @@ class TrialWriter:
         blk = self._table[:n]
         if not np.isfinite(blk).all():
             return False
-        t = blk[:, self.columns["time"]["start"]]
+        t = blk[:, self._time_col]
         if (prev is not None and t[0] <= prev) or (n > 1 and not (np.diff(t) > 0).all()):
             return False
-        limits = {"tool_id": len(TOOLS), "subtask": len(self.meta.subtask_names) or None,
-                  "primitive": len(self.meta.primitive_names) or None}
-        for k, c in self.columns.items():
-            if c["dtype"] == "f8":
-                continue
-            a = blk[:, c["start"]: c["stop"]]
-            if not (a == np.round(a)).all():
-                return False
-            lo = 0 if k == "tool_id" else -1 if k in limits else None
-            if lo is not None and a.min() < lo:
-                return False
-            hi = limits.get(k)
-            if hi is not None and a.max() >= hi:
+        a = blk[:, self._int_cols]
+        if not (a == np.round(a)).all():
+            return False
+        for cols, lo, hi in self._int_limits:
+            x = blk[:, cols]
+            if x.min() < lo or (hi is not None and x.max() >= hi):
                 return False
         return True
 
@@ -489,8 +509,14 @@ class TrialWriter:
                 limit = resource.getrlimit(resource.RLIMIT_FSIZE)[0]
                 if limit != resource.RLIM_INFINITY and os.path.getsize(self.path) + need > limit:
                     self._fail(f"disk full: the file size limit of {limit} bytes is reached")
-                self._frames.resize(self.n_written + n, axis=0)
-                self._frames[self.n_written: self.n_written + n] = self._table[:n]
+                if self.n_written + n > self._extent:
+                    # grow the dataset in big steps; rows not yet written read as NaN
+                    self._extent = self.n_written + n + _GROWTH_ROWS
+                    self._frames.resize(self._extent, axis=0)
+                fspace = self._frames.id.get_space()
+                fspace.select_hyperslab((self.n_written, 0), (n, self.width))
+                self._frames.id.write(h5s.create_simple((n, self.width)), fspace,
+                                      np.ascontiguousarray(self._table[:n]))
             if self._events:
                 m0 = len(self._ev)
                 self._ev.resize(m0 + len(self._events), axis=0)
@@ -517,6 +543,8 @@ class TrialWriter:
         self._closed = True
         final = meta or self.meta
         try:
+            self._frames.resize(self.n_written, axis=0)
+            self._f.flush()
             self._f.close()
             with h5py.File(self.path, "r+", libver="latest") as f:
                 f.attrs["meta"] = _dumps(meta_to_dict(final))
@@ -662,7 +690,16 @@ def _header(f: h5py.File, path: Path) -> dict:
         if ds not in f:
             raise TrialFormatError(f"{path}: missing dataset {ds!r}")
     complete = bool(f["status"][0] == 1)
-    return {"schema_version": ver, "meta": meta, "n_frames": int(f["frames"].shape[0]), "complete": complete}
+    n = int(f["frames"].shape[0])
+    if not complete and n:
+        n -= _unwritten_tail(f["frames"][()])
+    return {"schema_version": ver, "meta": meta, "n_frames": n, "complete": complete}
+
+
+def _unwritten_tail(table: np.ndarray) -> int:
+    """Trailing rows never written (all NaN: the fill value of a dataset grown ahead of its data)."""
+    unwritten = np.isnan(table).all(axis=1)
+    return len(table) if unwritten.all() else int(np.argmin(unwritten[::-1]))
 
 
 def load_trial(path: str | Path, allow_incomplete: bool = True) -> Trial:
@@ -710,10 +747,8 @@ def load_trial(path: str | Path, allow_incomplete: bool = True) -> Trial:
     trimmed = 0
     if not h["complete"] and len(table):
         # a write cut short leaves rows that were never written; they read as the NaN fill value
-        unwritten = np.isnan(table).all(axis=1)
-        keep = len(table) - int(np.argmin(unwritten[::-1])) if not unwritten.all() else 0
-        trimmed = len(table) - keep
-        table = table[:keep]
+        trimmed = _unwritten_tail(table)
+        table = table[: len(table) - trimmed]
     arrays = _split_columns(table, columns, cast=False)
     validate_arrays(arrays, meta, str(path))
     arrays = {k: v if columns[k]["dtype"] == "f8" else v.astype(columns[k]["dtype"])
@@ -730,8 +765,7 @@ def load_trial(path: str | Path, allow_incomplete: bool = True) -> Trial:
         raise TrialFormatError(f"{path}: field 'events.time' has a non-finite value")
     meta.extra = dict(meta.extra)
     meta.extra["complete"] = h["complete"]
-    if trimmed:
-        meta.extra["unwritten_frames"] = trimmed
+    del trimmed
     return _trial_from_arrays(arrays, meta, events)
 
 
