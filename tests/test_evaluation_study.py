@@ -183,3 +183,17 @@ def test_iras_evaluate_study_then_recorded_dataset(tmp_path, capsys):
     assert "no_identity:megali" not in j2["scores"]  # Megali off
     assert main(["evaluate", str(rec), "--expert", "nobody", "--out", str(out2)]) == 2
     assert "--expert = 'nobody'" in capsys.readouterr().err
+
+
+def test_patient_events_give_the_bleeding_count():
+    """Replayed through the patient model, a trial's events (and its bleeding count) are the patient's."""
+    from iras_drake.data.synthetic import generate_trial, make_profile
+    from iras_drake.evaluation.metrics import bleeding_events, event_counts
+    from iras_drake.evaluation.study import add_patient_events
+
+    tr = generate_trial("cholecystectomy", make_profile("n", 0.2, 5), 0)
+    tr.events = []
+    add_patient_events(tr, decimate=8)
+    kinds = [e.kind for e in tr.events]
+    assert "tool_change" in kinds and "cautery" in kinds  # events from the patient, not the generator
+    assert bleeding_events(tr) == kinds.count("bleeding") == event_counts(tr).get("bleeding", 0)

@@ -186,10 +186,19 @@ def run(args: argparse.Namespace) -> int:
     else:
         sv = ev.skill_validity()
         print(f"report: {path}")
+        units = {"loglik_per_frame": "nats/frame", "megali": "S_m, -", "duration_s": "s"}
         for k, row in ev.score_table().items():
             t = row.get("test")
             cells = "  ".join(f"{g}: {row[g][0]:.3f} +- {row[g][1]:.3f}" for g in ev.groups)
-            print(f"{k:28s} {cells}" + (f"  Welch p = {t['p']:.3g}" if t else ""))
+            label = f"{k} ({units[k.split(':')[1]]})"
+            print(f"{label:40s} {cells}" + (f"  Welch p = {t['p']:.3g}" if t else ""))
+        mt = ev.metric_table()
+        for m in ("task_time", "path_length_left", "path_length_right"):
+            scale, unit = (1.0, "s") if m == "task_time" else (1e3, "mm")
+            cells = "  ".join(
+                f"{g}: {mt[m][g][0] * scale:.1f} +- {mt[m][g][1] * scale:.1f}" for g in ev.groups)
+            t = mt[m].get("test")
+            print(f"{m + ' (' + unit + ')':40s} {cells}" + (f"  Welch p = {t['p']:.3g}" if t else ""))
         for k, v in sv.items():
             print(f"{k:28s} Spearman with true skill {v['spearman']:.3f}")
     sys.stdout.flush()

@@ -142,6 +142,8 @@ class Evaluation:
         out = {}
         for k, v in cands.items():
             ok = np.isfinite(v)
+            if ok.sum() < 3:  # e.g. Megali switched off
+                continue
             out[k] = {"spearman": spearman(v[ok], skill[ok])}
             top, bottom = v[ok & (skill >= hi)], v[ok & (skill <= lo)]
             out[k]["auc_top_vs_bottom_third"] = auc(top, bottom) if len(top) and len(bottom) else math.nan

@@ -325,7 +325,8 @@ def write_report(
         for fs in ev.scores:
             v = [ev.scores[fs][i].loglik_per_frame for i in idx]
             mg = [ev.scores[fs][i].megali for i in idx]
-            lines.append(f"{fs}: {np.mean(v):.3f} nats/frame, S<sub>m</sub> {np.nanmean(mg):.2f}")
+            sm = f", S<sub>m</sub> {np.mean(mg):.2f}" if np.all(np.isfinite(mg)) else ""
+            lines.append(f"{fs}: {np.mean(v):.3f} nats/frame{sm}")
         d = [ev.trainee_trials[i]["duration_s"] for i in idx]
         pl = [ev.metrics[i]["path_length_left"] * 1e3 for i in idx]
         pr = [ev.metrics[i]["path_length_right"] * 1e3 for i in idx]

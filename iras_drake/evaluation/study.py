@@ -62,7 +62,13 @@ class TrainingEffectModel:
 
 @dataclass
 class StudyConfig:
-    """The study's design (thesis 6.1.2 defaults) and the expert-model settings."""
+    """The study's design (thesis 6.1.2 defaults) and the expert-model settings.
+
+    ``patient_events``: replay every simulated trial through the virtual patient's interaction
+    model (:func:`add_patient_events`) so that bleeding and the other surgical events come from
+    the patient, as in a real session; off by default because the pure-Python patient model costs
+    about 2 ms per sample (``patient_events_decimate`` replays every k-th sample).
+    """
 
     n_trainees: int = 12
     n_cycles: int = 5
@@ -72,6 +78,8 @@ class StudyConfig:
     groups: tuple[str, str] = ("A", "B")
     task: str = "cholecystectomy"
     seed: int = 0
+    patient_events: bool = False
+    patient_events_decimate: int = 4
     effect: TrainingEffectModel = field(default_factory=TrainingEffectModel)
     expert_model: ExpertModelConfig = field(default_factory=ExpertModelConfig)
 
@@ -84,6 +92,8 @@ class StudyConfig:
         )
         check(self.n_cycles >= 0, "n_cycles", self.n_cycles, "must be >= 0")
         check(self.n_tests >= 1, "n_tests", self.n_tests, "must be >= 1")
+        check(self.patient_events_decimate >= 1, "patient_events_decimate", self.patient_events_decimate,
+              "must be >= 1")
         check(self.expert_trials >= 2, "expert_trials", self.expert_trials, "must be >= 2")
         check(0.0 <= self.expert_skill <= 1.0, "expert_skill", self.expert_skill, "must be in [0, 1]")
         check(len(set(self.groups)) == 2, "groups", self.groups, "must be two different labels")
@@ -103,6 +113,26 @@ class StudyData:
     groups: dict[str, str]
     initial_skill: dict[str, float]
     trained_skill: dict[str, float]
+
+
+def add_patient_events(trial: Trial, decimate: int = 1, model=None) -> Trial:
+    """Replay ``trial`` through the patient's interaction model and replace its events with the
+    patient's (bleeding, perfusion, grasp, clip, cut, cautery, ...). Every ``decimate``-th sample is
+    replayed (events fire on rising edges of conditions, so short contacts may be missed at k > 1).
+    """
+    from iras_drake.patient.interaction import PatientModel
+    from iras_drake.patient.scene import load_scene
+
+    pm = model or PatientModel(load_scene())
+    x = np.concatenate([trial.measured_js, trial.measured_jv], axis=1)
+    tools = np.asarray(trial.tool_id, int)
+    s = pm.initial_state((int(tools[0, 0]), int(tools[0, 1])))
+    for i in range(0, trial.n_frames, int(decimate)):
+        s = pm.update(s, float(trial.time[i]), x[i], bool(trial.footswitch[i]),
+                      (int(tools[i, 0]), int(tools[i, 1])))
+    trial.events = list(s.events)
+    trial.meta.extra["events_from"] = f"iras_drake.patient.interaction (every {int(decimate)} samples)"
+    return trial
 
 
 def simulate_recordings(cfg: StudyConfig, progress=None) -> StudyData:
@@ -142,6 +172,16 @@ def simulate_recordings(cfg: StudyConfig, progress=None) -> StudyData:
             n += 1
         if progress:
             progress(f"recorded trainee {i + 1}/{cfg.n_trainees} ({subj}, group {g})")
+    if cfg.patient_events:
+        from iras_drake.patient.interaction import PatientModel
+        from iras_drake.patient.scene import load_scene
+
+        pm = PatientModel(load_scene())
+        every = expert + practice + tests
+        for i, tr in enumerate(every):
+            add_patient_events(tr, cfg.patient_events_decimate, pm)
+            if progress and ((i + 1) % 10 == 0 or i + 1 == len(every)):
+                progress(f"patient events: {i + 1}/{len(every)} trials replayed")
     return StudyData(expert, practice, tests, groups, s0s, trained)
 
 
