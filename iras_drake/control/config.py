@@ -51,6 +51,7 @@ class ForceControlConfig:
     contact), ``R`` the axis radius (m). ``kpf`` (-) and ``kvf`` (s) are the products
     ``alpha k_pf`` and ``alpha k_vf`` of eq 3.11; both zero is open-loop rendering (the feedforward
     ``f_des`` of Fig 3-8 alone). ``derivative_filter_hz`` low-passes ``de_f/dt``.
+    ``desired_force_n``: in the ``passive`` mode, a constant haptic output per axis (N, 10 joints).
     """
 
     kpf: float = 1.0
@@ -58,8 +59,13 @@ class ForceControlConfig:
     derivative_filter_hz: float = 50.0
     gravity_compensation: bool = True
     period_s: float = 0.001
+    desired_force_n: tuple[float, ...] = (0.0,) * 10
 
     def __post_init__(self) -> None:
+        check(len(self.desired_force_n) == 10, "force_control.desired_force_n", self.desired_force_n,
+              "must have 10 entries (N per axis, project joint order)")
+        for i, f in enumerate(self.desired_force_n):
+            _check_range(f"force_control.desired_force_n[{i}]", f, -20.0, 20.0)
         _check_range("force_control.kpf", self.kpf, 0.0, 20.0)
         _check_range("force_control.kvf", self.kvf, 0.0, 0.5)
         _check_range("force_control.derivative_filter_hz", self.derivative_filter_hz, 0.1, 5000.0)
@@ -74,7 +80,9 @@ class CompensationConfig:
     the thesis' fits of Fig 3-12); the other axes use the trainer's documented defaults.
     ``params_file`` (JSON written by ``iras friction-id --out``) overrides ``pitch`` and ``yaw``.
 
-    ``motion_based``: the velocity (m/s at the contact) is low-passed at ``velocity_filter_hz``;
+    ``motion_based``: the velocity (m/s at the contact; with ``velocity_from_position`` the
+    difference of the encoder positions, as a drive measures it) is low-passed at
+    ``velocity_filter_hz``;
     ``sgn(v)`` becomes ``clip(v / velocity_deadband_mps, -1, 1)`` so the compensation does not
     chatter at rest.
 
@@ -94,6 +102,7 @@ class CompensationConfig:
     grasp: StribeckParams = GRASP_DEFAULT
     params_file: Path | None = None
     velocity_filter_hz: float = 50.0
+    velocity_from_position: bool = True
     velocity_deadband_mps: float = 0.002
     observer_bandwidth_hz: float = 20.0
     observer_model_feedforward: bool = True
@@ -143,8 +152,7 @@ class HapticCueConfig:
     window_s: float = 0.5
     profile: Literal["thesis", "deadband"] = "thesis"
     reference_file: Path | None = None
-    circle_radius_m: float = 0.02
-    circle_period_s: float = 8.0
+    trainee_deviation_m: float = 0.015
     period_s: float = 0.001
 
     def __post_init__(self) -> None:
@@ -154,8 +162,7 @@ class HapticCueConfig:
         check_positive("haptic_cue.rate_limit_n_per_s", self.rate_limit_n_per_s)
         _check_range("haptic_cue.rate_limit_n_per_s", self.rate_limit_n_per_s, 1e-3, 1000.0)
         _check_range("haptic_cue.window_s", self.window_s, 0.0, 60.0)
-        _check_range("haptic_cue.circle_radius_m", self.circle_radius_m, 0.0, 0.1)
-        _check_range("haptic_cue.circle_period_s", self.circle_period_s, 0.1, 600.0)
+        _check_range("haptic_cue.trainee_deviation_m", self.trainee_deviation_m, 0.0, 0.1)
         _check_range("haptic_cue.period_s", self.period_s, 1e-5, 0.05)
         if self.reference_file is not None and not Path(self.reference_file).is_file():
             raise ConfigError(
@@ -204,32 +211,33 @@ class SupervisorConfig:
 class FrictionIdConfig:
     """The friction identification experiment of 3.4.2.
 
-    The simulated user pushes the handle of ``arm`` against a haptic output of each level in
-    ``levels_n`` (N), ``repetitions`` times per level, on each axis of ``axes``. Repetition k is one
-    steady stroke at a target speed spread over [``v_min_mps``, ``v_max_mps``] (m/s at the contact,
-    jittered by ``speed_jitter`` relative), ``ramp_s`` to reach it, ``settle_s`` to settle, then
-    ``steady_s`` of recording; samples of ramp and settling are dropped (the arc's inertia would add
-    ``m a`` to the friction). ``hand_stiffness`` (N/m) and ``hand_damping`` (N*s/m) are the user's
-    grip at the contact (a firm, well-damped push). ``sample_period_s`` spaces the kept samples. The
-    measurements are binned by velocity in ``bin_width_mps``. ``methods`` are the compensation
-    methods to run (``none`` is the identification run). The fit of eq 3.17 uses the samples faster
-    than ``fit_v_min_mps`` and fits the Stribeck velocity too when ``fit_v_s``. ``seed`` drives all
-    randomness.
+    The simulated user pushes the handles against a haptic output of each level in ``levels_n``
+    (N), ``repetitions`` times per level, on each axis of ``axes`` (pitch on the left arm, yaw on
+    the right one, in the same runs: the arms are independent and share the friction law). The
+    grip starts still, pre-loaded against the output. Repetition k is one stroke at a target speed
+    spread over [``v_min_mps``, ``v_max_mps``] (m/s at the contact, jittered by ``speed_jitter``
+    relative): ``ramp_s`` to reach it, then ``settle_s + steady_s`` at that pace. With
+    ``record_ramp`` the whole stroke is recorded (the start of motion is where compensation
+    methods differ) and the model's ``M a`` is subtracted from "measured - desired" (the arc's
+    equivalent mass, about 12 kg at 60 mm, would otherwise add newtons while the handle
+    accelerates); without it only the steady phase is kept. ``sample_period_s`` spaces the kept
+    samples; they are binned by velocity in ``bin_width_mps``. ``methods`` are the compensation
+    methods to run (``none`` is the identification run). The fit of eq 3.17 uses the samples
+    faster than ``fit_v_min_mps`` and fits the Stribeck velocity too when ``fit_v_s``. ``seed``
+    drives all randomness.
     """
 
     levels_n: tuple[float, ...] = (1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0)
     repetitions: int = 50
     axes: tuple[str, ...] = ("pitch", "yaw")
-    arm: Literal["left", "right"] = "left"
     v_min_mps: float = 0.002
     v_max_mps: float = 0.125
     speed_jitter: float = 0.1
-    ramp_s: float = 0.25
-    settle_s: float = 0.15
-    steady_s: float = 0.3
-    hand_stiffness: float = 8000.0
-    hand_damping: float = 700.0
+    ramp_s: float = 0.2
+    settle_s: float = 0.05
+    steady_s: float = 0.2
     sample_period_s: float = 0.01
+    record_ramp: bool = True
     bin_width_mps: float = 0.005
     methods: tuple[str, ...] = COMPENSATION_METHODS
     fit_v_s: bool = True
@@ -252,8 +260,6 @@ class FrictionIdConfig:
         check_positive("friction_id.steady_s", self.steady_s)
         check_nonneg("friction_id.settle_s", self.settle_s)
         _check_range("friction_id.fit_v_min_mps", self.fit_v_min_mps, 0.0, 0.5 * self.v_max_mps)
-        check_positive("friction_id.hand_stiffness", self.hand_stiffness)
-        check_nonneg("friction_id.hand_damping", self.hand_damping)
         _check_range("friction_id.sample_period_s", self.sample_period_s, 1e-4, 1.0)
         _check_range("friction_id.bin_width_mps", self.bin_width_mps, 1e-4, self.v_max_mps)
         check(len(self.methods) > 0, "friction_id.methods", self.methods, "must not be empty")

@@ -68,7 +68,20 @@ class ForceControlLaw:
     def reset(self) -> None:
         """Forget the error history."""
         self._e_prev: np.ndarray | None = None
-        self._de = np.zeros(N_JOINTS)
+        self._de = np.zeros(self.radii.size)
+
+    def get_state(self) -> np.ndarray:
+        """History as a flat vector (for a Drake discrete state): ``[init, e_prev (n), de (n)]``."""
+        n = self.radii.size
+        e = np.zeros(n) if self._e_prev is None else self._e_prev
+        return np.concatenate([[0.0 if self._e_prev is None else 1.0], e, self._de])
+
+    def set_state(self, x) -> None:
+        """Restore :meth:`get_state`'s vector."""
+        x = np.asarray(x, dtype=float)
+        n = self.radii.size
+        self._e_prev = x[1:1 + n].copy() if x[0] > 0.5 else None
+        self._de = x[1 + n:1 + 2 * n].copy()
 
     def step(self, f_des, f_hap, gravity=None, f_comp=None) -> np.ndarray:
         """Generalized actuation (10,) for desired and measured haptic forces (10,, N per axis).
@@ -82,8 +95,10 @@ class ForceControlLaw:
         if self._e_prev is None:
             self._e_prev = e.copy()
         raw = (e - self._e_prev) / self.dt
-        self._de = self._alpha * self._de + (1.0 - self._alpha) * raw
-        self._e_prev = e.copy()
+        de = self._alpha * self._de + (1.0 - self._alpha) * raw
+        ok = np.isfinite(de)  # a bad sample must not poison the filter (the supervisor stops it)
+        self._de = np.where(ok, de, self._de)
+        self._e_prev = np.where(np.isfinite(e), e, self._e_prev)
         f = f_des + cfg.kpf * e + cfg.kvf * self._de
         if f_comp is not None:
             f = f + np.asarray(f_comp, dtype=float)

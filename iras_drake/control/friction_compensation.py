@@ -26,6 +26,7 @@ All take :class:`CompensatorInputs` and return N per axis; :func:`make_compensat
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -68,6 +69,13 @@ class FrictionCompensator:
     def reset(self) -> None:
         """Forget all history."""
 
+    def get_state(self) -> np.ndarray:
+        """History as a flat vector (for a Drake discrete state)."""
+        return np.zeros(0)
+
+    def set_state(self, x) -> None:
+        """Restore :meth:`get_state`'s vector."""
+
     def step(self, inputs: CompensatorInputs) -> np.ndarray:  # pragma: no cover - interface
         """Compensation force per axis, N."""
         raise NotImplementedError
@@ -96,30 +104,52 @@ def _ten(axes) -> tuple[StribeckParams, ...]:
 class MotionBasedCompensator(FrictionCompensator):
     """Motion-based friction cancellation (thesis Fig 3-8 with eq 3.17 and the identified parameters).
 
-    The contact velocity ``R v`` (m/s) is low-passed (first order, ``velocity_filter_hz``), and the
-    compensation is ``f_ss(v_f, |f_des|)`` of eq 3.17 in the direction of motion with ``sgn(v)``
-    regularised to ``clip(v_f / deadband, -1, 1)``.
+    The velocity is, with ``from_position`` (default), the backward difference of the measured
+    (encoder) positions -- what a drive measures; otherwise ``inputs.v``. The contact velocity
+    ``R v`` (m/s) is low-passed (first order, ``velocity_filter_hz``), and the compensation is
+    ``f_ss(v_f, |f_des|)`` of eq 3.17 in the direction of motion with ``sgn(v)`` regularised to
+    ``clip(v_f / deadband, -1, 1)``.
     """
 
     name = "motion_based"
 
     def __init__(self, axes, dt: float, velocity_filter_hz: float = 50.0,
-                 velocity_deadband_mps: float = 0.002, **kw):
+                 velocity_deadband_mps: float = 0.002, from_position: bool = True, **kw):
         axes = _ten(axes)
         super().__init__([a.radius_m for a in axes], **kw)
         p = np.array([a.as_array() for a in axes])
         self.mu_e, self.a2, self.a1, self.a0, self.v_s = p.T
         self.deadband = float(velocity_deadband_mps)
+        self.dt = float(dt)
+        self.from_position = bool(from_position)
         self._alpha = float(np.exp(-2 * np.pi * velocity_filter_hz * dt))
         self.reset()
 
     def reset(self) -> None:
         """Filter state to zero."""
         self._v = np.zeros_like(self.radii)
+        self._q_prev = np.full_like(self.radii, np.nan)
+
+    def get_state(self) -> np.ndarray:
+        """The filtered velocity and the previous position (2n,)."""
+        return np.concatenate([self._v, self._q_prev])
+
+    def set_state(self, x) -> None:
+        """Restore :meth:`get_state`'s vector."""
+        x = np.asarray(x, dtype=float)
+        n = self.radii.size
+        self._v = x[:n].copy()
+        self._q_prev = x[n:2 * n].copy()
 
     def step(self, inputs: CompensatorInputs) -> np.ndarray:
         """Eq 3.17 at the filtered measured velocity, N per axis, along the motion."""
-        v_c = np.nan_to_num(np.asarray(inputs.v, dtype=float)) * self.radii
+        if self.from_position:
+            q = np.asarray(inputs.q, dtype=float)
+            v = np.where(np.isfinite(self._q_prev) & np.isfinite(q), (q - self._q_prev) / self.dt, 0.0)
+            self._q_prev = np.where(np.isfinite(q), q, self._q_prev)
+        else:
+            v = np.nan_to_num(np.asarray(inputs.v, dtype=float))
+        v_c = v * self.radii
         self._v = self._alpha * self._v + (1.0 - self._alpha) * v_c
         sign = np.clip(self._v / self.deadband, -1.0, 1.0)
         f = stribeck_force(self._v, inputs.f_des, self.mu_e, self.a2, self.a1, self.a0, self.v_s, sign=sign)
@@ -180,6 +210,22 @@ class DisturbanceObserverCompensator(FrictionCompensator):
         if self.model is not None:
             self.model.reset()
 
+    def get_state(self) -> np.ndarray:
+        """``[init, q, v, a_d, u_prev (n each), model state]``."""
+        n = self.radii.size
+        x = np.zeros((3, n)) if self._x is None else self._x
+        model = self.model.get_state() if self.model is not None else np.zeros(0)
+        return np.concatenate([[0.0 if self._x is None else 1.0], x.ravel(), self._u_prev, model])
+
+    def set_state(self, vec) -> None:
+        """Restore :meth:`get_state`'s vector."""
+        vec = np.asarray(vec, dtype=float)
+        n = self.radii.size
+        self._x = vec[1:1 + 3 * n].reshape(3, n).copy() if vec[0] > 0.5 else None
+        self._u_prev = vec[1 + 3 * n:1 + 4 * n].copy()
+        if self.model is not None:
+            self.model.set_state(vec[1 + 4 * n:])
+
     @property
     def disturbance_accel(self) -> np.ndarray:
         """Current estimate of the disturbance acceleration (rad/s^2, m/s^2), (n,)."""
@@ -209,8 +255,8 @@ class DisturbanceObserverCompensator(FrictionCompensator):
             if term is not None:
                 u = u + np.nan_to_num(np.asarray(term, dtype=float))
         f_model = np.zeros_like(self.radii)
-        if self.model is not None:
-            f_model = self.model.step(inputs)
+        if self.model is not None:  # the model sees the observer's velocity estimate
+            f_model = self.model.step(dataclasses.replace(inputs, v=x[1].copy()))
             u = u - self.radii * f_model
         self._u_prev = u / m
         d_hat = m * x[2]
@@ -225,11 +271,13 @@ def make_compensator(config: CompensationConfig, dt: float, default_inertia=None
     if config.method == "none":
         return NoCompensation(radii, **kw)
     if config.method == "motion_based":
-        return MotionBasedCompensator(axes, dt, config.velocity_filter_hz, config.velocity_deadband_mps, **kw)
+        return MotionBasedCompensator(axes, dt, config.velocity_filter_hz, config.velocity_deadband_mps,
+                                      from_position=config.velocity_from_position, **kw)
     if config.method == "dob":
         model = None
         if config.observer_model_feedforward:
-            model = MotionBasedCompensator(axes, dt, config.velocity_filter_hz, config.velocity_deadband_mps)
+            model = MotionBasedCompensator(axes, dt, config.velocity_filter_hz, config.velocity_deadband_mps,
+                                           from_position=False)
         return DisturbanceObserverCompensator(radii, dt, config.observer_bandwidth_hz,
                                               default_inertia=default_inertia, model=model, **kw)
     raise ValueError(f"compensation.method = {config.method!r}: unknown")

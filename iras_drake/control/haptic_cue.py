@@ -114,6 +114,18 @@ class HapticCueLaw:
         self.last_reference = self.path.points[0].copy()
         self.last_deviation = np.zeros(2)
 
+    STATE_SIZE = 8
+
+    def get_state(self) -> np.ndarray:
+        """``[progress index (2), force (6)]`` for a Drake discrete state."""
+        return np.concatenate([self._idx, self._force.ravel()])
+
+    def set_state(self, x) -> None:
+        """Restore :meth:`get_state`'s vector."""
+        x = np.asarray(x, dtype=float)
+        self._idx = x[:2].copy()
+        self._force = x[2:8].reshape(2, 3).copy()
+
     def reference_point(self, t: float, tips: np.ndarray) -> np.ndarray:
         """``t_m`` per arm (2, 3) by the configured rule (advances the progress index)."""
         cfg, path = self.config, self.path

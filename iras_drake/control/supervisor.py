@@ -75,6 +75,8 @@ class SupervisorLaw:
         self.rest_speed = _ten(cfg.rest_speed)
         self.default_inertia = (np.full(N_JOINTS, 0.05) if default_inertia is None
                                 else np.asarray(default_inertia, dtype=float))
+        self._wall_lo = self.lower + self.wall_width
+        self._wall_hi = self.upper - self.wall_width
         self.reset()
 
     def reset(self) -> None:
@@ -86,12 +88,57 @@ class SupervisorLaw:
         self._q_hold = np.zeros(N_JOINTS)
         self.flags = np.zeros(len(FLAG_NAMES))
 
+    STATE_SIZE = 1 + 10 + 10 + 10 + 2 + 10
+
+    def get_state(self) -> np.ndarray:
+        """``[init, q_last, v_last, bias_last, holding (2), q_hold]`` (43,) for a Drake discrete state."""
+        q = np.zeros(N_JOINTS) if self._q is None else self._q
+        return np.concatenate([[0.0 if self._q is None else 1.0], q, self._v, self._bias,
+                               self._holding.astype(float), self._q_hold])
+
+    def set_state(self, x) -> None:
+        """Restore :meth:`get_state`'s vector."""
+        x = np.asarray(x, dtype=float)
+        self._q = x[1:11].copy() if x[0] > 0.5 else None
+        self._v = x[11:21].copy()
+        self._bias = x[21:31].copy()
+        self._holding = x[31:33] > 0.5
+        self._q_hold = x[33:43].copy()
+
     def step(self, command, q, v, presence=(1.0, 1.0), estop=0.0, bias=None, inertia=None) -> np.ndarray:
         """Safe actuation (10,), N*m / N; also sets :attr:`flags`."""
         with np.errstate(all="ignore"):  # overflow of absurd inputs is caught below, not warned
             return self._step(command, q, v, presence, estop, bias, inertia)
 
+    def _fast(self, command, q, v, presence, estop, bias):
+        """The common case in a few array operations: all finite, hands on, no e-stop, no limit near."""
+        if self._q is None or self._holding.any() or bias is None:
+            return None
+        c = np.asarray(command, dtype=float)
+        q = np.asarray(q, dtype=float)
+        v = np.asarray(v, dtype=float)
+        b = np.asarray(bias, dtype=float)
+        p = np.asarray(presence, dtype=float)
+        n = (N_JOINTS,)
+        if c.shape != n or q.shape != n or v.shape != n or b.shape != n or p.shape != (2,):
+            return None
+        e = float(estop)
+        finite = all(np.isfinite(a).all() for a in (c, q, v, b))
+        if not (finite and p[0] > 0.5 and p[1] > 0.5 and e <= 0.5):
+            return None
+        if np.any(np.abs(v) > self.max_velocity) or np.any(q < self._wall_lo) or np.any(q > self._wall_hi):
+            return None
+        self._q, self._v, self._bias = q.copy(), v.copy(), b.copy()
+        out = np.minimum(np.maximum(c, -self.max_effort), self.max_effort)
+        flags = np.zeros(len(FLAG_NAMES))
+        flags[6] = float(np.any(out != c))
+        self.flags = flags
+        return out
+
     def _step(self, command, q, v, presence, estop, bias, inertia) -> np.ndarray:
+        fast = self._fast(command, q, v, presence, estop, bias)
+        if fast is not None:
+            return fast
         cfg = self.config
         flags = np.zeros(len(FLAG_NAMES))
         command = np.broadcast_to(np.asarray(command, dtype=float), (N_JOINTS,))

@@ -300,9 +300,10 @@ def fit_eq317(samples: FrictionSamples, fit_v_s: bool = True, v_s0: float = 0.02
     """Nonlinear least squares fit of eq 3.17 to the samples (scipy ``least_squares``, trust region).
 
     Only samples with ``v > v_min`` enter (m/s; above the plant's sign band, where eq 3.17 with a
-    true ``sgn`` holds: the first millimetres per second are the handle breaking away). With ``fit_v_s`` False the Stribeck velocity stays ``v_s0``
-    (the thesis reports four parameters). R^2 = 1 - SS_res/SS_tot; adjusted R^2 with n - p - 1
-    degrees of freedom; RMSE = sqrt(SS_res / (n - p)) (the Matlab curve fitting toolbox's).
+    true ``sgn`` holds: the first millimetres per second are the handle breaking away). With
+    ``fit_v_s`` False the Stribeck velocity stays ``v_s0`` (the thesis reports four parameters).
+    R^2 = 1 - SS_res/SS_tot; adjusted R^2 with n - p - 1 degrees of freedom;
+    RMSE = sqrt(SS_res / (n - p)) (the Matlab curve fitting toolbox's).
     """
     from scipy.optimize import least_squares
 

@@ -1,0 +1,146 @@
+"""LeafSystem of the passive-mode force controller (eq 3.10-3.12, Fig 3-8), plus the plant-model helper.
+
+:class:`ForceController` -- inputs ``measured_state`` (20), ``handle_wrench`` (12, the force
+sensors), ``haptic_force_desired`` (10, N per axis) and ``friction_compensation`` (10, N per axis);
+outputs ``actuation_command`` (10, N*m / N), ``gravity_hold`` (10: the generalized force that holds
+the arms against gravity, for the supervisor) and ``haptic_force_measured`` (10: ``f_hap`` per
+axis, N). The output is a direct function of the inputs and of the derivative filter's discrete
+state (updated every ``period_s``).
+
+:class:`PlantModel` keeps its own plant context for gravity, the mass-matrix diagonal and the
+sensor-wrench-to-joint mapping; it is shared by the haptic systems.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.systems.framework import LeafSystem
+
+from iras_drake.control.config import ForceControlConfig
+from iras_drake.control.force_control import ForceControlLaw, axis_radii
+from iras_drake.conventions import N_ARM_JOINTS, N_JOINTS
+from iras_drake.operator.hand import HANDLE_OFFSET_M
+from iras_drake.trainer.kinematics import R_WORLD_TROCAR
+
+
+def wrench_to_joint(q10, wrench12, handle_offset_m: float = HANDLE_OFFSET_M) -> np.ndarray:
+    """Hand's generalized force on the robot (10) from the two handle wrenches (12, world frame).
+
+    Force through the handle point's Jacobian (eq 3.2 with q4 replaced by ``q4 - offset``: pitch,
+    yaw, translation), the torque about the shaft ``z^`` for roll; the grasp has no sensor and
+    reads 0. Written out per arm (this runs every control period).
+    """
+    q = np.asarray(q10, dtype=float).reshape(2, N_ARM_JOINTS)
+    w = np.asarray(wrench12, dtype=float).reshape(2, 6)
+    # R_WT = diag(1, -1, -1): R^T f flips y and z (written out: a 3x3 matmul per call costs more)
+    sign = np.diag(R_WORLD_TROCAR)
+    f = w[:, :3] * sign
+    t = w[:, 3:] * sign
+    s1, c1 = np.sin(q[:, 0]), np.cos(q[:, 0])
+    s2, c2 = np.sin(q[:, 1]), np.cos(q[:, 1])
+    s = q[:, 3] - handle_offset_m
+    tau = np.zeros((2, N_ARM_JOINTS))
+    tau[:, 0] = s * (-s1 * s2 * f[:, 0] - c1 * f[:, 1] - s1 * c2 * f[:, 2])
+    tau[:, 1] = s * (c1 * c2 * f[:, 0] - c1 * s2 * f[:, 2])
+    tau[:, 3] = c1 * s2 * f[:, 0] - s1 * f[:, 1] + c1 * c2 * f[:, 2]
+    tau[:, 2] = c1 * s2 * t[:, 0] - s1 * t[:, 1] + c1 * c2 * t[:, 2]
+    return tau.reshape(-1)
+
+
+class PlantModel:
+    """Gravity and inertia of the trainer in project order, from its own context of ``plant``."""
+
+    def __init__(self, plant, permutation) -> None:
+        self.plant = plant
+        self.perm = np.asarray(permutation, dtype=float)
+        self._idx = np.argmax(self.perm, axis=1)  # project joint i = plant velocity idx[i]
+        self.ctx = plant.CreateDefaultContext()
+        self._key = None
+        self._grav = None
+        self._mass = None
+
+    def _set(self, q) -> None:
+        q = np.asarray(q, dtype=float)
+        key = q.tobytes()
+        if key == self._key:
+            return
+        if not np.isfinite(q).all():
+            q = np.nan_to_num(q)
+        if key != self._key:
+            self.plant.SetPositions(self.ctx, self.perm.T @ q)
+            self._key = key
+            self._grav = None
+            self._mass = None
+
+    def gravity_hold(self, q) -> np.ndarray:
+        """Generalized force that cancels gravity at ``q`` (10, N*m / N); cached per ``q``."""
+        self._set(q)
+        if self._grav is None:
+            self._grav = -(self.plant.CalcGravityGeneralizedForces(self.ctx)[self._idx])
+        return self._grav.copy()
+
+    def mass_matrix(self, q) -> np.ndarray:
+        """Mass matrix in project order (10 x 10); cached per ``q``."""
+        self._set(q)
+        if self._mass is None:
+            m = self.plant.CalcMassMatrix(self.ctx)
+            self._mass = m[np.ix_(self._idx, self._idx)]
+        return self._mass.copy()
+
+    def inertia(self, q) -> np.ndarray:
+        """Mass-matrix diagonal (10,), kg*m^2 / kg."""
+        return np.diag(self.mass_matrix(q)).copy()
+
+
+class ForceController(LeafSystem):
+    """Passive-mode force controller; see the module docstring for ports and units.
+
+    A sampled controller: every ``period_s`` it reads its inputs, computes the command and holds
+    it (zero-order hold) until the next period, as a digital controller does. The outputs are
+    discrete state (no Python on output evaluation, no direct feedthrough).
+    """
+
+    def __init__(self, model: PlantModel, config: ForceControlConfig | None = None, radii=None,
+                 handle_offset_m: float = HANDLE_OFFSET_M) -> None:
+        super().__init__()
+        self._cfg = config or ForceControlConfig()
+        self._model = model
+        self._radii = axis_radii() if radii is None else np.asarray(radii, float)
+        self._law = ForceControlLaw(self._cfg, self._radii)
+        self._offset = handle_offset_m
+        self._state_in = self.DeclareVectorInputPort("measured_state", 2 * N_JOINTS)
+        self._wrench_in = self.DeclareVectorInputPort("handle_wrench", 12)
+        self._fdes_in = self.DeclareVectorInputPort("haptic_force_desired", N_JOINTS)
+        self._comp_in = self.DeclareVectorInputPort("friction_compensation", N_JOINTS)
+        self._hist = self.DeclareDiscreteState(self._law.get_state().size)
+        self._cmd = self.DeclareDiscreteState(N_JOINTS)
+        self._grav = self.DeclareDiscreteState(N_JOINTS)
+        self._fhap = self.DeclareDiscreteState(N_JOINTS)
+        self.DeclarePeriodicDiscreteUpdateEvent(self._cfg.period_s, 0.0, self._update)
+        self.DeclareInitializationDiscreteUpdateEvent(self._update)
+        self.DeclareStateOutputPort("actuation_command", self._cmd)
+        self.DeclareStateOutputPort("gravity_hold", self._grav)
+        self.DeclareStateOutputPort("haptic_force_measured", self._fhap)
+
+    @property
+    def law(self) -> ForceControlLaw:
+        """The pure control law."""
+        return self._law
+
+    def _update(self, context, discrete_state) -> None:
+        x = self._state_in.Eval(context)
+        q = x[:N_JOINTS]
+        f_des = self._fdes_in.Eval(context)
+        tau_hand = wrench_to_joint(q, self._wrench_in.Eval(context), self._offset)
+        f_hap = -tau_hand / self._radii
+        f_hap[4::5] = f_des[4::5]  # no grasp sensor: the grasp runs open loop
+        grav = self._model.gravity_hold(q) if self._cfg.gravity_compensation else np.zeros(N_JOINTS)
+        self._law.set_state(context.get_discrete_state(self._hist).get_value())
+        tau = self._law.step(f_des, f_hap, grav, self._comp_in.Eval(context))
+        discrete_state.get_mutable_vector(self._hist).SetFromVector(self._law.get_state())
+        discrete_state.get_mutable_vector(self._cmd).SetFromVector(tau)
+        discrete_state.get_mutable_vector(self._grav).SetFromVector(grav)
+        discrete_state.get_mutable_vector(self._fhap).SetFromVector(f_hap)
+
+
+__all__ = ["wrench_to_joint", "PlantModel", "ForceController"]

@@ -1,0 +1,66 @@
+"""LeafSystem of the safety supervisor (:mod:`iras_drake.control.supervisor`).
+
+Inputs ``actuation_command`` (10, from any controller), ``measured_state`` (20), ``presence`` (2:
+the laser presence sensors, 1 = hand on the handle), ``estop`` (1: > 0.5 stops both arms) and
+``gravity_hold`` (10: generalized force holding the arms against gravity); outputs ``actuation``
+(10, to the plant) and ``supervisor_flags`` (9, :data:`~iras_drake.control.supervisor.FLAG_NAMES`).
+Sampled every ``period_s``: the outputs are discrete state, held between periods (a digital
+supervisor); its memory (last finite samples, hold latch) is discrete state too. The mass-matrix
+diagonal for braking comes from the plant model.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+from pydrake.systems.framework import LeafSystem
+
+from iras_drake.control.config import SupervisorConfig
+from iras_drake.control.supervisor import FLAG_NAMES, SupervisorLaw
+from iras_drake.conventions import N_JOINTS
+from iras_drake.systems.force_controller import PlantModel
+
+
+class SafetySupervisor(LeafSystem):
+    """The supervisor between every controller and the plant; ``mode`` ``active`` or ``passive``."""
+
+    def __init__(self, config: SupervisorConfig | None = None, mode: Literal["active", "passive"] = "passive",
+                 model: PlantModel | None = None) -> None:
+        super().__init__()
+        self._cfg = config or SupervisorConfig()
+        self._model = model
+        self._law = SupervisorLaw(self._cfg, mode=mode)
+        self._cmd = self.DeclareVectorInputPort("actuation_command", N_JOINTS)
+        self._state = self.DeclareVectorInputPort("measured_state", 2 * N_JOINTS)
+        self._presence = self.DeclareVectorInputPort("presence", 2)
+        self._estop = self.DeclareVectorInputPort("estop", 1)
+        self._bias = self.DeclareVectorInputPort("gravity_hold", N_JOINTS)
+        self._x = self.DeclareDiscreteState(SupervisorLaw.STATE_SIZE)
+        self._act = self.DeclareDiscreteState(N_JOINTS)
+        self._flags = self.DeclareDiscreteState(len(FLAG_NAMES))
+        self.DeclarePeriodicDiscreteUpdateEvent(self._cfg.period_s, 0.0, self._update)
+        self.DeclareInitializationDiscreteUpdateEvent(self._update)
+        self.DeclareStateOutputPort("actuation", self._act)
+        self.DeclareStateOutputPort("supervisor_flags", self._flags)
+
+    @property
+    def law(self) -> SupervisorLaw:
+        """The pure supervisor."""
+        return self._law
+
+    def _update(self, context, discrete_state) -> None:
+        self._law.set_state(context.get_discrete_state(self._x).get_value())
+        x = self._state.Eval(context)
+        q = x[:N_JOINTS]
+        inertia = None
+        if self._model is not None and np.all(np.isfinite(q)):
+            inertia = self._model.inertia(q)
+        out = self._law.step(self._cmd.Eval(context), q, x[N_JOINTS:], self._presence.Eval(context),
+                             float(self._estop.Eval(context)[0]), self._bias.Eval(context), inertia)
+        discrete_state.get_mutable_vector(self._x).SetFromVector(self._law.get_state())
+        discrete_state.get_mutable_vector(self._act).SetFromVector(out)
+        discrete_state.get_mutable_vector(self._flags).SetFromVector(self._law.flags)
+
+
+__all__ = ["SafetySupervisor"]
