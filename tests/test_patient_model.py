@@ -332,3 +332,31 @@ def test_synthetic_expert_cholecystectomy_gives_the_planned_events(model):
     assert cut.info["between_clips"] and cut.info["clips_gallbladder_side"] == 1
     n_cautery = sum(e.kind == "cautery" for e in tr.events)
     assert sum(e.kind == "cautery" for e in s.events) == n_cautery > 0
+
+
+def test_scene_file_with_meshes_and_bad_scene_files(tmp_path):
+    import yaml
+
+    from iras_drake.patient.scene import default_scene_path
+
+    data = yaml.safe_load(default_scene_path().read_text())
+    v = np.array([[0, 0, 0], [0.01, 0, 0], [0, 0.01, 0], [0, 0, 0.01]]) + [0.0, 0.075, -0.15]
+    write_obj(tmp_path / "liver.obj", v, np.array([[0, 1, 2], [0, 1, 3], [0, 2, 3], [1, 2, 3]]))
+    data["organs"][0]["mesh"] = "liver.obj"
+    (tmp_path / "scene.yaml").write_text(yaml.safe_dump(data))
+    sc = load_scene(tmp_path / "scene.yaml")
+    assert sc.organs["liver"].vertices.shape == (4, 3) and sc.organs["liver"].faces.shape == (4, 3)
+    data["organs"][0]["mesh"] = "missing.obj"
+    (tmp_path / "bad_mesh.yaml").write_text(yaml.safe_dump(data))
+    with pytest.raises(ConfigError, match="liver.mesh = 'missing.obj'"):
+        load_scene(tmp_path / "bad_mesh.yaml")
+    data["organs"][0]["mesh"] = ""
+    data["organs"] = [o for o in data["organs"] if o["name"] != "gallbladder"]
+    (tmp_path / "no_gb.yaml").write_text(yaml.safe_dump(data))
+    with pytest.raises(ConfigError, match="gallbladder"):
+        load_scene(tmp_path / "no_gb.yaml")
+    data = yaml.safe_load(default_scene_path().read_text())
+    data["organs"][0]["shape"] = "torus"
+    (tmp_path / "torus.yaml").write_text(yaml.safe_dump(data))
+    with pytest.raises(ConfigError, match="liver.shape = 'torus'"):
+        load_scene(tmp_path / "torus.yaml")

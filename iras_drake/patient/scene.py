@@ -196,7 +196,10 @@ def load_scene(path: str | Path | None = None, include_optional: bool = False,
         check(o.name not in organs, "organs.name", o.name, "appears twice")
         organ = Organ(o.name, shape_from_spec(o), o.tissue, o.group, tuple(o.color))
         if o.mesh:
-            organ.vertices, organ.faces = read_obj(path.parent / o.mesh)
+            try:
+                organ.vertices, organ.faces = read_obj(path.parent / o.mesh)
+            except ConfigError as exc:
+                raise ConfigError(f"{path}: {o.name}.mesh = {o.mesh!r}: {exc}") from None
         organs[o.name] = organ
     missing = [n for n in REQUIRED_ORGANS if n not in organs]
     if missing:
