@@ -43,6 +43,8 @@ def _plt():
 def _fmt(m: float, s: float, digits: int = 1) -> str:
     if m is None or (isinstance(m, float) and math.isnan(m)):
         return "-"
+    if abs(m) >= 1e5:  # e.g. dimensionless jerk
+        return f"{m:.3g} &plusmn; {s:.2g}"
     return f"{m:.{digits}f} &plusmn; {s:.{digits}f}"
 
 
