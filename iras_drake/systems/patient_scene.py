@@ -65,6 +65,7 @@ class PatientScene(LeafSystem):
         self.DeclareForcedPublishEvent(self._publish)
         self._n_marks = 0
         self._n_clips = 0
+        self._last_t = -np.inf
         self._duct_segments = 0
         self._tools: list[int | None] = [None, None]
         self._setup()
@@ -125,6 +126,13 @@ class PatientScene(LeafSystem):
         s: InteractionState = self._in.Eval(context)
         t = context.get_time()
         mc, root = self._meshcat, self._root
+        n_marks = sum(e.kind in MARK_COLORS for e in s.events)
+        if t < self._last_t or n_marks < self._n_marks or len(s.clips) < self._n_clips:
+            # A new run (the simulator was reset): clear the previous run's marks and clips.
+            mc.Delete(f"{root}/marks")
+            mc.Delete(f"{root}/clips")
+            self._n_marks = self._n_clips = 0
+        self._last_t = t
         disp = s.displacement
         mc.SetTransform(f"{root}/gallbladder", RigidTransform(disp), t)
         duct = self._model.duct_now(disp)
