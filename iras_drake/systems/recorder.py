@@ -51,6 +51,7 @@ class Recorder(LeafSystem):
         self.DeclarePeriodicPublishEvent(1.0 / self.rate_hz, 0.0, self._sample)
         self._writer: TrialWriter | None = None
         self._n_events = 0
+        self._t0 = 0.0
         self.frames_recorded = 0
 
     @property
@@ -58,14 +59,17 @@ class Recorder(LeafSystem):
         """The writer of the trial being recorded (None between trials)."""
         return self._writer
 
-    def start(self, path: str | Path, meta: TrialMeta, labels: bool = False, **writer_kw) -> TrialWriter:
-        """Begin a trial at ``path``; ``labels`` records the ``subtask``/``primitive`` inputs."""
+    def start(self, path: str | Path, meta: TrialMeta, labels: bool = False, t0: float | None = 0.0,
+              **writer_kw) -> TrialWriter:
+        """Begin a trial at ``path``; ``labels`` records the ``subtask``/``primitive`` inputs; frame
+        times are simulation time minus ``t0`` (s); ``t0=None``: the first recorded frame is time 0."""
         if self._writer is not None:
             raise RuntimeError(f"a trial is being recorded to {self._writer.path}; stop it first")
         meta = dataclasses.replace(meta, rate_hz=self.rate_hz, extra=dict(meta.extra))
         optional = ("subtask", "primitive") if labels else ()
         self._writer = TrialWriter(path, meta, optional=optional, **writer_kw)
         self._n_events = 0
+        self._t0 = None if t0 is None else float(t0)
         self.frames_recorded = 0
         return self._writer
 
@@ -100,14 +104,21 @@ class Recorder(LeafSystem):
             has_s, has_p = self._subtask.HasValue(context), self._prim.HasValue(context)
             extra["subtask"] = np.rint(self._subtask.Eval(context)[0]) if has_s else -1
             extra["primitive"] = np.rint(self._prim.Eval(context)) if has_p else (-1, -1)
+        if self._t0 is None:
+            self._t0 = context.get_time()
         if self._events.HasValue(context):
             evs = self._events.Eval(context)
             for e in list(evs)[self._n_events:]:
-                w.add_event(Event(float(e.time), str(e.kind), str(getattr(e, "arm", "")),
+                w.add_event(Event(float(e.time) - self._t0, str(e.kind), str(getattr(e, "arm", "")),
                                   tuple(float(p) for p in getattr(e, "position", (0.0, 0.0, 0.0))),
                                   dict(getattr(e, "info", {}) or {})))
             self._n_events = len(evs)
-        w.append(context.get_time(), q, v, cp_from_js(q[None])[0], wrench, foot, tool, **extra)
+        if self._t0 is None:
+            self._t0 = context.get_time()
+        t = context.get_time() - self._t0
+        if t < -1e-12:
+            return
+        w.append(t, q, v, cp_from_js(q[None])[0], wrench, foot, tool, **extra)
         self.frames_recorded += 1
 
 
@@ -121,16 +132,18 @@ class Acquisition:
 
     diagram: object
     recorder: Recorder
-    plan: Trial
+    plan: Trial | None
     plant: object
     permutation: np.ndarray
     systems: dict = field(default_factory=dict)
+    start_q: np.ndarray | None = None
 
     def create_context(self):
-        """A root context with the plant at rest at the plan's first frame."""
+        """A root context with the plant at rest at the plan's first frame (or the operator's start)."""
         ctx = self.diagram.CreateDefaultContext()
         pc = self.plant.GetMyMutableContextFromRoot(ctx)
-        self.plant.SetPositions(pc, self.permutation.T @ self.plan.measured_js[0])
+        q0 = self.plan.measured_js[0] if self.plan is not None else self.start_q
+        self.plant.SetPositions(pc, self.permutation.T @ q0)
         self.plant.SetVelocities(pc, np.zeros(N_JOINTS))
         return ctx
 
@@ -144,9 +157,9 @@ def _zoh_source(builder, name: str, t: np.ndarray, values: np.ndarray):
     return builder.AddNamedSystem(name, TrajectorySource(PiecewisePolynomial.ZeroOrderHold(tt, vv)))
 
 
-def build_acquisition(plan: Trial, rate_hz: float = 100.0, plant_cfg=None, hand_cfg=None,
+def build_acquisition(plan: Trial | None, rate_hz: float = 100.0, plant_cfg=None, hand_cfg=None,
                       force_cfg=None, sensor_noise: bool = True, meshcat=None,
-                      passive: str = "gravity_off") -> Acquisition:
+                      passive: str = "gravity_off", operator=None) -> Acquisition:
     """Wire a synthetic surgeon's hand driving the passive trainer, recorded at ``rate_hz``.
 
     ``plan``: a synthetic trial (its joints are the intent; its labels, tools and footswitch are
@@ -156,7 +169,11 @@ def build_acquisition(plan: Trial, rate_hz: float = 100.0, plant_cfg=None, hand_
     trainer holds its instruments against gravity -- ``gravity_off`` (perfect gravity
     compensation: the plant without gravity and zero actuation; fast) or ``force_control`` (the
     passive-mode force controller of eq 3.10-3.12 with zero desired haptic force; about 3x slower).
+    ``operator``: instead of a plan, a system with outputs ``intended_state`` (20), ``tool_id`` (2)
+    and ``footswitch`` (1) and an attribute ``start_q`` -- the browser teleoperation -- drives the hand.
     """
+    if (plan is None) == (operator is None):
+        raise ValueError("build_acquisition: give exactly one of plan (a synthetic trial) and operator")
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import ConstantVectorSource, Demultiplexer, TrajectorySource
     from pydrake.trajectories import PiecewisePolynomial
@@ -180,13 +197,18 @@ def build_acquisition(plan: Trial, rate_hz: float = 100.0, plant_cfg=None, hand_
     b = DiagramBuilder()
     trainer = add_trainer_plant(b, plant_cfg, n_force_inputs=1)
     systems: dict = {"plant": trainer.plant}
-    t = plan.time
-    spline = PiecewisePolynomial.CubicWithContinuousSecondDerivatives(
-        t, plan.measured_js.T, np.zeros(N_JOINTS), np.zeros(N_JOINTS))
-    intent = b.AddNamedSystem("surgeon_intent", TrajectorySource(spline, output_derivative_order=1))
+    if plan is not None:
+        t = plan.time
+        spline = PiecewisePolynomial.CubicWithContinuousSecondDerivatives(
+            t, plan.measured_js.T, np.zeros(N_JOINTS), np.zeros(N_JOINTS))
+        intent = b.AddNamedSystem("surgeon_intent", TrajectorySource(spline, output_derivative_order=1))
+        intent_port = intent.get_output_port()
+    else:
+        intent = b.AddNamedSystem("operator", operator)
+        intent_port = operator.GetOutputPort("intended_state")
     hand = b.AddNamedSystem("hand", SimulatedHand(hand_cfg))
     b.Connect(trainer.state, hand.GetInputPort("state"))
-    b.Connect(intent.get_output_port(), hand.GetInputPort("intended_state"))
+    b.Connect(intent_port, hand.GetInputPort("intended_state"))
     b.Connect(hand.GetOutputPort("hand_force"), trainer.generalized_force_inputs[0])
     noise = noise_vector(0.0125, 0.0625e-3) if sensor_noise else np.zeros(12)
     sensors = b.AddNamedSystem("force_sensors", ForceSensors(1000.0, noise, 0))
@@ -208,16 +230,21 @@ def build_acquisition(plan: Trial, rate_hz: float = 100.0, plant_cfg=None, hand_
     rec = b.AddNamedSystem("recorder", Recorder(rate_hz))
     b.Connect(trainer.state, rec.GetInputPort("state"))
     b.Connect(sensors.GetOutputPort("handle_wrench"), rec.GetInputPort("handle_wrench"))
-    n = plan.n_frames
-    sub = plan.subtask if plan.subtask is not None else np.full(n, -1)
-    prim = plan.primitive if plan.primitive is not None else np.full((n, 2), -1)
-    labels = np.column_stack([sub, prim, plan.tool_id, plan.footswitch.astype(float)])
-    lab = _zoh_source(b, "plan_labels", t, labels)
-    split = b.AddNamedSystem("plan_labels_split", Demultiplexer([1, 2, 2, 1]))
-    b.Connect(lab.get_output_port(), split.get_input_port())
-    for i, port in enumerate(("subtask", "primitive", "tool_id", "footswitch")):
-        b.Connect(split.get_output_port(i), rec.GetInputPort(port))
-    systems.update(hand=hand, force_sensors=sensors, surgeon_intent=intent, recorder=rec)
+    if plan is not None:
+        n = plan.n_frames
+        sub = plan.subtask if plan.subtask is not None else np.full(n, -1)
+        prim = plan.primitive if plan.primitive is not None else np.full((n, 2), -1)
+        labels = np.column_stack([sub, prim, plan.tool_id, plan.footswitch.astype(float)])
+        lab = _zoh_source(b, "plan_labels", t, labels)
+        split = b.AddNamedSystem("plan_labels_split", Demultiplexer([1, 2, 2, 1]))
+        b.Connect(lab.get_output_port(), split.get_input_port())
+        for i, port in enumerate(("subtask", "primitive", "tool_id", "footswitch")):
+            b.Connect(split.get_output_port(i), rec.GetInputPort(port))
+    else:
+        b.Connect(operator.GetOutputPort("tool_id"), rec.GetInputPort("tool_id"))
+        b.Connect(operator.GetOutputPort("footswitch"), rec.GetInputPort("footswitch"))
+    systems.update(hand=hand, force_sensors=sensors, recorder=rec)
+    systems["surgeon_intent" if plan is not None else "operator"] = intent
     if ctrl is not None:
         systems["force_controller"] = ctrl
     if trainer.friction is not None:
@@ -228,7 +255,8 @@ def build_acquisition(plan: Trial, rate_hz: float = 100.0, plant_cfg=None, hand_
         systems["visualizer"] = MeshcatVisualizer.AddToBuilder(b, trainer.scene_graph, meshcat)
     diagram = b.Build()
     diagram.set_name("acquisition")
-    return Acquisition(diagram, rec, plan, trainer.plant, trainer.permutation, systems)
+    start_q = None if operator is None else np.asarray(operator.start_q, float)
+    return Acquisition(diagram, rec, plan, trainer.plant, trainer.permutation, systems, start_q)
 
 
 def acquire(acq: Acquisition, path: str | Path, meta: TrialMeta | None = None,

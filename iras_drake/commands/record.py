@@ -1,0 +1,112 @@
+"""``iras record``: acquisition mode -- record demonstrations on the simulated trainer."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+NAME = "record"
+HELP = "record demonstrations (acquisition mode) from a synthetic surgeon or a person in the browser"
+DESCRIPTION = (
+    "Acquisition mode (thesis 1.2, 3.2.5): the trainer is passive (no guidance), an operator moves "
+    "the instruments, and the recorder samples the plant -- joints (rad, m), velocities, tool-tip "
+    "poses, handle wrenches (N, N*m), tool and footswitch -- at --rate Hz into a dataset folder "
+    "(one HDF5 trial per demonstration + index.json). --operator synthetic: a synthetic surgeon "
+    "(iras_drake.data.synthetic) of --skill performs --task; its hand (a spring-damper at the "
+    "handle) pulls the instruments along its plan through the plant's dynamics and friction. "
+    "--operator browser: a person drives both instruments from the Meshcat page (printed URL): "
+    "one slider per joint (deg; translation mm), keys W/S A/D Q/E R/F Z/X for the left arm and "
+    "I/K J/L U/O Y/H N/M for the right (pitch, yaw, roll, translation, grasp), tool sliders, "
+    "Space toggles the footswitch, buttons start/stop a trial and quit. Runs in real time."
+)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Register the options."""
+    parser.add_argument("--operator", choices=["synthetic", "browser"], default="synthetic",
+                        help="who operates (default synthetic)")
+    parser.add_argument("--out", required=True, help="dataset folder (created if needed)")
+    parser.add_argument("--rate", type=float, default=100.0, help="recording rate, Hz (default 100)")
+    parser.add_argument("--subject", default=None, help="subject label (default: S or P1)")
+    parser.add_argument("--trials", type=int, default=1, help="number of trials (browser: at most)")
+    g = parser.add_argument_group("synthetic operator")
+    g.add_argument("--task", default=None,
+                   help="synthetic: cholecystectomy, tissue_division (default) or clip_deployment; "
+                        "browser: a label (default free)")
+    g.add_argument("--skill", type=float, default=0.8, help="synthetic: skill 0 (novice) .. 1 (expert)")
+    g.add_argument("--seed", type=int, default=0, help="synthetic: subject seed")
+    g.add_argument("--duration", type=float, default=None, help="synthetic: record at most this long, s")
+    g.add_argument("--passive", choices=["gravity_off", "force_control"], default="gravity_off",
+                   help="how the passive trainer holds gravity (default gravity_off: perfectly)")
+    b = parser.add_argument_group("browser operator")
+    b.add_argument("--port", type=int, default=7000, help="browser: Meshcat port (default 7000)")
+    b.add_argument("--trial-seconds", type=float, default=None, help="browser: end each trial after s")
+    b.add_argument("--session-seconds", type=float, default=None, help="browser: end the session after s")
+    b.add_argument("--auto-start", action="store_true", help="browser: start the first trial at once")
+    b.add_argument("--skill-level", default="unknown", help="browser: skill label stored with the trials")
+    b.add_argument("--no-realtime", action="store_true",
+                   help="browser: do not pace the simulation to the wall clock (headless/scripted runs)")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Record."""
+    from iras_drake.data.dataset import Dataset
+
+    if not args.rate > 0:
+        raise ValueError(f"--rate = {args.rate!r}: must be > 0 Hz")
+    if args.trials < 1:
+        raise ValueError(f"--trials = {args.trials!r}: must be >= 1")
+    ds = Dataset(args.out, create=True)
+    if args.operator == "synthetic":
+        written = _synthetic(args, ds)
+    else:
+        written = _browser(args, ds)
+    entries = [e for e in ds.entries if any(str(w).endswith(e["file"]) for w in written)]
+    if args.json:
+        print(json.dumps({"dataset": args.out, "operator": args.operator, "trials": entries}))
+    else:
+        for e in entries:
+            print(f"{e['file']}: {e['n_frames']} frames at {e['rate_hz']:g} Hz, {e['duration_s']:.2f} s")
+    return 0
+
+
+def _synthetic(args, ds) -> list:
+    from iras_drake.data.synthetic import TASKS, generate_trial, make_profile
+    from iras_drake.systems.recorder import acquire, build_acquisition
+
+    args.task = args.task or "tissue_division"
+    if args.task not in TASKS:
+        raise ValueError(f"--task = {args.task!r}: the synthetic surgeon knows {sorted(TASKS)}")
+    if not 0.0 <= args.skill <= 1.0:
+        raise ValueError(f"--skill = {args.skill!r}: must be in [0, 1]")
+    prof = make_profile(args.subject or "S", args.skill, args.seed)
+    written = []
+    for i in range(args.trials):
+        plan = generate_trial(args.task, prof, i, 100.0)
+        acq = build_acquisition(plan, rate_hz=args.rate, passive=args.passive)
+        path = ds.path_for(plan.meta)
+        path.parent.mkdir(parents=True, exist_ok=True)
+
+        def progress(t, total, i=i):
+            print(f"trial {i + 1}/{args.trials}: {t:.0f}/{total:.0f} s simulated", end="\r", file=sys.stderr)
+
+        p = acquire(acq, path, duration_s=args.duration, progress=progress)
+        print(file=sys.stderr)
+        ds.register(p)
+        written.append(p)
+    return written
+
+
+def _browser(args, ds) -> list:
+    from pydrake.geometry import Meshcat, MeshcatParams
+
+    from iras_drake.systems.browser_teleop import run_browser_session
+
+    meshcat = Meshcat(MeshcatParams(host="localhost", port=args.port))
+    return run_browser_session(meshcat, ds, args.subject or "P1", task=args.task or "free",
+                               skill_level=args.skill_level, rate_hz=args.rate, max_trials=args.trials,
+                               max_trial_s=args.trial_seconds, session_s=args.session_seconds,
+                               auto_start=args.auto_start, realtime=not args.no_realtime,
+                               log=lambda m: print(m, file=sys.stderr))
