@@ -17,3 +17,10 @@ def test_operate_on_patient_scenario_patient_section_loads():
     assert abs(cfg.handle_open_threshold_rad - 0.7854) < 1e-9
     scene = scene_for(cfg)
     assert {"liver", "gallbladder", "hartmann_pouch", "cystic_duct", "liver_bed"} <= set(scene.organs)
+
+
+def test_operate_on_patient_scenario_loads_as_a_scenario():
+    from iras_drake.scenario import load_scenario
+
+    s = load_scenario(repo_root() / "diagrams" / "operate_on_patient.yaml")
+    assert s.patient is not None and s.patient.rendering == "direct" and s.mode == "passive"

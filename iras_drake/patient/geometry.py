@@ -64,7 +64,7 @@ class Ellipsoid:
 
     def signed_distance(self, p: np.ndarray) -> tuple[float, np.ndarray]:
         """Approximate signed distance (m) and the outward normal (gradient of the implicit form)."""
-        x = self.rotation.T @ (np.asarray(p, float) - self.centre)
+        x = (np.asarray(p, float) - self.centre) @ self.rotation  # = R^T (p - c)
         xr = x / self.radii
         xr2 = xr / self.radii
         k0 = _norm(xr)
@@ -124,7 +124,7 @@ class Box:
 
     def signed_distance(self, p: np.ndarray) -> tuple[float, np.ndarray]:
         """Exact signed distance (m) and outward normal."""
-        x = self.rotation.T @ (np.asarray(p, float) - self.centre)
+        x = (np.asarray(p, float) - self.centre) @ self.rotation  # = R^T (p - c)
         q = np.abs(x) - self.half
         if q.max() > 0:
             qo = np.maximum(q, 0.0)

@@ -44,7 +44,7 @@ duct along its axis, whose common-duct end stays fixed (``duct_strain``).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -141,6 +141,7 @@ class PatientModel:
         self._trocars = [trocar_position(arm) for arm in ARMS]
         self._trocar_array = np.stack(self._trocars)
         self._names = list(scene.organs)
+        self._shapes = {n: o.shape for n, o in scene.organs.items()}
         bounds = [scene.organs[n].shape.bound() for n in self._names]
         self._bound_c = np.array([b[0] for b in bounds], float).reshape(-1, 3)
         self._bound_r = np.array([b[1] for b in bounds], float)
@@ -163,12 +164,14 @@ class PatientModel:
         along = max(along, -0.5 * self._duct_len)
         return Capsule(d.a + along * self._duct_dir, d.b, d.radius)
 
-    def shape_now(self, name: str, displacement: np.ndarray):
-        """Contact shape of organ ``name`` in the current state."""
+    def shape_now(self, name: str, displacement: np.ndarray, moved: bool | None = None):
+        """Contact shape of organ ``name`` in the current state (``moved``: displacement != 0)."""
         if name == DUCT:
             return self.duct_now(displacement)
-        shape = self.scene.organs[name].shape
-        if self._groups[name] == DUCT_ATTACHED_GROUP and np.any(displacement):
+        shape = self._shapes[name]
+        if moved is None:
+            moved = bool(displacement.any())
+        if moved and self._groups[name] == DUCT_ATTACHED_GROUP:
             return shape.moved(displacement)
         return shape
 
@@ -176,13 +179,14 @@ class PatientModel:
                   skip_organ: str | None) -> list[_Contact]:
         out = []
         slack = _norm3(disp)  # a displaced organ's bound moved at most this far
+        moved = slack > 0.0
         # One vectorised test against every organ's bounding sphere skips the far ones.
         gap = np.sqrt(((self._bound_c - p) ** 2).sum(axis=1)) - self._bound_r - slack
-        for k in np.flatnonzero(gap <= self._reach):
+        for k in (gap <= self._reach).nonzero()[0]:
             name = self._names[k]
             if name == skip_organ or (skip_group and self._groups[name] == skip_group):
                 continue
-            d, n = self.shape_now(name, disp).signed_distance(p)
+            d, n = self.shape_now(name, disp, moved).signed_distance(p)
             out.append(_Contact(name, d, n, tool.tip_radius_m - d))
         return out
 
@@ -263,7 +267,7 @@ class PatientModel:
             jac = jacs[i]
             vtip = jac @ v[sl]
             p = tips[i]
-            handle = float(q[sl][4])
+            handle = float(q[i * N_ARM_JOINTS + 4])
             prev_handle = s.handle[i]
             hold = holds[i]
             skip_group = self._groups.get(hold.organ) or None if hold else None
@@ -377,9 +381,10 @@ class PatientModel:
         duct = self.duct_now(disp)
         length0 = _norm3(self.duct0.b - self.duct0.a)
         strain = _norm3(duct.b - duct.a) / length0 - 1.0
-        return replace(
-            s, time=float(t), tools=tools, handle=(float(q[4]), float(q[9])), armed=tuple(armed),
+        return InteractionState(
+            time=float(t), tools=tools, handle=(float(q[4]), float(q[9])), armed=tuple(armed),
             holds=tuple(holds), clips=tuple(clips), divided_at=divided_at, active=frozenset(active),
-            events=s.events + tuple(events), zone_time_s=zone_time, tissue_force=tau,
-            tissue_wrench=wrench, tips=tips, q=q.copy(), displacement=disp, duct_strain=strain, smoke=smoke,
+            events=s.events + tuple(events) if events else s.events, zone_time_s=zone_time,
+            tissue_force=tau, tissue_wrench=wrench, tips=tips, q=q.copy(), displacement=disp,
+            duct_strain=strain, smoke=smoke,
         )
