@@ -67,7 +67,7 @@ class LearningConfig:
     max_components: int = 40
     reg_covar: float = 1e-6
     gmm_max_iter: int = 100
-    gmm_tol: float = 1e-4
+    gmm_tol: float = 1e-3
     mixture_covariance: Literal["total", "thesis"] = "total"
     per_subtask: bool = True
     dtw_window_fraction: float | None = None
@@ -479,7 +479,8 @@ class SkillLearner:
                 "explained_variance_fraction": float(pca.explained_variance.sum() / pca.total_variance),
                 "n_clusters_before_merge": int(n_raw), "n_clusters_merged": int(n_raw - k),
                 "cluster_sizes": res.sizes.astype(int).tolist(), "gmm_n_iter": gl.n_iter,
-                "gmm_converged": gl.converged, "n_rows": int(len(z)), "n_demos": int(m), **rms}
+                "gmm_converged": gl.converged, "n_rows": int(len(z)), "n_demos": int(m),
+                "q_min": x.min(axis=0).tolist(), "q_max": x.max(axis=0).tolist(), **rms}
         return ArmSkill(arm, g.priors, g.means, g.covariances, float(tref[0]), float(tref[-1]), pca.mean,
                         pca.scale, pca.components, gl.means, gl.covariances, info)
 

@@ -24,16 +24,18 @@ class GmrTrajectory:
     ``duration_s``: playback duration (default: the model's own). ``arms``: which of the model's
     arms drive their joints (default: all it has). ``hold_q`` (10,): value of every joint not
     driven (default: zeros clipped into the joint limits). ``n_grid``: GMR samples over the model
-    span. ``limit_policy="refuse"`` (default) raises ``ValueError`` naming the joint, time and
-    value if the reference leaves :data:`iras_drake.conventions.JOINT_LOWER` / ``JOINT_UPPER``;
-    ``"clip"`` saturates the sampled reference into the limits before splining and records the
-    largest correction per joint in ``clipped`` (10,). A GMR mean can undershoot a joint that the
-    demonstrations hold at its limit (e.g. a grasp shut at 0 rad).
+    span. Joint limits (:data:`iras_drake.conventions.JOINT_LOWER` / ``JOINT_UPPER``), by
+    ``limit_policy``: ``"refuse"`` (default) raises ``ValueError`` naming the joint, time and value
+    for a reference outside the limits -- except on a joint whose demonstrations themselves came
+    within ``touch_margin`` (fraction of the joint's travel) of that limit: there the GMR mean's
+    undershoot is a smoothing artefact (e.g. a grasp held shut at 0 rad) and is saturated;
+    ``"strict"`` refuses every violation; ``"clip"`` saturates every one. ``clipped`` (10,) holds
+    the largest correction per joint.
     """
 
     def __init__(self, model, duration_s: float | None = None, arms: Sequence[str] | None = None,
                  hold_q: np.ndarray | None = None, n_grid: int = 2000,
-                 limit_policy: str = "refuse") -> None:
+                 limit_policy: str = "refuse", touch_margin: float = 0.01) -> None:
         t_model = float(model.duration_s)
         if not t_model > 0:
             raise ValueError(f"model duration_s = {t_model!r}: must be > 0")
@@ -57,15 +59,28 @@ class GmrTrajectory:
         for a in arms:
             mean, _ = model.arms[a].predict(grid, model.mixture_covariance, return_covariance=False)
             q[:, arm_slice(a)] = mean
-        if limit_policy == "refuse":
-            _check_limits(grid, q)
-            self.clipped = np.zeros(N_JOINTS)
-        elif limit_policy == "clip":
-            qc = np.clip(q, JOINT_LOWER, JOINT_UPPER)
-            self.clipped = np.abs(qc - q).max(axis=0)
-            q = qc
-        else:
-            raise ValueError(f"limit_policy = {limit_policy!r}: must be 'refuse' or 'clip'")
+        if limit_policy not in ("refuse", "strict", "clip"):
+            raise ValueError(f"limit_policy = {limit_policy!r}: must be 'refuse', 'strict' or 'clip'")
+        if np.any(hold < JOINT_LOWER) or np.any(hold > JOINT_UPPER):
+            raise ValueError(f"hold_q = {hold.tolist()}: outside the joint limits")
+        lo_ok = np.zeros(N_JOINTS, dtype=bool)  # joints whose lower limit may be saturated
+        hi_ok = np.zeros(N_JOINTS, dtype=bool)
+        if limit_policy == "clip":
+            lo_ok[:] = hi_ok[:] = True
+        elif limit_policy == "refuse":
+            travel = JOINT_UPPER - JOINT_LOWER
+            for a in arms:
+                info = model.arms[a].info
+                if "q_min" in info and "q_max" in info:
+                    sl = arm_slice(a)
+                    lo_ok[sl] = np.asarray(info["q_min"]) <= JOINT_LOWER[sl] + touch_margin * travel[sl]
+                    hi_ok[sl] = np.asarray(info["q_max"]) >= JOINT_UPPER[sl] - touch_margin * travel[sl]
+        lo_c = np.where(lo_ok, JOINT_LOWER, -np.inf)
+        hi_c = np.where(hi_ok, JOINT_UPPER, np.inf)
+        qc = np.clip(q, lo_c, hi_c)
+        self.clipped = np.abs(qc - q).max(axis=0)
+        q = qc
+        _check_limits(grid, q)
         spline = CubicSpline(grid, q, bc_type="clamped")
         self._h = grid[1] - grid[0]
         self._n = len(grid) - 1
@@ -79,6 +94,8 @@ class GmrTrajectory:
         u = s - i * self._h
         c3, c2, c1, c0 = self._c[i]
         q = ((c3 * u + c2) * u + c1) * u + c0
+        # The spline may pass a saturated sample's limit by ~1e-4 between samples: keep q inside.
+        np.clip(q, JOINT_LOWER, JOINT_UPPER, out=q)
         ds = (3.0 * c3 * u + 2.0 * c2) * u + c1
         dds = 6.0 * c3 * u + 2.0 * c2
         return q, ds, dds

@@ -19,8 +19,9 @@ class GmrTrajectorySource(LeafSystem):
     :class:`iras_drake.learning.pipeline.SkillModel` or the folder of a saved one. Joints of arms
     not in ``arms`` (or missing from the model) hold ``hold_q``. The GMR is evaluated once on
     ``n_grid`` points and splined (:class:`iras_drake.learning.trajectory.GmrTrajectory`); a
-    reference outside the joint limits is refused at construction (``limit_policy="refuse"``) or
-    saturated into them (``"clip"``). ``start_time_s`` delays the
+    reference outside the joint limits is refused at construction, except a smoothing undershoot
+    at a limit the demonstrations touched, which is saturated (``limit_policy``: see
+    :class:`~iras_drake.learning.trajectory.GmrTrajectory`). ``start_time_s`` delays the
     playback (the reference rests at its first point until then).
     """
 
