@@ -197,3 +197,19 @@ def test_patient_events_give_the_bleeding_count():
     kinds = [e.kind for e in tr.events]
     assert "tool_change" in kinds and "cautery" in kinds  # events from the patient, not the generator
     assert bleeding_events(tr) == kinds.count("bleeding") == event_counts(tr).get("bleeding", 0)
+
+
+@pytest.mark.slow
+def test_full_study_reproduces_the_modelled_group_difference(request):
+    """The thesis-size study (12 trainees, 5 cycles, 10 tests): with the default MODEL (guidance closes
+    the gap twice as fast), group A is closer to the expert in score, path length and task time."""
+    if "slow" not in (request.config.getoption("markexpr") or ""):
+        pytest.skip("slow study: run with -m slow")
+    data, ev = run_study(StudyConfig(), progress=lambda m: None)
+    assert len(ev.trainee_trials) == 120
+    assert all(v[20] > 0.5 for v in ev.top_n(NO_IDENTITY).values())  # Table 6-1: A holds most of the top 20
+    mt = ev.metric_table()
+    assert mt["path_length_right"]["A"][0] < mt["path_length_right"]["B"][0]
+    assert mt["task_time"]["A"][0] < mt["task_time"]["B"][0]
+    st = ev.score_table()
+    assert st[f"{NO_IDENTITY}:loglik_per_frame"]["A"][0] > st[f"{NO_IDENTITY}:loglik_per_frame"]["B"][0]
