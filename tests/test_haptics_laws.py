@@ -86,11 +86,11 @@ def test_cartesian_force_maps_through_the_tip_jacobian_like_virtual_work():
 
 def test_motion_based_compensation_equals_eq317_at_steady_velocity():
     comp = MotionBasedCompensator((PITCH_THESIS,), dt=1e-3, velocity_filter_hz=50.0,
-                                  velocity_deadband_mps=1e-3)
+                                  velocity_deadband_mps=1e-3)  # velocity from the encoder positions
     v_c, f = 0.03, 4.0
-    inp = CompensatorInputs(q=np.zeros(1), v=np.array([v_c / ARC_RADIUS_M]), f_des=np.array([f]))
-    for _ in range(500):
-        out = comp.step(inp)
+    w = v_c / ARC_RADIUS_M
+    for k in range(500):
+        out = comp.step(CompensatorInputs(q=np.array([w * k * 1e-3]), v=np.zeros(1), f_des=np.array([f])))
     p = PITCH_THESIS
     expected = p.mu_e * f + (p.a2 * f * f + p.a1 * f + p.a0 - p.mu_e * f) * np.exp(-(v_c / p.v_s) ** 2)
     assert out[0] == pytest.approx(expected, rel=1e-6)

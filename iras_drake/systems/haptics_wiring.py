@@ -191,6 +191,108 @@ def wire_haptics(builder: DiagramBuilder, parts, scenario) -> dict:
             "plant_model": model}
 
 
+def add_supervisor(builder: DiagramBuilder, trainer, command, gravity_hold, measured_state, presence,
+                   config, mode: str = "active", name: str = "supervisor"):
+    """Put a :class:`SafetySupervisor` between a controller's ``command`` port and the plant.
+
+    ``gravity_hold``, ``measured_state`` and ``presence`` (None: always present) are output ports;
+    adds an ``estop`` constant source (0; change it in the context to stop). Returns
+    ``(supervisor, estop_source)``.
+    """
+    model = PlantModel(trainer.plant, trainer.permutation)
+    sup = builder.AddNamedSystem(name, SafetySupervisor(config, mode, model))
+    estop = builder.AddNamedSystem(f"{name}_estop", ConstantVectorSource(np.zeros(1)))
+    if presence is None:
+        presence = builder.AddNamedSystem(f"{name}_presence_always",
+                                          ConstantVectorSource(np.ones(2))).get_output_port()
+    builder.Connect(command, sup.GetInputPort("actuation_command"))
+    builder.Connect(gravity_hold, sup.GetInputPort("gravity_hold"))
+    builder.Connect(measured_state, sup.GetInputPort("measured_state"))
+    builder.Connect(presence, sup.GetInputPort("presence"))
+    builder.Connect(estop.get_output_port(), sup.GetInputPort("estop"))
+    builder.Connect(sup.GetOutputPort("actuation"), trainer.actuation)
+    return sup, estop
+
+
+def build_supervised_guidance(scenario):
+    """Complete guidance (active mode) with the supervisor between the computed-torque controller and
+    the plant: plant, encoders, hand, reference, controller, supervisor. Returns a dict of handles
+    (``diagram``, ``plant``, ``permutation``, ``trajectory``, ``supervisor``, ``estop``, ``hand``,
+    loggers ``log_state``, ``log_flags``, ``log_presence`` at 1 kHz)."""
+    from pydrake.systems.primitives import LogVectorOutput
+
+    from iras_drake.diagram import _reference, add_trajectory_source
+    from iras_drake.systems.computed_torque import ComputedTorqueController
+    from iras_drake.systems.encoder import Encoders
+    from iras_drake.systems.hand import SimulatedHand
+    from iras_drake.systems.trainer_plant import add_trainer_plant
+    from iras_drake.trainer.friction import JointFriction
+
+    builder = DiagramBuilder()
+    has_hand = scenario.hand.mode != "none"
+    trainer = add_trainer_plant(builder, scenario.plant, n_force_inputs=1 if has_hand else 0)
+    if trainer.friction is not None:
+        zero = builder.AddNamedSystem("no_haptic_output", ConstantVectorSource(np.zeros(N_JOINTS)))
+        builder.Connect(zero.get_output_port(), trainer.friction.GetInputPort("haptic_force_desired"))
+    enc = builder.AddNamedSystem("encoders", Encoders(scenario.sensors.encoder_quantisation))
+    builder.Connect(trainer.state, enc.get_input_port())
+    traj = _reference(scenario)
+    src, desired_state, desired_acc = add_trajectory_source(builder, traj)
+    est = JointFriction(scenario.plant.friction.per_arm())
+    if trainer.friction is not None:
+        est.bands = trainer.friction.law.bands
+    ctrl = builder.AddNamedSystem("controller",
+                                  ComputedTorqueController(trainer.urdf, scenario.controller, est))
+    measured = enc.GetOutputPort("measured_state")
+    builder.Connect(measured, ctrl.GetInputPort("measured_state"))
+    builder.Connect(desired_state, ctrl.GetInputPort("desired_state"))
+    builder.Connect(desired_acc, ctrl.GetInputPort("desired_acceleration"))
+    hand, presence = None, None
+    if has_hand:
+        hand = builder.AddNamedSystem("hand", SimulatedHand(scenario.hand))
+        builder.Connect(trainer.state, hand.GetInputPort("state"))
+        builder.Connect(hand.GetOutputPort("hand_force"), trainer.generalized_force_inputs[0])
+        if scenario.hand.mode == "intent":
+            builder.Connect(desired_state, hand.GetInputPort("intended_state"))
+        presence = hand.GetOutputPort("presence")
+    sup, estop = add_supervisor(builder, trainer, ctrl.GetOutputPort("actuation"),
+                                ctrl.GetOutputPort("gravity_hold"), measured, presence, scenario.supervisor,
+                                "active")
+    logs = {"log_state": LogVectorOutput(trainer.state, builder, 1e-3),
+            "log_flags": LogVectorOutput(sup.GetOutputPort("supervisor_flags"), builder, 1e-3)}
+    if presence is not None:
+        logs["log_presence"] = LogVectorOutput(presence, builder, 1e-3)
+    diagram = builder.Build()
+    return {"diagram": diagram, "plant": trainer.plant, "permutation": trainer.permutation,
+            "trajectory": traj, "supervisor": sup, "estop": estop, "hand": hand, "controller": ctrl, **logs}
+
+
+def presence_stop_time(built: dict, leave_at_s: float, duration_s: float, rest_speed=None) -> float:
+    """Simulate ``build_supervised_guidance`` output and return the time (s) from the hand leaving
+    (``leave_at_s``) until both arms are at rest (every joint below ``rest_speed``, default the
+    supervisor's), or ``inf``."""
+    from pydrake.systems.analysis import Simulator
+
+    diagram, plant, perm = built["diagram"], built["plant"], built["permutation"]
+    ctx = diagram.CreateDefaultContext()
+    plant_ctx = plant.GetMyMutableContextFromRoot(ctx)
+    plant.SetPositions(plant_ctx, perm.T @ built["trajectory"].q[0])
+    sim = Simulator(diagram, ctx)
+    sim.Initialize()
+    sim.AdvanceTo(duration_s)
+    log = built["log_state"].FindLog(ctx)
+    t, v = log.sample_times(), log.data()[N_JOINTS:].T
+    sup_cfg = built["supervisor"].law.config
+    rest = np.tile(sup_cfg.rest_speed, 2) if rest_speed is None else np.asarray(rest_speed)
+    at_rest = np.all(np.abs(v) < rest, axis=1)
+    after = np.flatnonzero((t >= leave_at_s) & at_rest)
+    # at rest from then on (not a zero crossing)
+    for k in after:
+        if np.all(at_rest[k:]):
+            return float(t[k] - leave_at_s)
+    return float("inf")
+
+
 # --- the friction experiment (3.4.2) on the diagram ---------------------------------------------
 
 
@@ -360,5 +462,6 @@ def run_friction_experiment(scenario, progress: bool = True) -> FrictionExperime
 
 
 __all__ = ["wire_haptics", "trainee_trajectory", "run_friction_method", "friction_scenario",
-           "run_friction_experiment", "FrictionExperimentResult",
+           "run_friction_experiment", "FrictionExperimentResult", "add_supervisor",
+           "build_supervised_guidance", "presence_stop_time",
            "experiment_speeds", "EXPERIMENT_JOINT", "EXPERIMENT_START"]
