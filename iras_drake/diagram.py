@@ -81,12 +81,24 @@ class BuiltDiagram:
 
 
 def _reference(scenario: Scenario) -> JointTrajectory:
+    """The reference as samples (the skill model's GMR is sampled at ``trajectory.rate_hz``)."""
     tr = scenario.trajectory
     if tr.source == "builtin":
         return builtin_trajectory(tr.duration_s, tr.rate_hz)
     if tr.source == "csv":
         return load_trajectory_csv(tr.path)
-    raise NotImplementedError(f"trajectory.source = {tr.source!r} is not available yet")
+    from pathlib import Path
+
+    from iras_drake.learning.pipeline import SkillModel
+    from iras_drake.learning.trajectory import GmrTrajectory
+    from iras_drake.trainer.trajectory import validate_trajectory
+
+    if not Path(tr.path).exists():
+        raise FileNotFoundError(f"trajectory.path = {tr.path!r}: no skill model there")
+    gmr = GmrTrajectory(SkillModel.load(tr.path), tr.duration_s if tr.duration_s > 0 else None)
+    t = np.arange(0.0, gmr.duration_s + 0.5 / tr.rate_hz, 1.0 / tr.rate_hz)
+    q = np.array([gmr.evaluate(min(ti, gmr.duration_s))[0] for ti in t])
+    return validate_trajectory(t, q, f"skill model {tr.path}")
 
 
 def add_trajectory_source(builder: DiagramBuilder, traj: JointTrajectory):
@@ -119,6 +131,7 @@ class CommonParts:
     force_sensors: ForceSensors
     hand: SimulatedHand | None
     systems: dict[str, object]
+    patient: object | None = None  # PatientHandles (iras_drake.systems.patient_wiring), if any
 
 
 def _wire_complete_guidance(builder: DiagramBuilder, common: CommonParts, scenario: Scenario) -> dict:
@@ -133,14 +146,238 @@ def _wire_complete_guidance(builder: DiagramBuilder, common: CommonParts, scenar
     builder.Connect(common.encoders.GetOutputPort("measured_state"), ctrl.GetInputPort("measured_state"))
     builder.Connect(desired_state, ctrl.GetInputPort("desired_state"))
     builder.Connect(desired_acc, ctrl.GetInputPort("desired_acceleration"))
-    builder.Connect(ctrl.GetOutputPort("actuation"), trainer.actuation)
     if common.hand is not None and scenario.hand.mode == "intent":
         builder.Connect(desired_state, common.hand.GetInputPort("intended_state"))
+    sup = _supervisor(builder, common, scenario, "active", ctrl.GetOutputPort("actuation"),
+                      ctrl.GetOutputPort("gravity_hold"))
+    builder.Connect(sup.GetOutputPort("actuation"), common.trainer.actuation)
     return {
         "trajectory": traj,
-        "systems": {"reference": src, "controller": ctrl},
-        "log": {"desired_state": desired_state, "actuation": ctrl.GetOutputPort("actuation")},
+        "systems": {"reference": src, "controller": ctrl, "supervisor": sup},
+        "log": {"desired_state": desired_state, "actuation": sup.GetOutputPort("actuation"),
+                "supervisor_flags": sup.GetOutputPort("supervisor_flags")},
     }
+
+
+def _supervisor(builder: DiagramBuilder, common: CommonParts, scenario: Scenario, mode: str,
+                command, gravity_hold, name: str = "supervisor"):
+    """The safety supervisor between a controller's ``command`` and the plant (issue 3).
+
+    Presence comes from the hand's laser sensors; with no hand at all (the unattended test of
+    3.4.1) the presence check reads "present". An ``estop`` input (1) is a named constant
+    source, ``estop``, whose value a test or a user interface can change.
+    """
+    from iras_drake.systems.force_controller import PlantModel
+    from iras_drake.systems.supervisor import SafetySupervisor
+
+    trainer = common.trainer
+    sup = builder.AddNamedSystem(name, SafetySupervisor(
+        scenario.supervisor, mode, PlantModel(trainer.plant, trainer.permutation)))
+    estop = common.systems.get("estop")
+    if estop is None:
+        estop = builder.AddNamedSystem("estop", ConstantVectorSource(np.zeros(1)))
+    if common.hand is not None:
+        presence = common.hand.GetOutputPort("presence")
+    elif "presence_bypassed" in common.systems:
+        presence = common.systems["presence_bypassed"].get_output_port()
+    else:
+        bypass = builder.AddNamedSystem("presence_bypassed", ConstantVectorSource(np.ones(2)))
+        common.systems["presence_bypassed"] = bypass
+        presence = bypass.get_output_port()
+    builder.Connect(command, sup.GetInputPort("actuation_command"))
+    builder.Connect(gravity_hold, sup.GetInputPort("gravity_hold"))
+    builder.Connect(common.encoders.GetOutputPort("measured_state"), sup.GetInputPort("measured_state"))
+    builder.Connect(presence, sup.GetInputPort("presence"))
+    builder.Connect(estop.get_output_port(), sup.GetInputPort("estop"))
+    common.systems["estop"] = estop
+    return sup
+
+
+def _zoh_source(builder: DiagramBuilder, name: str, values: np.ndarray):
+    """A zero-order-hold TrajectorySource holding ``values`` (k,) from t = 0 (update it per trial)."""
+    from pydrake.systems.primitives import TrajectorySource
+    from pydrake.trajectories import PiecewisePolynomial
+
+    v = np.asarray(values, float).reshape(-1, 1)
+    return builder.AddNamedSystem(name, TrajectorySource(
+        PiecewisePolynomial.ZeroOrderHold([0.0, 1.0], np.hstack([v, v]))))
+
+
+def _switch(builder: DiagramBuilder, name: str, size: int, inputs: dict):
+    """A C++ PortSwitch over named ``inputs`` (name -> output port) and its selector source."""
+    from pydrake.common.value import AbstractValue
+    from pydrake.systems.framework import InputPortIndex
+    from pydrake.systems.primitives import ConstantValueSource, PortSwitch
+
+    sw = builder.AddNamedSystem(name, PortSwitch(size))
+    index = {}
+    for k, port in inputs.items():
+        inp = sw.DeclareInputPort(k)
+        builder.Connect(port, inp)
+        index[k] = inp.get_index()
+    sel = builder.AddNamedSystem(f"{name}_selector",
+                                 ConstantValueSource(AbstractValue.Make(InputPortIndex(0))))
+    builder.Connect(sel.get_output_port(), sw.get_port_selector_input_port())
+    return sw, sel, index
+
+
+#: Per phase: which controller drives the plant, whether cues are on, what the hand intends.
+PHASE_ROUTES = {
+    "familiarisation": ("passive", "none", "plan"),
+    "guided": ("active", "none", "reference"),
+    "practice": ("passive", "cue", "plan"),
+    "test": ("passive", "none", "plan"),
+}
+
+
+def _wire_training(builder: DiagramBuilder, common: CommonParts, scenario: Scenario) -> dict:
+    """The whole training loop (issue 9) behind one phase switch; see :data:`PHASE_ROUTES`.
+
+    Guided replay: the expert model's GMR source drives the computed-torque controller
+    (complete guidance) while the trainee's hand goes along. Familiarisation, practice, test: the
+    passive force controller with friction compensation renders the haptic output while the
+    trainee's hand follows their own plan (``trainee_plan``, a joint trajectory updated per
+    trial); in practice the output is the intention-aware cue, whose subtask model the online
+    estimator picks. Each controller has its own safety supervisor (active / passive semantics)
+    and the switch picks which one reaches the plant.
+    """
+    from pydrake.systems.primitives import TrajectorySource
+    from pydrake.trajectories import PiecewisePolynomial
+
+    from iras_drake.control.force_control import axis_radii
+    from iras_drake.control.friction_compensation import make_compensator
+    from iras_drake.control.intent_cue import IntentAwareCueLaw, subtask_paths
+    from iras_drake.learning.pipeline import SkillModel
+    from iras_drake.systems.force_controller import ForceController, PlantModel
+    from iras_drake.systems.friction_compensator import FrictionCompensatorSystem
+    from iras_drake.systems.gmr_source import GmrTrajectorySource
+    from iras_drake.systems.intent_cue import IntentAwareCue
+
+    cfg = scenario.training
+    if cfg is None:
+        raise ValueError("mode = 'training' needs a training: section (skill_model, recognizer)")
+    if common.hand is None or scenario.hand.mode != "intent":
+        raise ValueError(f"hand.mode = {scenario.hand.mode!r}: the training loop needs 'intent' "
+                         "(the simulated trainee's hand)")
+    from pathlib import Path
+
+    if not Path(cfg.skill_model).exists():
+        raise FileNotFoundError(f"training.skill_model = {cfg.skill_model!r}: no model folder there")
+    model = SkillModel.load(cfg.skill_model)
+    names = tuple(model.meta.get("subtask_names") or model.subtasks.keys())
+    if not model.subtasks:
+        raise ValueError(f"training.skill_model = {cfg.skill_model!r}: the model has no subtasks "
+                         f"(task {model.task!r}); the training loop needs one model per subtask")
+    trainer, measured = common.trainer, common.encoders.GetOutputPort("measured_state")
+    systems: dict[str, object] = {}
+
+    # guided replay: GMR reference -> computed torque -> active supervisor
+    ref = builder.AddNamedSystem("reference", GmrTrajectorySource(model, limit_policy="clip"))
+    ctrl_cfg = scenario.controller
+    est_f = JointFriction(tuple(p.scaled(ctrl_cfg.friction_scale) for p in scenario.plant.friction.per_arm()))
+    if trainer.friction is not None:
+        est_f.bands = trainer.friction.law.bands
+    ct = builder.AddNamedSystem("controller", ComputedTorqueController(trainer.urdf, ctrl_cfg, est_f))
+    builder.Connect(measured, ct.GetInputPort("measured_state"))
+    builder.Connect(ref.GetOutputPort("desired_state"), ct.GetInputPort("desired_state"))
+    builder.Connect(ref.GetOutputPort("desired_acceleration"), ct.GetInputPort("desired_acceleration"))
+
+    # practice: estimator -> intention-aware cue -> force control -> passive supervisor
+    if cfg.force_subtask >= 0:
+        post = np.zeros(len(names))
+        post[min(cfg.force_subtask, len(names) - 1)] = 1.0
+        posterior = builder.AddNamedSystem("forced_subtask", ConstantVectorSource(post)).get_output_port()
+    else:
+        from iras_drake.recognition.stacked import StackedHMM
+        from iras_drake.systems.intention_estimator import IntentionEstimator
+
+        if not Path(cfg.recognizer).exists():
+            raise FileNotFoundError(f"training.recognizer = {cfg.recognizer!r}: no model folder there")
+        est = builder.AddNamedSystem("intention_estimator", IntentionEstimator(
+            StackedHMM.load(cfg.recognizer), cfg.estimator_rate_hz))
+        builder.Connect(trainer.state, est.GetInputPort("state"))
+        posterior = est.GetOutputPort("subtask_posterior")
+        systems["intention_estimator"] = est
+    paths = subtask_paths(model)
+    radii = axis_radii(scenario.compensation.axes())
+    law = IntentAwareCueLaw(scenario.haptic_cue, {names.index(k): p for k, p in paths.items()},
+                            len(names), cfg.min_confidence)
+    cue = builder.AddNamedSystem("intent_cue", IntentAwareCue(law, radii))
+    builder.Connect(measured, cue.GetInputPort("measured_state"))
+    builder.Connect(posterior, cue.GetInputPort("subtask_posterior"))
+    no_cue = builder.AddNamedSystem("no_haptic_cue", ConstantVectorSource(np.zeros(N_JOINTS)))
+    fdes_sw, fdes_sel, fdes_idx = _switch(builder, "haptic_output_switch", N_JOINTS, {
+        "cue": cue.GetOutputPort("haptic_force_desired"), "none": no_cue.get_output_port()})
+    f_des = fdes_sw.get_output_port()
+    pm = PlantModel(trainer.plant, trainer.permutation)
+    fc_cfg = scenario.force_control
+    wrench = common.force_sensors.GetOutputPort("handle_wrench")
+    fc = builder.AddNamedSystem("force_controller", ForceController(pm, fc_cfg, radii,
+                                                                     scenario.hand.handle_offset_m))
+    comp = builder.AddNamedSystem("friction_compensator", FrictionCompensatorSystem(
+        make_compensator(scenario.compensation, fc_cfg.period_s), pm, fc_cfg.period_s,
+        scenario.hand.handle_offset_m))
+    builder.Connect(measured, fc.GetInputPort("measured_state"))
+    builder.Connect(wrench, fc.GetInputPort("handle_wrench"))
+    builder.Connect(f_des, fc.GetInputPort("haptic_force_desired"))
+    builder.Connect(comp.GetOutputPort("friction_compensation"), fc.GetInputPort("friction_compensation"))
+    builder.Connect(measured, comp.GetInputPort("measured_state"))
+    builder.Connect(f_des, comp.GetInputPort("haptic_force_desired"))
+    builder.Connect(wrench, comp.GetInputPort("handle_wrench"))
+
+    # one supervisor per controller, the phase switch picks which reaches the plant
+    sup_a = _supervisor(builder, common, scenario, "active", ct.GetOutputPort("actuation"),
+                        ct.GetOutputPort("gravity_hold"), "supervisor_active")
+    sup_p = _supervisor(builder, common, scenario, "passive", fc.GetOutputPort("actuation_command"),
+                        fc.GetOutputPort("gravity_hold"), "supervisor_passive")
+    act_sw, act_sel, act_idx = _switch(builder, "controller_switch", N_JOINTS, {
+        "active": sup_a.GetOutputPort("actuation"), "passive": sup_p.GetOutputPort("actuation")})
+    builder.Connect(act_sw.get_output_port(), trainer.actuation)
+    builder.Connect(act_sw.get_output_port(), comp.GetInputPort("actuation"))
+
+    # the trainee's hand: their own plan, or going along with the guided reference
+    plan = builder.AddNamedSystem("trainee_plan", TrajectorySource(
+        PiecewisePolynomial.ZeroOrderHold([0.0, 1.0], np.zeros((N_JOINTS, 2))), output_derivative_order=1))
+    intent_sw, intent_sel, intent_idx = _switch(builder, "intent_switch", 2 * N_JOINTS, {
+        "plan": plan.get_output_port(), "reference": ref.GetOutputPort("desired_state")})
+    builder.Connect(intent_sw.get_output_port(), common.hand.GetInputPort("intended_state"))
+
+    # what the patient and the recorder see: tools and footswitch of the plan (updated per trial)
+    tools = _zoh_source(builder, "tool_id", np.array([0.0, 1.0]))
+    foot = _zoh_source(builder, "footswitch", np.zeros(1))
+    record = {"tool_id": tools.get_output_port(), "footswitch": foot.get_output_port()}
+    if common.patient is not None:
+        builder.Connect(tools.get_output_port(), common.patient.tool_id)
+        builder.Connect(foot.get_output_port(), common.patient.footswitch)
+
+    systems.update(reference=ref, controller=ct, intent_cue=cue, force_controller=fc,
+                   friction_compensator=comp, supervisor_active=sup_a, supervisor_passive=sup_p,
+                   trainee_plan=plan, tool_id=tools, footswitch=foot)
+    switches = {"controller_switch": (act_sel, act_idx), "haptic_output_switch": (fdes_sel, fdes_idx),
+                "intent_switch": (intent_sel, intent_idx)}
+    return {
+        "systems": systems,
+        "haptic_force_desired": f_des,
+        "record": record,
+        "log": {"desired_state": ref.GetOutputPort("desired_state"),
+                "actuation": act_sw.get_output_port(),
+                "cue_force": cue.GetOutputPort("cue_force"),
+                "active_subtask": cue.GetOutputPort("active_subtask"),
+                "cue_deviation": cue.GetOutputPort("deviation"), "subtask_posterior": posterior},
+        "extra": {"switches": switches, "skill_model": model, "subtask_names": names},
+    }
+
+
+def set_phase(built: BuiltDiagram, context, phase: str) -> None:
+    """Route a training Diagram's context to ``phase`` (``familiarisation``, ``guided``,
+    ``practice``, ``test``): which controller drives the plant, cue on or off, the hand's intent."""
+    from pydrake.systems.framework import InputPortIndex
+
+    if phase not in PHASE_ROUTES:
+        raise ValueError(f"phase = {phase!r}: must be one of {list(PHASE_ROUTES)}")
+    for (sel, idx), choice in zip(built.extra["switches"].values(), PHASE_ROUTES[phase], strict=True):
+        sel.get_mutable_source_value(sel.GetMyMutableContextFromRoot(context)).set_value(
+            InputPortIndex(int(idx[choice])))
 
 
 def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None) -> BuiltDiagram:
@@ -156,10 +393,24 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None) -> BuiltDi
     builder = DiagramBuilder()
     systems: dict[str, object] = {}
     has_hand = scenario.hand.mode != "none"
-    trainer = add_trainer_plant(builder, scenario.plant, n_force_inputs=1 if has_hand else 0)
+    direct_tissue = scenario.patient is not None and scenario.patient.rendering == "direct"
+    trainer = add_trainer_plant(builder, scenario.plant, n_force_inputs=int(has_hand) + int(direct_tissue))
+    forces = list(trainer.generalized_force_inputs)
     systems["plant"] = trainer.plant
     if trainer.friction is not None:
         systems["friction"] = trainer.friction
+    if meshcat is None and scenario.visualizer.enabled:
+        meshcat = Meshcat()
+    patient = None
+    if scenario.patient is not None:
+        from iras_drake.systems.patient_wiring import add_patient
+
+        patient = add_patient(builder, trainer, meshcat, scenario.patient)
+        systems.update(patient=patient.interaction)
+        if patient.drawing is not None:
+            systems["patient_scene"] = patient.drawing
+        if direct_tissue:
+            builder.Connect(patient.tissue_force, forces.pop())
 
     enc = builder.AddNamedSystem("encoders", Encoders(scenario.sensors.encoder_quantisation))
     builder.Connect(trainer.state, enc.get_input_port())
@@ -172,16 +423,18 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None) -> BuiltDi
     if has_hand:
         hand = builder.AddNamedSystem("hand", SimulatedHand(scenario.hand))
         builder.Connect(trainer.state, hand.GetInputPort("state"))
-        builder.Connect(hand.GetOutputPort("hand_force"), trainer.generalized_force_inputs[0])
+        builder.Connect(hand.GetOutputPort("hand_force"), forces.pop())
         builder.Connect(hand.GetOutputPort("hand_wrench"), sensors.GetInputPort("wrench"))
         systems["hand"] = hand
     else:
         none = builder.AddNamedSystem("no_hand_wrench", ConstantVectorSource(np.zeros(12)))
         builder.Connect(none.get_output_port(), sensors.GetInputPort("wrench"))
 
-    common = CommonParts(trainer, enc, sensors, hand, systems)
+    common = CommonParts(trainer, enc, sensors, hand, systems, patient)
     if scenario.mode == "complete_guidance":
         wired = _wire_complete_guidance(builder, common, scenario)
+    elif scenario.mode == "training":
+        wired = _wire_training(builder, common, scenario)
     else:
         from iras_drake.systems.haptics_wiring import wire_haptics
 
@@ -202,15 +455,26 @@ def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None) -> BuiltDi
         loggers[name] = LogVectorOutput(port, builder, period)
         loggers[name].set_name(f"log_{name}")
 
+    if scenario.recorder is not None:
+        from iras_drake.systems.recorder import Recorder
+
+        rec = builder.AddNamedSystem("recorder", Recorder(scenario.recorder.rate_hz))
+        builder.Connect(trainer.state, rec.GetInputPort("state"))
+        builder.Connect(sensors.GetOutputPort("handle_wrench"), rec.GetInputPort("handle_wrench"))
+        if patient is not None:
+            builder.Connect(patient.events, rec.GetInputPort("events"))
+        for name, port in wired.get("record", {}).items():
+            builder.Connect(port, rec.GetInputPort(name))
+        systems["recorder"] = rec
+
     visualizer = None
-    if meshcat is not None or scenario.visualizer.enabled:
-        if meshcat is None:
-            meshcat = Meshcat()
+    if meshcat is not None:
         params = MeshcatVisualizerParams()
         params.publish_period = scenario.visualizer.publish_period_s
         visualizer = MeshcatVisualizer.AddToBuilder(builder, trainer.scene_graph, meshcat, params)
 
     diagram = builder.Build()
     diagram.set_name(scenario.name)
+    extra = {"permutation": trainer.permutation, **wired.get("extra", {})}
     return BuiltDiagram(diagram, scenario, trainer.plant, trainer.scene_graph, systems, loggers,
-                        wired.get("trajectory"), meshcat, visualizer, {"permutation": trainer.permutation})
+                        wired.get("trajectory"), meshcat, visualizer, extra)

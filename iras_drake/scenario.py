@@ -21,6 +21,7 @@ from iras_drake.control.config import (
     SupervisorConfig,
 )
 from iras_drake.operator.hand import HandConfig
+from iras_drake.patient.config import PatientConfig
 from iras_drake.trainer.config import PlantConfig, SensorConfig
 
 
@@ -30,8 +31,9 @@ class TrajectoryConfig:
 
     ``source``: ``builtin`` (the demo path of :func:`iras_drake.trainer.trajectory.builtin_trajectory`,
     ``duration_s`` long, sampled at ``rate_hz``), ``csv`` (a recorded trajectory at ``path``:
-    columns time, 10 joints; s, rad, m) or ``skill_model`` (a learned model at ``path``, replayed
-    by GMR over ``duration_s``).
+    columns time, 10 joints; s, rad, m) or ``skill_model`` (a model folder written by
+    ``iras learn`` at ``path``, replayed by GMR over ``duration_s``; ``duration_s`` <= 0 keeps the
+    model's own duration).
     """
 
     source: Literal["builtin", "csv", "skill_model"] = "builtin"
@@ -40,7 +42,8 @@ class TrajectoryConfig:
     rate_hz: float = 100.0
 
     def __post_init__(self) -> None:
-        check_positive("trajectory.duration_s", self.duration_s)
+        if self.source != "skill_model":
+            check_positive("trajectory.duration_s", self.duration_s)
         check_positive("trajectory.rate_hz", self.rate_hz)
         if self.source != "builtin":
             check(bool(self.path), "trajectory.path", self.path, f"required for source {self.source!r}")
@@ -68,18 +71,70 @@ class LoggingConfig:
 
 
 @dataclass
+class RecorderConfig:
+    """Acquisition: record the plant at ``rate_hz`` (the thesis used 100, 14 and 8.3 Hz).
+
+    The recorder records between ``Recorder.start(path, meta)`` and ``Recorder.stop()``; the
+    session and ``iras record`` call those.
+    """
+
+    rate_hz: float = 100.0
+
+    def __post_init__(self) -> None:
+        check_positive("recorder.rate_hz", self.rate_hz)
+
+
+Mode = Literal["complete_guidance", "passive", "haptic_cue", "friction_id", "training"]
+
+#: The phases of a training session (6.1.2) the training Diagram switches between.
+PHASES = ("familiarisation", "guided", "practice", "test")
+
+
+@dataclass
+class TrainingConfig:
+    """The training loop (mode ``training``): the trainer, both controllers and a phase switch.
+
+    ``skill_model``: folder of the expert's learned model (``iras learn``), with per-subtask
+    models; it is the guided replay's reference (GMR source) and gives each subtask's cue path.
+    ``recognizer``: folder of the stacked HMM (the online intention estimator); with
+    ``force_subtask`` >= 0 the estimator is replaced by a constant posterior on that subtask
+    (to test wrong recognition). ``min_confidence``: the subtask posterior below which no cue is
+    given. ``estimator_rate_hz``: the data rate the estimator runs at (thesis: 42 Hz).
+    ``phase``: the phase a fresh context starts in (see :data:`PHASES`).
+    """
+
+    skill_model: str = ""
+    recognizer: str = ""
+    force_subtask: int = -1
+    min_confidence: float = 0.6
+    estimator_rate_hz: float = 42.0
+    phase: Literal["familiarisation", "guided", "practice", "test"] = "practice"
+
+    def __post_init__(self) -> None:
+        check(bool(self.skill_model), "training.skill_model", self.skill_model, "a model folder is required")
+        check(bool(self.recognizer) or self.force_subtask >= 0, "training.recognizer", self.recognizer,
+              "required unless training.force_subtask is set")
+        check(0.0 <= self.min_confidence <= 1.0, "training.min_confidence", self.min_confidence,
+              "must be in [0, 1]")
+        check_positive("training.estimator_rate_hz", self.estimator_rate_hz)
+
+
+@dataclass
 class Scenario:
     """One simulated experiment; see the section classes for units and defaults.
 
     ``mode``: ``complete_guidance`` (the active mode: the robot replays ``trajectory`` with the
     computed-torque ``controller``), ``passive`` (force control renders haptic output while the
     user operates), ``haptic_cue`` (practice with eq 3.13 cues) or ``friction_id`` (the 3.4.2
-    experiment). The last three are wired by :mod:`iras_drake.systems.haptics_wiring`.
+    experiment) -- these three are wired by :mod:`iras_drake.systems.haptics_wiring` -- or
+    ``training`` (the whole loop of issue 9: both controllers behind a phase switch, the
+    intention estimator, the intention-aware cue; needs the ``training`` section).
+    ``patient`` (optional) adds the virtual patient; ``recorder`` (optional) the trial recorder.
     """
 
     name: str = "complete_guidance"
     description: str = ""
-    mode: Literal["complete_guidance", "passive", "haptic_cue", "friction_id"] = "complete_guidance"
+    mode: Mode = "complete_guidance"
     plant: PlantConfig = field(default_factory=PlantConfig)
     sensors: SensorConfig = field(default_factory=SensorConfig)
     controller: ComputedTorqueConfig = field(default_factory=ComputedTorqueConfig)
@@ -92,6 +147,9 @@ class Scenario:
     haptic_cue: HapticCueConfig = field(default_factory=HapticCueConfig)
     supervisor: SupervisorConfig = field(default_factory=SupervisorConfig)
     friction_id: FrictionIdConfig | None = None
+    patient: PatientConfig | None = None
+    recorder: RecorderConfig | None = None
+    training: TrainingConfig | None = None
 
 
 def load_scenario(path: str | Path) -> Scenario:

@@ -39,8 +39,9 @@ class ComputedTorqueController(LeafSystem):
     """Eq 3.9: ``tau = D(q) u + C(q, v) v + g(q) + damping + f_dis``, u = reference + PID
     (:func:`iras_drake.control.computed_torque.pid_acceleration`, inlined here for speed).
 
-    Inputs ``measured_state`` (20), ``desired_state`` (20), ``desired_acceleration`` (10); output
-    ``actuation`` (10, N*m / N), updated at ``cfg.rate_hz`` and held in between (one sample of
+    Inputs ``measured_state`` (20), ``desired_state`` (20), ``desired_acceleration`` (10); outputs
+    ``actuation`` (10, N*m / N) and ``gravity_hold`` (10: the model's gravity torques, for the
+    safety supervisor's hold), updated at ``cfg.rate_hz`` and held in between (one sample of
     computation delay, as on the real controller). The dynamics come from the controller's own
     model (``inertia_scale``) and friction estimate (``friction``, eq 3.17, possibly
     mis-identified), so model mismatch is a parameter. A non-finite input holds the last output.
@@ -61,10 +62,14 @@ class ComputedTorqueController(LeafSystem):
         self._meas = self.DeclareVectorInputPort("measured_state", 2 * N_JOINTS)
         self._des = self.DeclareVectorInputPort("desired_state", 2 * N_JOINTS)
         self._acc = self.DeclareVectorInputPort("desired_acceleration", N_JOINTS)
-        self._x = self.DeclareDiscreteState(2 * N_JOINTS)  # [actuation | error integral]
+        self._x = self.DeclareDiscreteState(3 * N_JOINTS)  # [actuation | error integral | gravity]
         self.DeclarePeriodicDiscreteUpdateEvent(self._dt, 0.0, self._update)
         self.DeclareVectorOutputPort("actuation", N_JOINTS, self._output,
                                      prerequisites_of_calc={self.xd_ticket()})
+        self.DeclareVectorOutputPort(
+            "gravity_hold", N_JOINTS,
+            lambda c, o: o.SetFromVector(c.get_discrete_state(self._x).get_value()[2 * N_JOINTS:]),
+            prerequisites_of_calc={self.xd_ticket()})
 
     @property
     def config(self) -> ComputedTorqueConfig:
@@ -84,14 +89,16 @@ class ComputedTorqueController(LeafSystem):
         x = context.get_discrete_state(self._x).get_value()
         e = xd[:n] - xm[:n]
         lim = self._cfg.integral_limit
-        integral = np.clip(x[n:] + e * self._dt, -lim, lim)
+        integral = np.clip(x[n : 2 * n] + e * self._dt, -lim, lim)
         u = ad + self._kd * (xd[n:] - xm[n:]) + self._kp * e + self._ki * integral  # eq 3.9's u
         plant, ctx = self._plant, self._ctx
         plant.SetPositionsAndVelocities(ctx, xm[self._to_plant_x])
         plant.CalcForceElementsContribution(ctx, self._forces)
         tau = plant.CalcInverseDynamics(ctx, u[self._to_plant], self._forces)[self._to_project]
+        gravity = -plant.CalcGravityGeneralizedForces(ctx)[self._to_project]
         if self._friction is not None:
             tau -= self._friction.torque(xd[n:] if self._use_desired_v else xm[n:])
         out = discrete_state.get_mutable_value(self._x)
         out[:n] = np.clip(tau, -self._limits, self._limits)
-        out[n:] = integral
+        out[n : 2 * n] = integral
+        out[2 * n :] = gravity

@@ -76,7 +76,7 @@ def builtin_trajectory(duration_s: float = 20.0, rate_hz: float = 100.0) -> Join
     """The demo's two-arm trajectory, sampled at ``rate_hz`` (the thesis recorded at 100 Hz).
 
     Each tip moves about a centre 0.2 m below its trocar on a smooth closed path spanning about
-    0.2 m on every axis (world frame), roll sweeps +-45 deg and the grasp opens to 40 deg; the
+    0.2 m on every axis (world frame), roll sweeps +-45 deg and the grasp opens from 8 to 48 deg; the
     path starts and ends at rest (quintic ramps of 2 s).
     """
     t = np.arange(0.0, duration_s + 0.5 / rate_hz, 1.0 / rate_hz)
@@ -94,7 +94,7 @@ def builtin_trajectory(duration_s: float = 20.0, rate_hz: float = 100.0) -> Join
         ], axis=-1)
         p = centre + win[:, None] * d
         roll = np.deg2rad(45.0) * win * np.sin(0.5 * w * tau + a)
-        grasp = np.deg2rad(20.0) * win * (1 - np.cos(1.5 * w * tau))
+        grasp = np.deg2rad(8.0) + np.deg2rad(20.0) * win * (1 - np.cos(1.5 * w * tau))
         q[:, 5 * a : 5 * a + 5] = joints_from_tip_world(p, arm, roll=roll, grasp=grasp)
     return validate_trajectory(t, q, "builtin_trajectory")
 

@@ -1,0 +1,57 @@
+"""LeafSystem of intention-aware haptic cue guidance (:mod:`iras_drake.control.intent_cue`)."""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.systems.framework import LeafSystem
+
+from iras_drake.control.force_control import axis_radii, cartesian_to_joint
+from iras_drake.control.intent_cue import IntentAwareCueLaw
+from iras_drake.conventions import N_JOINTS
+from iras_drake.trainer.kinematics import tip_position_world
+
+
+class IntentAwareCue(LeafSystem):
+    """Inputs ``measured_state`` (20) and ``subtask_posterior`` (n_subtasks, from the intention
+    estimator); outputs ``haptic_force_desired`` (10: per-axis N for the force controller),
+    ``cue_force`` (6: per arm world-frame tip force, N), ``active_subtask`` (1: the subtask whose
+    model gave the reference, -1 none) and ``deviation`` (2: |t_m - t_n| per arm, m). Sampled every
+    ``config.period_s``; the laws' progress is kept in the law object and reset by :meth:`reset`.
+    """
+
+    def __init__(self, law: IntentAwareCueLaw, radii=None) -> None:
+        super().__init__()
+        self._law = law
+        self._radii = axis_radii() if radii is None else np.asarray(radii, float)
+        self._state = self.DeclareVectorInputPort("measured_state", 2 * N_JOINTS)
+        self._post = self.DeclareVectorInputPort("subtask_posterior", law.n_subtasks)
+        self._x = self.DeclareDiscreteState(N_JOINTS + 6 + 1 + 2)
+        self.DeclarePeriodicDiscreteUpdateEvent(law.config.period_s, 0.0, self._update)
+        dep = {self.xd_ticket()}
+
+        def out(lo, hi):
+            return lambda c, o: o.SetFromVector(c.get_discrete_state(self._x).get_value()[lo:hi])
+
+        n = N_JOINTS
+        self.DeclareVectorOutputPort("haptic_force_desired", n, out(0, n), prerequisites_of_calc=dep)
+        self.DeclareVectorOutputPort("cue_force", 6, out(n, n + 6), prerequisites_of_calc=dep)
+        self.DeclareVectorOutputPort("active_subtask", 1, out(n + 6, n + 7), prerequisites_of_calc=dep)
+        self.DeclareVectorOutputPort("deviation", 2, out(n + 7, n + 9), prerequisites_of_calc=dep)
+
+    @property
+    def law(self) -> IntentAwareCueLaw:
+        """The pure law (its per-subtask progress lives here)."""
+        return self._law
+
+    def reset(self) -> None:
+        """Start a new trial: every subtask's progress back to its start."""
+        self._law.reset()
+
+    def _update(self, context, discrete_state) -> None:
+        q = self._state.Eval(context)[:N_JOINTS]
+        if not np.all(np.isfinite(q)):
+            return
+        f = self._law.step(context.get_time(), tip_position_world(q), self._post.Eval(context))
+        f_axis = cartesian_to_joint(q, f) / self._radii
+        discrete_state.get_mutable_vector(self._x).SetFromVector(
+            np.concatenate([f_axis, f.ravel(), [self._law.active], self._law.deviation]))
