@@ -179,3 +179,12 @@ def test_guidance_from_the_gmr_source_tracks_within_one_millimetre(tmp_path, mod
     from iras_drake.trainer.kinematics import tip_position_world
 
     assert np.all(np.ptp(tip_position_world(q_ref), axis=0).max(axis=-1) > 0.02)
+
+
+def test_scenario_file_for_skill_guidance_loads_strictly():
+    from iras_drake.conventions import repo_root
+    from iras_drake.scenario import load_scenario
+
+    sc = load_scenario(repo_root() / "diagrams" / "guidance_skill_model.yaml")
+    assert sc.mode == "complete_guidance" and sc.trajectory.source == "skill_model"
+    assert sc.trajectory.path == "models/skills/tissue_division" and sc.trajectory.duration_s > 0
