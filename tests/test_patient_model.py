@@ -360,3 +360,13 @@ def test_scene_file_with_meshes_and_bad_scene_files(tmp_path):
     (tmp_path / "torus.yaml").write_text(yaml.safe_dump(data))
     with pytest.raises(ConfigError, match="liver.shape = 'torus'"):
         load_scene(tmp_path / "torus.yaml")
+
+
+def test_energised_hook_touching_the_liver_bleeds(model):
+    bottom = np.array([0.0, 0.075, -0.170])  # the liver's underside on its principal axis
+    p = bottom - [0, 0, LIBRARY["hook_electrode"].tip_radius_m - 0.0005]  # 0.5 mm into it
+    cold = run(model, [(state(PARK_L, p), False)] * 3)
+    assert kinds(cold[-1]) == []  # 0.5 mm is far less than the collision depth
+    hot = run(model, [(state(PARK_L, p), False), (state(PARK_L, p), True), (state(PARK_L, p), True)])
+    ev = [e for e in hot[-1].events if e.kind == "bleeding"]
+    assert len(ev) == 1 and ev[0].time == pytest.approx(0.01) and ev[0].info["tissue"] == "liver"

@@ -34,8 +34,9 @@ class PatientConfig:
     count on the duct when its surface passes within ``duct_capture_m`` of the jaws (a segment of
     the tool's jaw length from the tip back along the shaft). Bleeding: a tip deeper than
     ``collision_depth_m`` (sharp or energised tools:
-    scissors, hook) or ``blunt_collision_depth_m`` (the others; none while they hold tissue) in a
-    vascular structure (collision), or a grasp tool's handle opened beyond
+    scissors, hook; the hook energised by the footswitch at any depth) or
+    ``blunt_collision_depth_m`` (the others; none while they hold tissue) in a vascular structure
+    (collision), or a grasp tool's handle opened beyond
     ``handle_open_threshold_rad`` with the jaws in tissue. Perfusion: contact pressure (force over
     the tip's cross-section) beyond ``pressure_threshold_pa``. Each trigger fires once on its
     rising edge and re-arms only after its condition clearly ended (hysteresis: the tip out of

@@ -28,9 +28,10 @@ event ``kind``      fires when
                     ``s``, ``between_clips``, ``clips_gallbladder_side``, ``clips_common_side``,
                     ``cut_site_distance_m``); the first cut divides the duct
 ``bleeding``        a tip deeper than ``collision_depth_m`` (scissors, hook; blunt tools
-                    ``blunt_collision_depth_m``, none while holding tissue) in a vascular
-                    structure (``info.trigger`` ``collision``), or a grasp tool's handle opened beyond
-                    ``handle_open_threshold_rad`` with the jaws in tissue (``handle_opening``)
+                    ``blunt_collision_depth_m``, none while holding tissue; the energised hook
+                    at any depth) in a vascular structure (``info.trigger`` ``collision``),
+                    or a grasp tool's handle opened beyond ``handle_open_threshold_rad`` with
+                    the jaws in tissue (``handle_opening``)
 ``perfusion``       the contact pressure exceeds ``pressure_threshold_pa`` (``pressure``)
 ==================  ==========================================================================
 
@@ -359,6 +360,8 @@ class PatientModel:
             # Bleeding and perfusion triggers.
             traumatic = tool.sharp or tool.action == "cautery"
             depth = cfg.collision_depth_m if traumatic else cfg.blunt_collision_depth_m
+            if tool.action == "cautery" and footswitch:
+                depth = 0.0  # an energised hook burns any vascular tissue it touches
             for c in contacts:
                 if self.scene.organs[c.organ].tissue.vascular and (traumatic or hold is None):
                     if rising(f"collision:{arm}:{c.organ}", c.delta > depth, c.delta > 0):
