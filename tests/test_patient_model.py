@@ -209,7 +209,7 @@ def test_cautery_counts_only_in_dissection_zone(model):
     frames = [(state(PARK_L, zone), False), (state(PARK_L, zone), True), (state(PARK_L, zone), True),
               (state(PARK_L, zone), False), (state(PARK_L, outside), True), (state(PARK_L, outside), False)]
     out = run(model, frames)
-    assert kinds(out[1]) == ["cautery"] and out[1].smoke
+    assert kinds(out[1]) == ["cautery"] and out[1].smoke and np.allclose(out[1].smoke_at, zone, atol=1e-9)
     assert kinds(out[2]) == ["cautery"]  # held: no second event
     assert out[2].zone_time_s == pytest.approx(0.01)
     assert kinds(out[4]) == ["cautery", "cautery_outside"]

@@ -24,7 +24,8 @@ event ``kind``      fires when
                     gallbladder end, 0..1; the nearest clip-site landmark ``site`` and its
                     distance ``site_distance_m``)
 ``clip_missed``     the same away from the duct (the clip falls)
-``cut``             the scissors, opened past ``cut_open_rad``, close over the duct (``info``:
+``cut``             the scissors, opened past ``cut_open_rad``, close with the duct within
+                    ``duct_capture_m`` of the blades (``info``:
                     ``s``, ``between_clips``, ``clips_gallbladder_side``, ``clips_common_side``,
                     ``cut_site_distance_m``); the first cut divides the duct
 ``bleeding``        a tip deeper than ``collision_depth_m`` (scissors, hook; blunt tools
@@ -105,6 +106,7 @@ class InteractionState:
     displacement: np.ndarray = field(default_factory=lambda: np.zeros(3))
     duct_strain: float = 0.0
     smoke: bool = False
+    smoke_at: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
     def __deepcopy__(self, memo) -> InteractionState:
         return self  # immutable by contract (every update builds a new one): sharing is safe
@@ -260,7 +262,7 @@ class PatientModel:
 
         wrench = np.zeros((2, 3))
         tau = np.zeros(N_JOINTS)
-        smoke = False
+        smoke, smoke_at = False, s.smoke_at
         zone_time = s.zone_time_s
         for i, arm in enumerate(ARMS):
             tool = tool_objs[i]
@@ -322,7 +324,8 @@ class PatientModel:
                     emit("cautery_outside", arm, p, tissue=deepest.organ if deepest else "")
                 if footswitch and in_zone and f"cautery:{arm}" in s.active:
                     zone_time += dt  # time burnt in the zone since the previous sample
-                smoke = smoke or (footswitch and (in_zone or deepest is not None))
+                if footswitch and (in_zone or deepest is not None):
+                    smoke, smoke_at = True, p.copy()
 
             # Clip and cut: arm by opening, act on closing.
             if tool.action in ("clip", "cut"):
@@ -389,5 +392,5 @@ class PatientModel:
             holds=tuple(holds), clips=tuple(clips), divided_at=divided_at, active=frozenset(active),
             events=s.events + tuple(events) if events else s.events, zone_time_s=zone_time,
             tissue_force=tau, tissue_wrench=wrench, tips=tips, q=q.copy(), displacement=disp,
-            duct_strain=strain, smoke=smoke,
+            duct_strain=strain, smoke=smoke, smoke_at=smoke_at,
         )

@@ -160,12 +160,11 @@ class PatientScene(LeafSystem):
             mc.SetObject(path, MSphere(0.0015), MARK_COLORS[e.kind])
             mc.SetTransform(path, RigidTransform(np.asarray(e.position, float)), t)
         self._n_marks = len(marks)
-        right_tip = s.tips[1]
         mc.SetProperty(f"{root}/smoke", "visible", bool(s.smoke), t)
-        if s.smoke:
+        if s.smoke:  # puffs rising from the burning hook
             for k in range(SMOKE_PUFFS):
                 rise = 0.003 * (k + 1) + 0.002 * ((t * 4 + 0.25 * k) % 1.0)
-                mc.SetTransform(f"{root}/smoke/puff_{k}", RigidTransform(right_tip + [0, 0, rise]), t)
+                mc.SetTransform(f"{root}/smoke/puff_{k}", RigidTransform(s.smoke_at + [0, 0, rise]), t)
         poses = tip_pose_world(s.q)
         for i, arm in enumerate(ARMS):
             path = f"{root}/tips/{arm}"
