@@ -116,3 +116,19 @@ def test_bad_volumes_are_refused(tmp_path):
         scene_from_volume(tmp_path / "junk.nii")
     with pytest.raises(FileNotFoundError, match="missing.nii"):
         scene_from_volume(tmp_path / "missing.nii")
+
+
+def test_volume_scene_is_drawn_in_meshcat(scene):
+    from pydrake.geometry import Meshcat, MeshcatParams
+
+    from iras_drake.systems.patient_scene import PatientScene
+
+    mc = Meshcat(MeshcatParams(host="localhost", port=0))
+    drawing = PatientScene(mc, scene)
+    ctx = drawing.CreateDefaultContext()
+    from iras_drake.patient.interaction import PatientModel
+
+    drawing.GetInputPort("patient_state").FixValue(ctx, PatientModel(scene).initial_state())
+    drawing.ForcedPublish(ctx)
+    for path in ("/patient/organs/liver", "/patient/gallbladder/gallbladder", "/patient/duct/segment_0"):
+        assert mc.HasPath(path), path
