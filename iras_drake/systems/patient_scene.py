@@ -120,6 +120,11 @@ class PatientScene(LeafSystem):
         mc.SetProperty(f"{path}/body", "scale", [1.0, 1.0, length], t)
         mc.SetProperty(path, "visible", True, t)
 
+    def _appear(self, path: str, time_s: float) -> None:
+        """In a recording, hide ``path`` from the start and show it from ``time_s`` on."""
+        self._meshcat.SetProperty(path, "visible", False, 0.0)
+        self._meshcat.SetProperty(path, "visible", True, float(time_s))
+
     # -- per frame ---------------------------------------------------------------------------
 
     def _publish(self, context) -> None:
@@ -150,6 +155,7 @@ class PatientScene(LeafSystem):
             path = f"{root}/clips/{k}"
             if k >= self._n_clips:
                 mc.SetObject(path, MBox(0.0015, 0.009, 0.0015), Rgba(0.75, 0.75, 0.8, 1.0))
+                self._appear(path, clip.time)
                 self._n_clips = k + 1
             mc.SetTransform(path, RigidTransform(_z_to(ab), duct.a + clip.s * ab), t)
         marks = [e for e in s.events if e.kind in MARK_COLORS]
@@ -159,6 +165,7 @@ class PatientScene(LeafSystem):
             path = f"{root}/marks/{e.kind}_{k}"
             mc.SetObject(path, MSphere(0.0015), MARK_COLORS[e.kind])
             mc.SetTransform(path, RigidTransform(np.asarray(e.position, float)), t)
+            self._appear(path, e.time)
         self._n_marks = len(marks)
         mc.SetProperty(f"{root}/smoke", "visible", bool(s.smoke), t)
         if s.smoke:  # puffs rising from the burning hook
