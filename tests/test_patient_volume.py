@@ -132,3 +132,14 @@ def test_volume_scene_is_drawn_in_meshcat(scene):
     drawing.ForcedPublish(ctx)
     for path in ("/patient/organs/liver", "/patient/gallbladder/gallbladder", "/patient/duct/segment_0"):
         assert mc.HasPath(path), path
+
+
+def test_volume_pose_moves_the_anatomy(nifti, scene):
+    pose = np.eye(4)
+    pose[:3, 3] = [0.01, -0.02, 0.03]
+    cfg = PatientConfig(volume=str(nifti), volume_pose=[float(v) for v in pose.ravel()])
+    moved = scene_for(cfg)
+    for name in ("liver", "gallbladder"):
+        assert np.allclose(moved.organs[name].vertices, scene.organs[name].vertices + pose[:3, 3])
+    assert np.allclose(moved.landmarks.point("gallbladder_body"), scene.landmarks.point("gallbladder_body")
+                       + pose[:3, 3])
