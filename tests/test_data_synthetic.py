@@ -140,3 +140,19 @@ def test_bad_input_names_the_field():
         S.generate_trial("appendectomy", S.make_profile("x", 0.5, 1), 0)
     with pytest.raises(ValueError, match="rate_hz"):
         S.generate_trial("tissue_division", S.make_profile("x", 0.5, 1), 0, rate_hz=-1.0)
+
+
+def test_learning_task_primitives_are_kinematically_distinct():
+    """Every primitive of the learning tasks ends at its own via-point: the planned end points of
+    different moving primitives of an arm, and the arm's start, are farther apart than the
+    via-point scatter (so a spatial clustering can separate them; a "hold" stays where it is)."""
+    for task in ("tissue_division", "clip_deployment"):
+        t = S.generate_trial(task, S.make_profile("S2", 0.85, 102), 0)
+        for arm in ("left", "right"):
+            segs = [sg for sg in t.meta.extra["segments"] if sg["arm"] == arm]
+            assert len({sg["primitive"] for sg in segs}) == t.meta.extra["n_primitives_true"][arm] == 5
+            start = t.measured_cp[0, 0 if arm == "left" else 1, :3]
+            ends = [np.asarray(sg["via_point"]) for sg in segs if sg["target"] is not None]
+            pts = np.vstack([start, *ends])
+            d = np.linalg.norm(pts[:, None] - pts[None], axis=-1)
+            assert d[np.triu_indices(len(pts), 1)].min() > 0.004, (task, arm)

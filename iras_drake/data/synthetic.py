@@ -47,8 +47,9 @@ SHUT = 0.0  # rad, fully shut (no tissue)
 class Segment:
     """One primitive of one arm: a minimum-jerk move to ``target`` + ``offset``.
 
-    ``target``: a landmark name, ``"@home"`` / ``"@port"`` (the arm's rest / shallow tool-change
-    position of the task), or ``None`` to stay. ``weight``: share of the phase duration.
+    ``target``: a landmark name, ``"@home"`` / ``"@port"`` / ``"@retract"`` (the arm's rest,
+    shallow tool-change and retraction positions of the task), or ``None`` to stay. ``weight``:
+    share of the phase duration.
     ``grasp``/``roll``: values (rad) reached at the end, ``None`` keeps the current one.
     ``strokes`` > 0 makes the move a back-and-forth of that many strokes along ``stroke`` (m) from
     the target, with the footswitch pressed on each forward stroke when ``footswitch``.
@@ -92,6 +93,7 @@ class TaskSpec:
     port: dict
     description: str = ""
     start: dict | None = None  # start tip position per arm (world, m); default ``home``
+    retract: dict | None = None  # where "@retract" moves to (world, m); default ``port``
 
     @property
     def subtask_names(self) -> tuple[str, ...]:
@@ -117,6 +119,7 @@ class TaskSpec:
 
 _HOME = {"left": (-0.030, 0.012, -0.100), "right": (0.030, -0.012, -0.100)}
 _PORT = {"left": (-0.045, 0.004, -0.055), "right": (0.045, -0.004, -0.055)}
+_RETRACT = {"left": (-0.040, 0.035, -0.080), "right": _PORT["right"]}
 _STRETCH = (-0.004, 0.022, 0.016)  # pull of the pouch towards the head and up, m
 _PULL = (0.0, 1.2, 0.9)  # N the left hand pulls with while holding
 
@@ -127,19 +130,20 @@ def _tissue_division() -> TaskSpec:
         Segment("grasp", 0.10, "grasp_point", grasp=CLOSED, event="grasp", load=(0.0, 0.0, -0.4)),
         Segment("stretch", 0.15, "hartmann_pouch", _STRETCH, load=_PULL),
         Segment("hold", 0.40, None),
-        Segment("release_withdraw", 0.18, "@home", grasp=OPEN, event="release", load=(0.0, 0.0, 0.0)),
+        Segment("release_withdraw", 0.18, "@retract", grasp=OPEN, event="release", load=(0.0, 0.0, 0.0)),
     )
     right = (
-        Segment("wait", 0.24, None, grasp=SHUT, roll=0.0),
-        Segment("approach", 0.18, "cut_site", (0.014, 0.0, 0.020), roll=0.3),
-        Segment("open_position", 0.16, "cut_site", (0.002, 0.0, 0.001), grasp=0.9),
-        Segment("cut", 0.12, "cut_site", (-0.002, 0.0, -0.001), grasp=SHUT, event="cut",
+        Segment("wait", 0.22, None, grasp=SHUT, roll=0.0),
+        Segment("approach", 0.20, "cut_site", (0.020, 0.004, 0.028), roll=0.3),
+        Segment("open_position", 0.18, "cut_site", (0.006, 0.0, 0.006), grasp=0.9),
+        Segment("cut", 0.16, "cut_site", (-0.005, 0.0, -0.003), grasp=SHUT, event="cut",
                 load=(-0.5, 0.0, -0.3)),
-        Segment("withdraw", 0.30, "@home", roll=0.0, load=(0.0, 0.0, 0.0)),
+        Segment("withdraw", 0.24, "@port", roll=0.0, load=(0.0, 0.0, 0.0)),
     )
     ph = PhaseSpec("tissue_division", 41.5, ("grasping_forceps", "scissors"), left, right)
     return TaskSpec("tissue_division", (ph,), 8.3, _HOME, _PORT,
-                    "thesis 4.2.1: left grasper stretches the cystic duct, right scissors divide it")
+                    "thesis 4.2.1: left grasper stretches the cystic duct, right scissors divide it",
+                    retract=_RETRACT)
 
 
 def _clip_deployment() -> TaskSpec:
@@ -148,23 +152,20 @@ def _clip_deployment() -> TaskSpec:
         Segment("grasp", 0.10, "grasp_point", grasp=CLOSED, event="grasp", load=(0.0, 0.0, -0.4)),
         Segment("stretch", 0.15, "hartmann_pouch", _STRETCH, load=_PULL),
         Segment("hold", 0.45, None),
-        Segment("release_withdraw", 0.15, "@home", grasp=OPEN, event="release", load=(0.0, 0.0, 0.0)),
+        Segment("release_withdraw", 0.15, "@retract", grasp=OPEN, event="release", load=(0.0, 0.0, 0.0)),
     )
     right = (
         Segment("wait", 0.22, None, grasp=SHUT, roll=0.0),
-        Segment("approach", 0.15, "clip_site_2", (0.014, 0.0, 0.020), grasp=OPEN, roll=-0.4),
-        Segment("place_clip_1", 0.11, "clip_site_2", (0.002, 0.0, 0.0)),
-        Segment("deploy_clip_1", 0.08, "clip_site_2", (0.0, 0.0, -0.001), grasp=SHUT, event="clip",
+        Segment("approach", 0.20, "clip_site_2", (0.016, 0.022, 0.026), grasp=OPEN, roll=-0.6),
+        Segment("place_clip", 0.18, "clip_site_2", (0.005, 0.004, 0.005)),
+        Segment("deploy_clip", 0.16, "clip_site_2", (-0.004, -0.002, -0.003), grasp=SHUT, event="clip",
                 load=(-0.3, 0.0, -0.2)),
-        Segment("place_clip_2", 0.12, "clip_site_1", (0.002, 0.0, 0.003), grasp=OPEN,
-                load=(0.0, 0.0, 0.0)),
-        Segment("deploy_clip_2", 0.08, "clip_site_1", (0.0, 0.0, -0.001), grasp=SHUT, event="clip",
-                load=(-0.3, 0.0, -0.2)),
-        Segment("withdraw", 0.24, "@home", roll=0.0, load=(0.0, 0.0, 0.0)),
+        Segment("withdraw", 0.24, "@port", roll=0.0, load=(0.0, 0.0, 0.0)),
     )
     ph = PhaseSpec("clip_deployment", 42.0, ("grasping_forceps", "clip_applicator"), left, right)
     return TaskSpec("clip_deployment", (ph,), 8.3, _HOME, _PORT,
-                    "thesis 4.2.1: left grasper stretches the cystic duct, right applicator deploys 2 clips")
+                    "thesis 4.2.1: left grasper stretches the cystic duct, right applicator deploys a clip",
+                    retract=_RETRACT)
 
 
 def _cholecystectomy() -> TaskSpec:
@@ -383,7 +384,8 @@ def _plan_trial(spec: TaskSpec, prof: SurgeonProfile, rng: np.random.Generator, 
                 if seg.target is None:
                     goal = plan.p.copy()
                 elif seg.target.startswith("@"):
-                    base = spec.home[arm] if seg.target == "@home" else spec.port[arm]
+                    base = {"@home": spec.home, "@port": spec.port,
+                            "@retract": spec.retract or spec.port}[seg.target][arm]
                     goal = np.asarray(base, float) + rng.normal(0.0, prof.scatter_m, 3)
                 else:
                     goal = (lm.point(seg.target) + np.asarray(seg.offset) + bias[seg.target]
