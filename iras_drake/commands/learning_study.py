@@ -27,6 +27,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--dataset", default=None, help="a dataset folder instead of the built-in cohort")
     p.add_argument("--task", default=None, help="task to select from the dataset")
     p.add_argument("--subject", default=None, help="only this subject's demonstrations")
+    p.add_argument("--max-demos", type=int, default=None, metavar="N",
+                   help="use only the first N demonstrations (quick runs)")
     p.add_argument("--cluster-features", choices=["latent", "time_latent"], default="latent",
                    help="cluster the latent axes only (thesis, default) or time + latent")
     p.add_argument("--out", default=None, help="PNG path for figures (default <experiment>.png)")
@@ -53,6 +55,10 @@ def run(args: argparse.Namespace) -> int:
 
     builtin = None if args.dataset else args.builtin
     trials = load_demonstrations(args.dataset, builtin, args.task, args.subject)
+    if args.max_demos is not None:
+        if args.max_demos < 2:
+            raise ValueError(f"--max-demos = {args.max_demos}: need at least 2")
+        trials = trials[:args.max_demos]
     cfg = LearningConfig(cluster_features=args.cluster_features)
     if args.experiment == "table4-1":
         res = ex.table_4_1(trials, cfg, progress=None if args.json else Progress("table 4-1 "))

@@ -101,7 +101,7 @@ def figure_4_3(out: str | Path, trials: Sequence | None = None, config: Learning
     for ax in axes[-1]:
         ax.set_xlabel("time (s)")
     fig.suptitle(f"Fig 4-3: {len(trials)} demonstrations of {trials[0].meta.task}, raw and aligned")
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.06, right=0.98, bottom=0.05, top=0.93, wspace=0.3, hspace=0.15)
     out = Path(out)
     fig.savefig(out, dpi=90)
     plt.close(fig)
@@ -140,7 +140,7 @@ def figure_4_5(out: str | Path, trials: Sequence | None = None, config: Learning
     for ax in axes[-1]:
         ax.set_xlabel("time (s)")
     fig.suptitle(f"Fig 4-5: GMM encoding and GMR of {model.task}")
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.06, right=0.98, bottom=0.05, top=0.93, wspace=0.3, hspace=0.15)
     out = Path(out)
     fig.savefig(out, dpi=90)
     plt.close(fig)
