@@ -101,6 +101,10 @@ def test_events_fire_at_scripted_times(run):
     assert t["clip"] == pytest.approx(0.7 + 0.1 * (OPEN - math.radians(10)) / OPEN, abs=0.0021)
     clip = next(e for e in ev if e.kind == "clip")
     assert clip.info["site"] == "clip_site_1" and clip.info["site_distance_m"] < 1e-6
+    from iras_drake.patient.interaction import EVENT_KINDS
+
+    counts = run["h"].event_counts.Eval(run["h"].interaction.GetMyContextFromRoot(run["ctx"]))
+    assert list(counts) == [sum(e.kind == k for e in ev) for k in EVENT_KINDS]
     bleed = [e for e in ev if e.kind == "bleeding"]
     assert len(bleed) >= 1 and bleed[0].info["trigger"] == "collision"
     assert bleed[0].info["tissue"] in ("liver_bed", "liver") and 0.9 < bleed[0].time <= 1.0

@@ -59,6 +59,9 @@ from iras_drake.patient.scene import DUCT, Scene
 from iras_drake.patient.tools import LIBRARY, Tool, tool_by_id, tool_by_name
 from iras_drake.trainer.kinematics import arm_jacobian_world, trocar_position
 
+#: Every event kind the patient emits, in a fixed order (the ``event_counts`` output).
+EVENT_KINDS = ("tool_change", "grasp", "release", "cautery", "cautery_outside", "clip", "clip_missed",
+               "cut", "bleeding", "perfusion")
 #: The group of organs the cystic duct's gallbladder end is attached to.
 DUCT_ATTACHED_GROUP = "gallbladder"
 CLIP_SITES = ("clip_site_1", "clip_site_2", "clip_site_3")

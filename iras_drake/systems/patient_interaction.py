@@ -6,9 +6,11 @@ left tool of the config and the hook electrode). Outputs, sampled every
 ``PatientConfig.update_period_s`` (no direct feedthrough, so feeding ``tissue_force`` back into
 the plant makes no algebraic loop): ``tissue_force`` (10, generalized force J^T f in project
 order, N*m / N, to add to the plant's applied forces), ``tissue_wrench`` (6: per arm the
-Cartesian force on the tip, world frame, N), ``duct_strain`` (1), ``events`` (abstract: the tuple
-of every :class:`~iras_drake.data.trial.Event` so far) and ``patient_state`` (abstract: the
-:class:`~iras_drake.patient.interaction.InteractionState`, for the scene drawing).
+Cartesian force on the tip, world frame, N), ``duct_strain`` (1), ``event_counts`` (one count
+per kind of :data:`~iras_drake.patient.interaction.EVENT_KINDS`, for loggers), ``events``
+(abstract: the tuple of every :class:`~iras_drake.data.trial.Event` so far) and
+``patient_state`` (abstract: the :class:`~iras_drake.patient.interaction.InteractionState`, for
+the scene drawing).
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ from pydrake.systems.framework import LeafSystem
 
 from iras_drake.conventions import N_JOINTS
 from iras_drake.patient.config import PatientConfig
-from iras_drake.patient.interaction import InteractionState, PatientModel
+from iras_drake.patient.interaction import EVENT_KINDS, InteractionState, PatientModel
 from iras_drake.patient.scene import Scene
 
 
@@ -40,6 +42,8 @@ class PatientInteraction(LeafSystem):
         self.DeclareVectorOutputPort("tissue_force", N_JOINTS, self._calc_force, prerequisites_of_calc=dep)
         self.DeclareVectorOutputPort("tissue_wrench", 6, self._calc_wrench, prerequisites_of_calc=dep)
         self.DeclareVectorOutputPort("duct_strain", 1, self._calc_strain, prerequisites_of_calc=dep)
+        self.DeclareVectorOutputPort("event_counts", len(EVENT_KINDS), self._calc_counts,
+                                     prerequisites_of_calc=dep)
         self.DeclareAbstractOutputPort("events", lambda: AbstractValue.Make(()), self._calc_events,
                                        prerequisites_of_calc=dep)
         self.DeclareAbstractOutputPort("patient_state", lambda: AbstractValue.Make(InteractionState()),
@@ -63,6 +67,10 @@ class PatientInteraction(LeafSystem):
 
     def _calc_strain(self, context, out) -> None:
         out.SetFromVector([self._get(context).duct_strain])
+
+    def _calc_counts(self, context, out) -> None:
+        evs = self._get(context).events
+        out.SetFromVector([sum(e.kind == k for e in evs) for k in EVENT_KINDS])
 
     def _calc_events(self, context, out) -> None:
         out.set_value(self._get(context).events)

@@ -24,6 +24,7 @@ class PatientHandles:
     tissue_force: OutputPort  # 10: generalized force to add to the plant's applied forces
     tissue_wrench: OutputPort  # 6: per arm Cartesian tip force, world frame, N
     duct_strain: OutputPort  # 1
+    event_counts: OutputPort  # one count per EVENT_KINDS entry
     events: OutputPort  # abstract: tuple of Event
     patient_state: OutputPort  # abstract: InteractionState
     haptic_force_desired: OutputPort  # 10: tissue_force per axis (N; joint torque / contact radius)
@@ -62,6 +63,7 @@ def add_patient(builder: DiagramBuilder, plant_parts, meshcat=None,
     return PatientHandles(
         scene, inter, drawing, inter.GetInputPort("footswitch"), inter.GetInputPort("tool_id"),
         inter.GetOutputPort("tissue_force"), inter.GetOutputPort("tissue_wrench"),
-        inter.GetOutputPort("duct_strain"), inter.GetOutputPort("events"),
+        inter.GetOutputPort("duct_strain"), inter.GetOutputPort("event_counts"),
+        inter.GetOutputPort("events"),
         inter.GetOutputPort("patient_state"), per_axis.get_output_port(),
     )
