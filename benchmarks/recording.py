@@ -3,6 +3,9 @@ size per frame, and frames lost when the recording process is killed with SIGKIL
 
 Baseline (same run): real time, 100 frames/s. Targets: writing at least 1000x faster than real
 time; lost frames after SIGKILL no more than one flush interval (1 s = 100 frames at 100 Hz).
+Writing goes through the recorder's path (one ``append`` per frame, flushed every 1 s of data) and,
+for comparison, one ``append_many`` block; rates are given per wall-clock second and per CPU second
+of this process (on a shared, loaded machine the wall clock also counts other processes' time).
 Prints one JSON object on the last line.
 """
 
@@ -125,6 +128,7 @@ def main() -> None:
         "write_frames_per_s": round(write_fps),
         "write_x_real_time": round(write_fps / RATE_HZ, 1),
         "write_frames_per_cpu_s": round(n / write_cpu_s),
+        "write_x_real_time_cpu": round(n / write_cpu_s / RATE_HZ, 1),
         "write_block_frames_per_s": round(n / block_s),
         "write_block_x_real_time": round(n / block_s / RATE_HZ, 1),
         "write_block_frames_per_cpu_s": round(n / block_cpu_s),
@@ -134,6 +138,7 @@ def main() -> None:
         "lost_frames_each_kill": lost,
         "flush_interval_frames": flush_frames,
         "target_write_1000x_met": bool(write_fps / RATE_HZ >= 1000),
+        "target_write_1000x_met_cpu_time": bool(n / write_cpu_s / RATE_HZ >= 1000),
         "target_lost_within_flush_met": bool(max(lost) <= flush_frames + 1),
         "load_average_1min": round(os.getloadavg()[0], 2),
         "cpus": os.cpu_count(),

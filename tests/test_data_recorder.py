@@ -4,18 +4,33 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from pydrake.common.value import AbstractValue
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
 from iras_drake.data import synthetic as S
 from iras_drake.data.format import load_trial
+from iras_drake.data.trial import Event
 from iras_drake.systems.recorder import Recorder, acquire, build_acquisition
 from iras_drake.systems.trainer_plant import add_trainer_plant
 from iras_drake.trainer.config import PlantConfig
 from iras_drake.trainer.kinematics import tip_position_world
 
 RATES = (100.0, 14.0, 8.3)
+EVENTS = (Event(0.5, "clip", "right", (0.0, -0.02, -0.178)), Event(1.25, "cut", "right"),
+          Event(3.0, "release", "left"))
+
+
+class EventSource(LeafSystem):
+    """The cumulative tuple of events whose time has come (like the patient's ``events`` output)."""
+
+    def __init__(self):
+        super().__init__()
+        self.DeclareAbstractOutputPort("events", lambda: AbstractValue.Make(()), self._calc)
+
+    def _calc(self, context, out):
+        out.set_value(tuple(e for e in EVENTS if e.time <= context.get_time()))
 
 
 @pytest.fixture(scope="module")
@@ -28,9 +43,11 @@ def free_plant():
     if trainer.friction is not None:
         b.Connect(zero.get_output_port(), trainer.friction.GetInputPort("haptic_force_desired"))
     recs, logs = [], []
+    events = b.AddNamedSystem("events", EventSource())
     for r in RATES:
         rec = b.AddNamedSystem(f"recorder_{r}", Recorder(r))
         b.Connect(trainer.state, rec.GetInputPort("state"))
+        b.Connect(events.get_output_port(), rec.GetInputPort("events"))
         recs.append(rec)
         logs.append(LogVectorOutput(trainer.state, b, 1.0 / r))
     return b.Build(), trainer, recs, logs
@@ -62,6 +79,7 @@ def test_recorder_rates_match_drakes_logger(free_plant, tmp_path):
         assert np.allclose(t.measured_js, x[:, :10]) and np.allclose(t.measured_jv, x[:, 10:])
         assert np.allclose(t.measured_cp[..., :3], tip_position_world(x[:, :10]))
         assert np.all(t.measured_cf == 0) and np.all(t.tool_id == 0)  # unconnected optional inputs
+        assert t.events == list(EVENTS[:2])  # the events input, up to the end of the run
     assert np.ptp(t.measured_js[:, 2]) > 0.5  # the plant moved: roll turned
 
 
