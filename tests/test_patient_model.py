@@ -128,6 +128,13 @@ def test_tool_library_names_actions_and_bad_names():
         tool_by_name("laser")
     with pytest.raises(ValueError, match="tool_id = 7"):
         tool_by_id(7)
+    m = PatientModel(load_scene())
+    x = state(PARK_L, PARK_R)
+    with pytest.raises(ValueError, match="tool_id = 9"):
+        m.update(m.initial_state(), 0.0, x, False, (0, 9))
+    x[3] = np.nan
+    with pytest.raises(ValueError, match="state = "):
+        m.update(m.initial_state(), 0.0, x, False, (0, 1))
     with pytest.raises(ConfigError, match="left_tool"):
         from_dict(PatientConfig, {"left_tool": "laser"})
     with pytest.raises(ConfigError, match="force_limit_n"):

@@ -228,7 +228,11 @@ class PatientModel:
         """The state after the sample at time ``t`` (s) with joint state ``x`` (20) and inputs."""
         cfg = self.config
         x = np.asarray(x, float)
+        if x.shape != (2 * N_JOINTS,) or not np.isfinite(x).all():
+            raise ValueError(f"state = {x.tolist()}: must be 20 finite numbers (q, v in project order)")
         q, v = x[:N_JOINTS], x[N_JOINTS:]
+        if not all(np.isfinite(float(i)) for i in tools):
+            raise ValueError(f"tool_id = {list(tools)}: must be finite tool indices")
         tools = tuple(int(round(float(i))) for i in tools)
         tool_objs = [self._tools[i] if 0 <= i < len(self._tools) else tool_by_id(i) for i in tools]
         jacs = arm_jacobian_world(q.reshape(2, N_ARM_JOINTS))  # (2, 3, 5)
