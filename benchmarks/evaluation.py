@@ -87,6 +87,10 @@ def study() -> dict:
         "study_task_time_p": mt["task_time"]["test"]["p"],
         "study_score_p_no_identity": st["no_identity:loglik_per_frame"]["test"]["p"],
         "study_duration_p": st["baseline:duration_s"]["test"]["p"],
+        # validity within the trainees of the study (a narrow skill range), duration beside it
+        "study_skill_spearman_no_identity": ev.skill_validity()["no_identity:loglik_per_frame"]["spearman"],
+        "study_skill_spearman_eq6_1": ev.skill_validity()["eq6.1:loglik_per_frame"]["spearman"],
+        "study_skill_spearman_duration": ev.skill_validity()["baseline:-duration_s"]["spearman"],
         "study_timings_s": ev.timings_s,
     }
 
