@@ -428,6 +428,8 @@ class SkillLearner:
         return self.model_.predict_joints(t)
 
     def _fit_arm(self, arm: str, aligned: np.ndarray, tref: np.ndarray, timings: dict) -> ArmSkill:
+        """One arm over one time span: the rows ``{x_t, x_s}`` of eq 4.1 (aligned, eq 4.3 after the
+        PCA), clustered, encoded by the GMM and projected back; RMS of eq 4.14 in ``info``."""
         cfg = self.config
         m, n, _ = aligned.shape
         x = aligned.reshape(-1, N_ARM_JOINTS)
