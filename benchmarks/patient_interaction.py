@@ -1,9 +1,10 @@
 """Cost of the virtual patient: the trainer plant simulated with and without the patient (same run).
 
 Prints one JSON object on the last line: ``rtf_without_patient`` and ``rtf_with_patient`` (real-time
-factors of 1 s of simulation: simulated / wall time), ``slowdown`` (their ratio), and
-``us_per_sample`` (wall time of one PatientModel.update, pure Python, median of the timed loop)
-with ``update_period_s``. The tips rest in tissue (right hook 5 mm into the liver) so the contact
+factors of 1 s of simulation: simulated time / CPU time of this process, which the other jobs on a
+shared machine disturb less than wall time), ``slowdown`` (their ratio), and ``us_per_sample``
+(CPU time of one PatientModel.update, pure Python, median of the timed loop) with
+``update_period_s``. The tips rest in tissue (right hook 5 mm into the liver) so the contact
 path runs every sample.
 """
 
@@ -50,9 +51,9 @@ def build(with_patient: bool, period: float):
 
 def rtf(sim, duration: float) -> float:
     sim.Initialize()
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     sim.AdvanceTo(duration)
-    return duration / (time.perf_counter() - t0)
+    return duration / (time.process_time() - t0)
 
 
 def main() -> None:
@@ -72,9 +73,9 @@ def main() -> None:
     s = model.initial_state()
     times = []
     for k in range(2000):
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         s = model.update(s, k * period, x, k % 400 < 200, (0, 1))
-        times.append(time.perf_counter() - t0)
+        times.append(time.process_time() - t0)
     print(json.dumps({"rtf_without_patient": round(without, 3), "rtf_with_patient": round(with_p, 3),
                       "slowdown": round(without / with_p, 3),
                       "us_per_sample": round(float(np.median(times)) * 1e6, 1),

@@ -37,11 +37,15 @@ class PatientInteraction(LeafSystem):
         self._tool_in = self.DeclareVectorInputPort("tool_id", 2)
         self._default_tools = self.model.initial_state().tools
         self._idx = self.DeclareAbstractState(AbstractValue.Make(self.model.initial_state()))
+        # The numeric outputs are discrete state groups, so the plant reads them without a Python call.
+        self._force_idx = self.DeclareDiscreteState(N_JOINTS)
+        self._wrench_idx = self.DeclareDiscreteState(6)
+        self._strain_idx = self.DeclareDiscreteState(1)
         self.DeclarePeriodicUnrestrictedUpdateEvent(cfg.update_period_s, 0.0, self._update)
         dep = {self.abstract_state_ticket(self._idx)}
-        self.DeclareVectorOutputPort("tissue_force", N_JOINTS, self._calc_force, prerequisites_of_calc=dep)
-        self.DeclareVectorOutputPort("tissue_wrench", 6, self._calc_wrench, prerequisites_of_calc=dep)
-        self.DeclareVectorOutputPort("duct_strain", 1, self._calc_strain, prerequisites_of_calc=dep)
+        self.DeclareStateOutputPort("tissue_force", self._force_idx)
+        self.DeclareStateOutputPort("tissue_wrench", self._wrench_idx)
+        self.DeclareStateOutputPort("duct_strain", self._strain_idx)
         self.DeclareVectorOutputPort("event_counts", len(EVENT_KINDS), self._calc_counts,
                                      prerequisites_of_calc=dep)
         self.DeclareAbstractOutputPort("events", lambda: AbstractValue.Make(()), self._calc_events,
@@ -58,15 +62,9 @@ class PatientInteraction(LeafSystem):
         tools = tuple(self._tool_in.Eval(context)) if self._tool_in.HasValue(context) else self._default_tools
         new = self.model.update(self._get(context), context.get_time(), x, foot, tools)
         state.get_mutable_abstract_state(self._idx).set_value(new)
-
-    def _calc_force(self, context, out) -> None:
-        out.SetFromVector(self._get(context).tissue_force)
-
-    def _calc_wrench(self, context, out) -> None:
-        out.SetFromVector(np.ravel(self._get(context).tissue_wrench))
-
-    def _calc_strain(self, context, out) -> None:
-        out.SetFromVector([self._get(context).duct_strain])
+        state.get_mutable_discrete_state(self._force_idx).SetFromVector(new.tissue_force)
+        state.get_mutable_discrete_state(self._wrench_idx).SetFromVector(np.ravel(new.tissue_wrench))
+        state.get_mutable_discrete_state(self._strain_idx).SetFromVector([new.duct_strain])
 
     def _calc_counts(self, context, out) -> None:
         evs = self._get(context).events
