@@ -117,7 +117,7 @@ def test_record_command_browser_headless(tmp_path, capsys):
 
 def test_record_command_synthetic(tmp_path, capsys):
     rc = main(["record", "--out", str(tmp_path / "s"), "--task", "clip_deployment", "--skill", "0.3",
-               "--duration", "1.0", "--rate", "8.3", "--json"])
+               "--duration", "1.0", "--rate", "8.3", "--via", "fast", "--json"])
     assert rc == 0
     e = json.loads(capsys.readouterr().out.strip().splitlines()[-1])["trials"][0]
     assert e["rate_hz"] == 8.3 and e["n_frames"] == 9 and e["skill_level"] == "novice"

@@ -12,7 +12,7 @@ from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 from iras_drake.data import synthetic as S
 from iras_drake.data.format import load_trial
 from iras_drake.data.trial import Event
-from iras_drake.systems.recorder import Recorder, acquire, build_acquisition
+from iras_drake.systems.recorder import Recorder, acquire, build_acquisition, build_acquisition_diagram
 from iras_drake.systems.trainer_plant import add_trainer_plant
 from iras_drake.trainer.config import PlantConfig
 from iras_drake.trainer.kinematics import tip_position_world
@@ -107,3 +107,16 @@ def test_acquisition_records_the_plant_driven_by_the_synthetic_hand(acquisition,
     # the hand's wrench is measured at the handles
     assert np.abs(t.measured_cf[:, :, :3]).max() > 0.05
     assert t.meta.landmarks == {"tissue_division_start": 0, "tissue_division_end": n - 1}
+
+
+def test_acquisition_through_the_project_diagram(tmp_path):
+    """The same acquisition through build_diagram's passive mode (force control, compensation,
+    supervisor) and its recorder; the plan's labels are attached to the recorded frames."""
+    plan = S.generate_trial("clip_deployment", S.make_profile("S3", 0.8, 103), 0, rate_hz=100.0)
+    acq = build_acquisition_diagram(plan, rate_hz=14.0, work_dir=tmp_path)
+    t = load_trial(acquire(acq, tmp_path / "d.h5", duration_s=1.0))
+    assert t.meta.extra["complete"] and t.meta.rate_hz == 14.0 and t.n_frames == 15
+    idx = np.searchsorted(plan.time, t.time + 1e-9, side="right") - 1
+    assert np.array_equal(t.primitive, plan.primitive[idx]) and np.array_equal(t.tool_id, plan.tool_id[idx])
+    tip_err = np.linalg.norm(t.measured_cp[..., :3] - plan.measured_cp[idx, :, :3], axis=-1)
+    assert 1e-6 < tip_err.max() < 0.005

@@ -37,8 +37,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--skill", type=float, default=0.8, help="synthetic: skill 0 (novice) .. 1 (expert)")
     g.add_argument("--seed", type=int, default=0, help="synthetic: subject seed")
     g.add_argument("--duration", type=float, default=None, help="synthetic: record at most this long, s")
-    g.add_argument("--passive", choices=["gravity_off", "force_control"], default="gravity_off",
-                   help="how the passive trainer holds gravity (default gravity_off: perfectly)")
+    g.add_argument("--via", choices=["diagram", "fast"], default="diagram",
+                   help="synthetic: 'diagram' = the project's Diagram in its passive mode (force control, "
+                        "friction compensation, supervisor; about 5x slower than real time on 2 busy "
+                        "cores), 'fast' = the plant, hand and recorder only, gravity held perfectly")
     b = parser.add_argument_group("browser operator")
     b.add_argument("--port", type=int, default=7000, help="browser: Meshcat port (default 7000)")
     b.add_argument("--trial-seconds", type=float, default=None, help="browser: end each trial after s")
@@ -74,7 +76,7 @@ def run(args: argparse.Namespace) -> int:
 
 def _synthetic(args, ds) -> list:
     from iras_drake.data.synthetic import TASKS, generate_trial, make_profile
-    from iras_drake.systems.recorder import acquire, build_acquisition
+    from iras_drake.systems.recorder import acquire, build_acquisition, build_acquisition_diagram
 
     args.task = args.task or "tissue_division"
     if args.task not in TASKS:
@@ -85,7 +87,10 @@ def _synthetic(args, ds) -> list:
     written = []
     for i in range(args.trials):
         plan = generate_trial(args.task, prof, i, 100.0)
-        acq = build_acquisition(plan, rate_hz=args.rate, passive=args.passive)
+        if args.via == "diagram":
+            acq = build_acquisition_diagram(plan, rate_hz=args.rate)
+        else:
+            acq = build_acquisition(plan, rate_hz=args.rate)
         path = ds.path_for(plan.meta)
         path.parent.mkdir(parents=True, exist_ok=True)
 

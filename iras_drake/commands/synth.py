@@ -35,6 +35,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "cholecystectomy)")
     parser.add_argument("--acquire", action="store_true",
                         help="acquire each trial through the trainer plant in simulation (slow)")
+    parser.add_argument("--via", choices=["fast", "diagram"], default="fast",
+                        help="with --acquire: 'fast' (plant, hand, recorder; gravity held perfectly) or "
+                             "'diagram' (the project's Diagram in its passive mode; slower)")
     parser.add_argument("--limit", type=int, default=None, help="at most this many trials per cohort")
     parser.add_argument("--overwrite", action="store_true", help="replace existing trial files")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
@@ -66,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
         dur = 0.0
         for prof, i, task in jobs:
             if args.acquire:
-                path = _acquire_one(ds, task, prof, i, args.rate, args.overwrite)
+                path = _acquire_one(ds, task, prof, i, args.rate, args.overwrite, args.via)
                 entry = ds.register(path)
                 frames += entry["n_frames"]
                 dur += entry["duration_s"]
@@ -86,13 +89,14 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _acquire_one(ds, task, prof, i, rate, overwrite):
+def _acquire_one(ds, task, prof, i, rate, overwrite, via="fast"):
     """One trial acquired through the plant; the plan is sampled at 100 Hz for a smooth intent."""
     from iras_drake.data.synthetic import TASKS, generate_trial
-    from iras_drake.systems.recorder import acquire, build_acquisition
+    from iras_drake.systems.recorder import acquire, build_acquisition, build_acquisition_diagram
 
     plan = generate_trial(task, prof, i, 100.0)
-    acq = build_acquisition(plan, rate_hz=rate or TASKS[task].rate_hz)
+    rate = rate or TASKS[task].rate_hz
+    acq = build_acquisition_diagram(plan, rate) if via == "diagram" else build_acquisition(plan, rate)
     path = ds.path_for(plan.meta)
     path.parent.mkdir(parents=True, exist_ok=True)
     if path.exists() and overwrite:

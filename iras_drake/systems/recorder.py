@@ -259,6 +259,63 @@ def build_acquisition(plan: Trial | None, rate_hz: float = 100.0, plant_cfg=None
     return Acquisition(diagram, rec, plan, trainer.plant, trainer.permutation, systems, start_q)
 
 
+def build_acquisition_diagram(plan: Trial, rate_hz: float = 100.0, scenario=None, work_dir=None,
+                              meshcat=None) -> Acquisition:
+    """Acquisition through the project's one Diagram (:func:`iras_drake.diagram.build_diagram`): the
+    ``passive`` mode (force controller with zero desired haptic force, friction compensation and
+    safety supervisor, as in the thesis' passive mode), the hand in its ``intent`` mode following
+    the plan (handed to the scenario as a CSV trajectory written to ``work_dir``), and the
+    scenario's recorder at ``rate_hz``. The plan's labels, tools and footswitch are attached to the
+    recorded frames by time after the run (:func:`acquire` does it), since the passive mode has no
+    label inputs. ``scenario``: a :class:`iras_drake.scenario.Scenario` to start from (its mode,
+    hand intent, trajectory and recorder are overridden)."""
+    import tempfile
+
+    from iras_drake.conventions import JOINT_NAMES
+    from iras_drake.diagram import build_diagram
+    from iras_drake.operator.hand import HandConfig
+    from iras_drake.scenario import RecorderConfig, Scenario, TrajectoryConfig
+
+    work = Path(work_dir or tempfile.mkdtemp(prefix="iras-acq-"))
+    csv = work / f"plan_{plan.meta.subject}_{plan.meta.trial_number}.csv"
+    np.savetxt(csv, np.column_stack([plan.time, plan.measured_js]), delimiter=",",
+               header=",".join(["time", *JOINT_NAMES]), comments="")
+    sc = scenario or Scenario(name="acquisition")
+    hand = sc.hand if sc.hand.mode == "intent" else HandConfig(
+        mode="intent", stiffness=400.0, damping=8.0, roll_stiffness=0.2, roll_damping=0.004,
+        grasp_stiffness=0.2, grasp_damping=0.002)
+    sc = dataclasses.replace(sc, mode="passive", hand=hand,
+                             trajectory=TrajectoryConfig(source="csv", path=str(csv),
+                                                         duration_s=float(plan.time[-1]) or 1.0),
+                             recorder=RecorderConfig(rate_hz=rate_hz))
+    try:
+        built = build_diagram(sc, meshcat=meshcat)
+    finally:
+        if work_dir is None:  # the trajectory is read while building
+            csv.unlink(missing_ok=True)
+            work.rmdir()
+    acq = Acquisition(built.diagram, built.systems["recorder"], plan, built.plant, built.extra["permutation"],
+                      dict(built.systems))
+    acq.systems["built"] = built
+    return acq
+
+
+def _attach_plan_labels(path: Path, plan: Trial) -> None:
+    """Give a recorded trial the plan's labels, tools and footswitch at its frame times."""
+    from iras_drake.data.format import load_trial, save_trial
+
+    t = load_trial(path)
+    idx = np.clip(np.searchsorted(plan.time, t.time + 1e-9, side="right") - 1, 0, plan.n_frames - 1)
+    if plan.subtask is not None:
+        t.subtask = plan.subtask[idx]
+    if plan.primitive is not None:
+        t.primitive = plan.primitive[idx]
+    t.tool_id = plan.tool_id[idx]
+    t.footswitch = plan.footswitch[idx]
+    t.meta.extra.pop("complete", None)
+    save_trial(t, path, overwrite=True)
+
+
 def acquire(acq: Acquisition, path: str | Path, meta: TrialMeta | None = None,
             duration_s: float | None = None, progress=None) -> Path:
     """Run one acquisition and record it to ``path``; returns the path.
@@ -276,7 +333,8 @@ def acquire(acq: Acquisition, path: str | Path, meta: TrialMeta | None = None,
     m.extra.pop("segments", None)  # frame numbers of the plan do not apply at the recorder's rate
     ctx = acq.create_context()
     sim = Simulator(acq.diagram, ctx)
-    acq.recorder.start(path, m, labels=True)
+    via_diagram = "built" in acq.systems
+    acq.recorder.start(path, m, labels=not via_diagram)
     try:
         sim.Initialize()
         t = 0.0
@@ -290,7 +348,10 @@ def acquire(acq: Acquisition, path: str | Path, meta: TrialMeta | None = None,
         raise
     events = [e for e in plan.events if e.time <= total]
     m.landmarks = _rescaled_landmarks(plan, acq.recorder.rate_hz, acq.recorder.frames_recorded)
-    return acq.recorder.stop(m, events)
+    out = acq.recorder.stop(m, events)
+    if via_diagram:
+        _attach_plan_labels(out, plan)
+    return out
 
 
 def _rescaled_landmarks(plan: Trial, rate_hz: float, n_frames: int) -> dict[str, int]:
