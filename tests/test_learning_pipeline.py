@@ -230,3 +230,18 @@ def test_reference_within_joint_limits_for_the_cohort_model(learner):
     # The GMR mean may undershoot a joint held at its limit (grasp shut at 0 rad) by a few degrees.
     assert np.all(q >= JOINT_LOWER - np.deg2rad(8)) and np.all(q <= JOINT_UPPER + np.deg2rad(8))
     assert DISPLAY[3] == 1e3
+
+
+def test_split_in_time_separates_a_cluster_visited_at_start_and_end():
+    from iras_drake.learning.pipeline import split_clusters_in_time
+
+    n, m = 100, 4
+    frame = np.tile(np.arange(n), m)
+    labels = np.where((frame < 20) | (frame >= 80), 0, 1)  # cluster 0: start and end, 1: middle
+    new = split_clusters_in_time(labels, frame, n, m)
+    assert len(np.unique(new)) == 3
+    assert len({*new[frame < 20]}) == 1 and len({*new[frame >= 80]}) == 1
+    assert new[frame < 20][0] != new[frame >= 80][0]
+    # A short gap (< 5 % of the frames) does not split.
+    labels2 = np.where((frame < 48) | (frame >= 51), 0, 1)
+    assert len(np.unique(split_clusters_in_time(labels2, frame, n, m))) == 2

@@ -52,6 +52,9 @@ class LearningConfig:
     ``time_latent`` (time scaled to the latent spread added as a feature). ``min_cluster_fraction``:
     clusters holding fewer rows are merged into the nearest mode (reported in the model's info).
     ``mixture_covariance``: ``total`` (law of total covariance) or ``thesis`` (eq 4.13 beta^2).
+    ``split_in_time``: split a cluster whose members occupy separate stretches of the aligned time
+    (e.g. the rest pose at the start and again at the end) into one cluster per stretch
+    (:func:`split_clusters_in_time`).
     """
 
     variance_fraction: float = 0.95
@@ -65,6 +68,7 @@ class LearningConfig:
     meanshift_max_iter: int = 300
     min_cluster_fraction: float = 0.01
     max_components: int = 40
+    split_in_time: bool = False
     reg_covar: float = 1e-6
     gmm_max_iter: int = 100
     gmm_tol: float = 1e-3
@@ -336,6 +340,37 @@ def rms_error(mean: np.ndarray, aligned: np.ndarray) -> dict[str, float]:
     }
 
 
+def split_clusters_in_time(labels: np.ndarray, frame: np.ndarray, n_frames: int, n_demos: int,
+                           occupancy: float = 0.25, min_gap: float = 0.05) -> np.ndarray:
+    """Split clusters into their separate stretches of aligned time.
+
+    ``frame`` (N,): each row's reference frame index. A frame belongs to cluster c's time support
+    when at least ``occupancy`` of the demos are in c there; support runs separated by more than
+    ``min_gap`` x ``n_frames`` frames become separate clusters, and each row goes to the run of its
+    cluster nearest in time. Returns new labels ``0..K'-1``.
+    """
+    out = np.empty_like(labels)
+    nxt = 0
+    gap = max(1, int(np.ceil(min_gap * n_frames)))
+    for c in np.unique(labels):
+        m = labels == c
+        cnt = np.bincount(frame[m], minlength=n_frames)
+        occ = np.flatnonzero(cnt >= max(1.0, occupancy * n_demos))
+        if len(occ) == 0:
+            out[m] = nxt
+            nxt += 1
+            continue
+        breaks = np.flatnonzero(np.diff(occ) > gap)
+        starts = np.concatenate([[occ[0]], occ[breaks + 1]])
+        ends = np.concatenate([occ[breaks], [occ[-1]]])
+        f = frame[m]
+        d = np.maximum(starts[None, :] - f[:, None], 0) + np.maximum(f[:, None] - ends[None, :], 0)
+        out[m] = nxt + np.argmin(d, axis=1)
+        nxt += len(starts)
+    _, new = np.unique(out, return_inverse=True)
+    return new.ravel()
+
+
 def cluster(z: np.ndarray, cfg: LearningConfig, h0: float, n_clusters: int | None = None) -> MeanShiftResult:
     """Cluster latent rows ``z`` by ``cfg.clustering`` (adaptive / fixed mean shift, K-means)."""
     if cfg.clustering in ("adaptive", "fixed"):
@@ -459,6 +494,10 @@ class SkillLearner:
         n_raw = res.n_clusters
         min_size = max(feats.shape[1] + 2, int(np.ceil(cfg.min_cluster_fraction * len(z))))
         res = merge_small_clusters(feats, res, min_size)
+        n_before_split = res.n_clusters
+        if cfg.split_in_time:
+            lab = split_clusters_in_time(res.labels, np.tile(np.arange(n), m), n, m)
+            res = merge_small_clusters(feats, _relabel(feats, res, lab), min_size)
         t3 = _time.perf_counter()
         timings["clustering"] += t3 - t2
         k = res.n_clusters
@@ -479,12 +518,20 @@ class SkillLearner:
         timings["gmr"] += _time.perf_counter() - t4
         info = {"h0": h0, "n_latent": pca.n_components,
                 "explained_variance_fraction": float(pca.explained_variance.sum() / pca.total_variance),
-                "n_clusters_before_merge": int(n_raw), "n_clusters_merged": int(n_raw - k),
+                "n_clusters_before_merge": int(n_raw), "n_clusters_merged": int(n_raw - n_before_split),
+                "n_clusters_split_in_time": int(k - n_before_split),
                 "cluster_sizes": res.sizes.astype(int).tolist(), "gmm_n_iter": gl.n_iter,
                 "gmm_converged": gl.converged, "n_rows": int(len(z)), "n_demos": int(m),
                 "q_min": x.min(axis=0).tolist(), "q_max": x.max(axis=0).tolist(), **rms}
         return ArmSkill(arm, g.priors, g.means, g.covariances, float(tref[0]), float(tref[-1]), pca.mean,
                         pca.scale, pca.components, gl.means, gl.covariances, info)
+
+
+def _relabel(x: np.ndarray, res: MeanShiftResult, labels: np.ndarray) -> MeanShiftResult:
+    k = int(labels.max()) + 1
+    modes = np.array([x[labels == j].mean(0) for j in range(k)])
+    sizes = np.bincount(labels, minlength=k).astype(float)
+    return MeanShiftResult(modes, labels, sizes, res.bandwidths, res.n_iter, res.n_modes_raw)
 
 
 def fit_skill(trials: Sequence, config: LearningConfig | None = None) -> SkillModel:
