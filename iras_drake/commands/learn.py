@@ -32,6 +32,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--bandwidth", default="normal_reference",
                    help="pilot bandwidth: normal_reference (default), sheather_jones or a number "
                         "(latent units: deg / mm)")
+    p.add_argument("--split-in-time", action="store_true",
+                   help="split clusters that occupy separate stretches of the aligned time (off: thesis)")
     p.add_argument("--cluster-features", choices=["latent", "time_latent"], default="latent",
                    help="cluster the latent axes only (thesis) or time + latent")
     p.add_argument("--no-pca", action="store_true", help="cluster the scaled axes without PCA (Table 4-2)")
@@ -94,7 +96,8 @@ def run(args: argparse.Namespace) -> int:
     except ValueError:
         bw = args.bandwidth
     cfg = LearningConfig(clustering=args.clustering, bandwidth=bw, cluster_features=args.cluster_features,
-                         use_pca=not args.no_pca, mixture_covariance=args.mixture_covariance)
+                         use_pca=not args.no_pca, mixture_covariance=args.mixture_covariance,
+                         split_in_time=args.split_in_time)
     trials = load_demonstrations(args.dataset, args.builtin, args.task, args.subject)
     prog = Progress("learn ", enabled=not args.quiet)
     learner = SkillLearner(cfg, progress=prog).fit(trials)

@@ -29,6 +29,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--subject", default=None, help="only this subject's demonstrations")
     p.add_argument("--max-demos", type=int, default=None, metavar="N",
                    help="use only the first N demonstrations (quick runs)")
+    p.add_argument("--split-in-time", action="store_true",
+                   help="split clusters that occupy separate stretches of the aligned time (off: thesis)")
     p.add_argument("--cluster-features", choices=["latent", "time_latent"], default="latent",
                    help="cluster the latent axes only (thesis, default) or time + latent")
     p.add_argument("--out", default=None, help="PNG path for figures (default <experiment>.png)")
@@ -59,7 +61,7 @@ def run(args: argparse.Namespace) -> int:
         if args.max_demos < 2:
             raise ValueError(f"--max-demos = {args.max_demos}: need at least 2")
         trials = trials[:args.max_demos]
-    cfg = LearningConfig(cluster_features=args.cluster_features)
+    cfg = LearningConfig(cluster_features=args.cluster_features, split_in_time=args.split_in_time)
     if args.experiment == "table4-1":
         res = ex.table_4_1(trials, cfg, progress=None if args.json else Progress("table 4-1 "))
         if args.json:
