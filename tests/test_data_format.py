@@ -351,3 +351,24 @@ def test_events_and_meta_survive(tmp_path):
     assert back.events == [Event(0.05, "clip", "right", (0.0, -0.02, -0.178), {"n": 1})]
     assert back.meta.landmarks == {"a_start": 0} and back.meta.extra["note"] == "x"
     assert back.meta.primitive_names == ("p", "q")
+
+
+def test_a_running_recording_is_readable_up_to_its_last_flush(trial, tmp_path):
+    w = TrialWriter(tmp_path / "live.h5", trial.meta)
+    for i in range(150):
+        w.append(0.01 * i, trial.measured_js[i], trial.measured_jv[i])
+    live = load_trial(tmp_path / "live.h5")  # while the writer still holds the file
+    assert live.meta.extra["complete"] is False and live.n_frames == 101
+    assert np.array_equal(live.measured_js, trial.measured_js[:101])
+    w.close()
+    assert load_trial(tmp_path / "live.h5").n_frames == 150
+
+
+def test_save_is_atomic(trial, tmp_path):
+    p = save_trial(trial, tmp_path / "a.h5")
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["a.h5"]
+    bad = S.generate_trial("tissue_division", S.make_profile("S1", 0.85, 101), 1)
+    bad.measured_js[3, 0] = np.nan
+    with pytest.raises(TrialFormatError, match="measured_js"):
+        save_trial(bad, p, overwrite=True)
+    assert_same(load_trial(p), trial)  # the old file is untouched

@@ -599,13 +599,17 @@ def _events_to_array(events: list[Event]) -> np.ndarray:
 
 def save_trial(trial: Trial, path: str | Path, overwrite: bool = False,
                flush_interval_s: float = DEFAULT_FLUSH_INTERVAL_S) -> Path:
-    """Write a complete in-memory trial to ``path`` (validated first)."""
+    """Write a complete in-memory trial to ``path`` (validated first). The file is written under a
+    temporary name (``<name>.part``) and renamed when complete, so ``path`` never holds half a trial."""
     path = Path(path)
     validate_trial(trial, str(path))
+    if path.exists() and not overwrite:
+        raise FileExistsError(f"{path}: exists; refusing to overwrite a trial")
+    part = path.with_name(path.name + ".part")
     optional = tuple(n for n in OPTIONAL_FIELDS if getattr(trial, n) is not None)
     extra = {k: np.asarray(v).shape[1:] for k, v in trial.extra_arrays.items()}
     arrays = trial_arrays(trial)
-    w = TrialWriter(path, trial.meta, optional, extra, flush_interval_s=flush_interval_s, overwrite=overwrite)
+    w = TrialWriter(part, trial.meta, optional, extra, flush_interval_s=flush_interval_s, overwrite=True)
     try:
         # one block: a complete trial needs no per-second flushes
         w._grow(trial.n_frames)
@@ -615,10 +619,13 @@ def save_trial(trial: Trial, path: str | Path, overwrite: bool = False,
         w._last_time = float(trial.time[-1]) if trial.n_frames else None
         for e in trial.events:
             w.add_event(e)
-        return w.close()
+        w.close()
     except BaseException:
         w.abort()
+        part.unlink(missing_ok=True)
         raise
+    os.replace(part, path)
+    return path
 
 
 # --- reading ---------------------------------------------------------------------------------

@@ -15,7 +15,6 @@ scripted demo) move sliders and press buttons programmatically; the command line
 
 from __future__ import annotations
 
-import time
 from collections.abc import Callable
 from pathlib import Path
 
@@ -174,8 +173,6 @@ def run_browser_session(meshcat, dataset, subject: str, task: str = "free", skil
             if done:
                 break
             sim.AdvanceTo(t + step_s)
-            if realtime:
-                time.sleep(0.0)
     finally:
         if acq.recorder.writer is not None:
             end()
