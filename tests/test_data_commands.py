@@ -45,6 +45,10 @@ def test_export_then_import_csv_and_jigsaws(tmp_path, capsys):
     capsys.readouterr()
     assert main(["import", str(task), "--format", "jigsaws", "--out", str(tmp_path / "d3"), "--json"]) == 0
     assert _json(capsys)["subjects"] == ["S1"]
+    # the release's top folder (one subfolder per task) imports every task
+    assert main(["import", str(tmp_path / "j"), "--format", "jigsaws", "--out", str(tmp_path / "d4"),
+                 "--json"]) == 0
+    assert _json(capsys)["trials"] == 2
 
 
 def test_import_reports_bad_file_and_line(tmp_path, capsys):

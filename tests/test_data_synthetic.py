@@ -113,6 +113,15 @@ def test_skill_matters(expert_trial, novice_trial):
     e, n = expert_trial, novice_trial
     assert n.duration_s > 1.3 * e.duration_s
     assert _path_length(n) > 1.3 * _path_length(e)
+    # physiological tremor: more power at 8-12 Hz in the novice's tip motion (FFT, 42 Hz sampling)
+    def band_power(t):
+        x = t.tip_positions()[:, 1, 0]
+        x = x - np.convolve(x, np.ones(9) / 9, mode="same")  # remove the slow motion
+        f = np.fft.rfftfreq(len(x), 1.0 / t.meta.rate_hz)
+        p = np.abs(np.fft.rfft(x)) ** 2 / len(x)
+        return p[(f >= 8) & (f <= 12)].mean()
+
+    assert band_power(n) > 3 * band_power(e)
     pe, pn = S.make_profile("a", 1.0, 1), S.make_profile("a", 0.0, 1)
     assert pn.tremor_m > pe.tremor_m and pn.hesitation > pe.hesitation and pn.detour_m > pe.detour_m
     assert e.meta.skill_level == "expert" and n.meta.skill_level == "novice"

@@ -9,7 +9,8 @@ NAME = "import"
 HELP = "import JIGSAWS task folders or CSV trials into a dataset"
 DESCRIPTION = (
     "Read demonstrations recorded elsewhere into a dataset folder (HDF5 trials + index.json). "
-    "--format jigsaws: SOURCE is a JIGSAWS task folder (kinematics/AllGestures/*.txt with 76 "
+    "--format jigsaws: SOURCE is a JIGSAWS task folder, or the release's top folder with one per "
+    "task (kinematics/AllGestures/*.txt with 76 "
     "columns at 30 Hz, transcriptions/*.txt, meta_file_<Task>.txt); the PSM tool-tip positions, "
     "rotations and gripper angles of both arms become the trainer's joints through its trocar "
     "kinematics (positions recentred into the trainer's workspace unless --no-recentre), the "
@@ -44,7 +45,13 @@ def run(args: argparse.Namespace) -> int:
     if args.format == "jigsaws":
         from iras_drake.data.jigsaws import import_jigsaws
 
-        trials = import_jigsaws(src, recentre=not args.no_recentre)
+        if (src / "kinematics").is_dir():
+            trials = import_jigsaws(src, recentre=not args.no_recentre)
+        else:  # the top folder of the JIGSAWS release: one subfolder per task
+            tasks = sorted(d for d in src.iterdir() if (d / "kinematics").is_dir())
+            if not tasks:
+                raise FileNotFoundError(f"{src}: no JIGSAWS task folder (with kinematics/) found")
+            trials = [t for d in tasks for t in import_jigsaws(d, recentre=not args.no_recentre)]
     else:
         from iras_drake.data.csv_io import read_csv
 
