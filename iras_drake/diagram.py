@@ -204,10 +204,10 @@ def _zoh_source(builder: DiagramBuilder, name: str, values: np.ndarray):
 
 
 def _switch(builder: DiagramBuilder, name: str, size: int, inputs: dict):
-    """A C++ PortSwitch over named ``inputs`` (name -> output port) and its selector source."""
-    from pydrake.common.value import AbstractValue
-    from pydrake.systems.framework import InputPortIndex
-    from pydrake.systems.primitives import ConstantValueSource, PortSwitch
+    """A C++ PortSwitch over named ``inputs`` (name -> output port) and its selector."""
+    from pydrake.systems.primitives import PortSwitch
+
+    from iras_drake.systems.phase_selector import PhaseSelector
 
     sw = builder.AddNamedSystem(name, PortSwitch(size))
     index = {}
@@ -215,8 +215,7 @@ def _switch(builder: DiagramBuilder, name: str, size: int, inputs: dict):
         inp = sw.DeclareInputPort(k)
         builder.Connect(port, inp)
         index[k] = inp.get_index()
-    sel = builder.AddNamedSystem(f"{name}_selector",
-                                 ConstantValueSource(AbstractValue.Make(InputPortIndex(0))))
+    sel = builder.AddNamedSystem(f"{name}_selector", PhaseSelector(0))
     builder.Connect(sel.get_output_port(), sw.get_port_selector_input_port())
     return sw, sel, index
 
@@ -371,13 +370,10 @@ def _wire_training(builder: DiagramBuilder, common: CommonParts, scenario: Scena
 def set_phase(built: BuiltDiagram, context, phase: str) -> None:
     """Route a training Diagram's context to ``phase`` (``familiarisation``, ``guided``,
     ``practice``, ``test``): which controller drives the plant, cue on or off, the hand's intent."""
-    from pydrake.systems.framework import InputPortIndex
-
     if phase not in PHASE_ROUTES:
         raise ValueError(f"phase = {phase!r}: must be one of {list(PHASE_ROUTES)}")
     for (sel, idx), choice in zip(built.extra["switches"].values(), PHASE_ROUTES[phase], strict=True):
-        sel.get_mutable_source_value(sel.GetMyMutableContextFromRoot(context)).set_value(
-            InputPortIndex(int(idx[choice])))
+        sel.select(sel.GetMyMutableContextFromRoot(context), int(idx[choice]))
 
 
 def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None) -> BuiltDiagram:
