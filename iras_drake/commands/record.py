@@ -29,7 +29,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", required=True, help="dataset folder (created if needed)")
     parser.add_argument("--rate", type=float, default=100.0, help="recording rate, Hz (default 100)")
     parser.add_argument("--subject", default=None, help="subject label (default: S or P1)")
-    parser.add_argument("--trials", type=int, default=1, help="number of trials (browser: at most)")
+    parser.add_argument("--trials", type=int, default=None,
+                        help="number of trials (synthetic, default 1; browser: at most, default until Quit)")
     g = parser.add_argument_group("synthetic operator")
     g.add_argument("--task", default=None,
                    help="synthetic: cholecystectomy, tissue_division (default) or clip_deployment; "
@@ -58,7 +59,7 @@ def run(args: argparse.Namespace) -> int:
 
     if not args.rate > 0:
         raise ValueError(f"--rate = {args.rate!r}: must be > 0 Hz")
-    if args.trials < 1:
+    if args.trials is not None and args.trials < 1:
         raise ValueError(f"--trials = {args.trials!r}: must be >= 1")
     ds = Dataset(args.out, create=True)
     if args.operator == "synthetic":
@@ -85,6 +86,7 @@ def _synthetic(args, ds) -> list:
         raise ValueError(f"--skill = {args.skill!r}: must be in [0, 1]")
     prof = make_profile(args.subject or "S", args.skill, args.seed)
     written = []
+    args.trials = args.trials or 1
     for i in range(args.trials):
         plan = generate_trial(args.task, prof, i, 100.0)
         if args.via == "diagram":
