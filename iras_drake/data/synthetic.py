@@ -14,10 +14,20 @@ The model of the person (:class:`SurgeonProfile`), every term scaled by ``u = 1 
   per-trial log-normal factor; segment shares jittered per trial (log-normal, sigma grows with u);
 * via-point scatter: per-subject bias plus per-trial Gaussian scatter, ``0.8 + 3.0 u`` mm;
 * physiological tremor: three sinusoids at ``tremor_hz`` (8-12 Hz) +- 1 Hz, ``0.03 + 0.25 u`` mm;
-* hesitation pauses: before a segment with probability ``0.05 + 0.5 u``, 0.3-1.5 s x (1 + u);
+* hesitation pauses: before a segment with probability ``0.05 + 0.5 u``, lasting
+  ``U(0.5, 1.5) x (0.5 + 0.6 u) x (1 + u)`` s;
 * overshoot and correction: with probability ``0.1 + 0.6 u`` a move ends past its target by
   ``0.05 + 0.25 u`` of its length and a short corrective move (same primitive) returns;
 * path inefficiency: a lateral detour of ``1 + 8 u`` mm (sin^2 profile) on every move.
+
+Other channels: the handle wrench ``measured_cf`` is 0.25 kg x the tip acceleration plus the
+segment's tissue load (N; e.g. the left hand's pull while it stretches the pouch) plus sensor-like
+noise, with a 0.02 N*m grip torque while jaws are closed on tissue; the footswitch is pressed on
+each forward stroke of the hook's ablation in the dissection zone; events (``grasp``, ``release``,
+``cautery``, ``clip``, ``cut``) are emitted at the planned times with the planned tip position.
+In the learning tasks every primitive of an arm ends at its own via-point (withdrawals go to a
+retraction point, not back to the start), so the primitives are kinematically distinct and a
+spatial clustering can recover ``n_primitives_true``.
 
 Labels are the plan itself: every frame carries the index of its phase (``subtask``) and of each
 arm's segment primitive (``primitive``); a hesitation pause is labelled with the primitive it
