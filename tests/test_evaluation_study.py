@@ -80,6 +80,11 @@ def test_study_end_to_end_small(study):
     assert {t["subject"] for t in ev.trainee_trials}.isdisjoint(ev.models[FULL].training_subjects)
     top = ev.top_n(FULL)
     assert set(top) == set(ev.subtask_names) and set(top["dissection"]) == {2, 4, 6}
+    # the duration baseline of Table 6-1: share of A among the 4 shortest dissections
+    d0 = np.array([ev.scores[FULL][i].subtasks[0].duration_s for i in range(12)])
+    shortest = np.argsort(d0, kind="stable")[:4]
+    assert ev.top_n_duration()["dissection"][4] == pytest.approx(
+        np.mean([ev.trainee_trials[i]["group"] == "A" for i in shortest]))
     curves = ev.session_curves(FULL)
     assert [k for k, _, _ in curves["clipping"]["A"]] == [1, 2, 3]
     # Fig 6-4 means are the group's mean raw log-likelihood per test session
@@ -118,6 +123,7 @@ def test_report_files_exist_and_hold_the_tables(study, tmp_path):
         "MODEL, not a finding",
         "path_length_right (mm)",
         "p (subject means)",
+        "ranked by subtask duration alone",
     ):
         assert text in html, text
     for png in (

@@ -70,6 +70,17 @@ class Evaluation:
         g = self.group_of_trials()
         return {name: top_n_shares(raw[:, j], g, group, ns) for j, name in enumerate(self.subtask_names)}
 
+    def top_n_duration(self, group: str | None = None) -> dict[str, dict[int, float]]:
+        """The duration baseline of Table 6-1: share of ``group`` among the N shortest subtasks."""
+        group = group or self.groups[0]
+        n = len(self.trainee_trials)
+        ns = tuple(sorted({max(1, round(n * f)) for f in (1 / 6, 1 / 3, 1 / 2)}))
+        fs = next(iter(self.scores))
+        dur = np.array([[s.duration_s for s in ts.subtasks] for ts in self.scores[fs]])
+        g = self.group_of_trials()
+        return {name: top_n_shares(dur[:, j], g, group, ns, higher_is_better=False)
+                for j, name in enumerate(self.subtask_names)}
+
     def session_curves(self, feature_set: str = FULL) -> dict[str, dict[str, list[tuple[int, float, float]]]]:
         """Fig 6-4: per subtask and group, (test session, mean, sd) of the raw log-likelihood."""
         raw = self.score_matrix(feature_set, "loglik")
@@ -168,7 +179,8 @@ class Evaluation:
                 fs: {st: {str(k): v for k, v in t.items()} for st, t in d.items()}
                 for fs, d in self.cv_tables.items()
             },
-            "top_n_share_of_first_group": {fs: self.top_n(fs) for fs in self.scores},
+            "top_n_share_of_first_group": {fs: self.top_n(fs) for fs in self.scores}
+            | {"baseline_duration": self.top_n_duration()},
             "session_curves": {fs: self.session_curves(fs) for fs in self.scores},
             "metrics": {"units": METRIC_UNITS, "table": table(self.metric_table())},
             "scores": table(self.score_table()),

@@ -27,7 +27,8 @@ _DISPLAY = {
     "1": ("-", 1.0),
     "count": ("count", 1.0),
 }
-_SET_LABEL = {FULL: "all features of eq 6.1", NO_IDENTITY: "identity-bearing features removed"}
+_SET_LABEL = {FULL: "all features of eq 6.1", NO_IDENTITY: "identity-bearing features removed",
+              "duration": "baseline: ranked by subtask duration alone, shortest first"}
 
 
 def _plt():
@@ -224,9 +225,9 @@ def write_report(
         "<h2>Expert HMMs</h2>"
         + _table(["features", "subtask", "states", "cross-validation (held-out nats/frame by states)"], rows)
     )
-    # Table 6-1
-    for fs in ev.scores:
-        tn = ev.top_n(fs)
+    # Table 6-1, and the same ranking by duration alone (the baseline)
+    for fs in list(ev.scores) + ["duration"]:
+        tn = ev.top_n_duration() if fs == "duration" else ev.top_n(fs)
         ns = list(next(iter(tn.values())))
         rows = [[st] + [f"{100 * v[n]:.1f}%" for n in ns] for st, v in tn.items()]
         parts.append(
