@@ -109,6 +109,22 @@ def test_acquisition_records_the_plant_driven_by_the_synthetic_hand(acquisition,
     assert t.meta.landmarks == {"tissue_division_start": 0, "tissue_division_end": n - 1}
 
 
+def test_one_acquisition_diagram_records_several_plans(acquisition, tmp_path):
+    acq = acquisition
+    other = S.generate_trial("tissue_division", S.make_profile("S1", 0.85, 101), 5, rate_hz=100.0)
+    first = acq.plan
+    try:
+        acq.set_plan(other)
+        t = load_trial(acquire(acq, tmp_path / "other.h5", duration_s=1.0))
+    finally:
+        acq.set_plan(first)
+    n = t.n_frames
+    assert t.meta.trial_number == 5 and n == 101
+    assert np.array_equal(t.primitive, other.primitive[:n])
+    tip_err = np.linalg.norm(t.measured_cp[..., :3] - other.measured_cp[:n, :, :3], axis=-1)
+    assert tip_err.max() < 0.005
+
+
 def test_acquisition_through_the_project_diagram(tmp_path):
     """The same acquisition through build_diagram's passive mode (force control, compensation,
     supervisor) and its recorder; the plan's labels are attached to the recorded frames."""

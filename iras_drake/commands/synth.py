@@ -67,9 +67,10 @@ def run(args: argparse.Namespace) -> int:
         bar = Counter(f"synth {name}", len(jobs))
         frames = 0
         dur = 0.0
+        acqs: dict = {}  # one acquisition diagram per task (fast path), re-planned per trial
         for prof, i, task in jobs:
             if args.acquire:
-                path = _acquire_one(ds, task, prof, i, args.rate, args.overwrite, args.via)
+                path = _acquire_one(ds, task, prof, i, args.rate, args.overwrite, args.via, acqs)
                 entry = ds.register(path)
                 frames += entry["n_frames"]
                 dur += entry["duration_s"]
@@ -89,14 +90,22 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _acquire_one(ds, task, prof, i, rate, overwrite, via="fast"):
+def _acquire_one(ds, task, prof, i, rate, overwrite, via="fast", acqs=None):
     """One trial acquired through the plant; the plan is sampled at 100 Hz for a smooth intent."""
     from iras_drake.data.synthetic import TASKS, generate_trial
     from iras_drake.systems.recorder import acquire, build_acquisition, build_acquisition_diagram
 
     plan = generate_trial(task, prof, i, 100.0)
     rate = rate or TASKS[task].rate_hz
-    acq = build_acquisition_diagram(plan, rate) if via == "diagram" else build_acquisition(plan, rate)
+    if via == "diagram":
+        acq = build_acquisition_diagram(plan, rate)
+    elif acqs is not None and task in acqs:
+        acq = acqs[task]
+        acq.set_plan(plan)
+    else:
+        acq = build_acquisition(plan, rate)
+        if acqs is not None:
+            acqs[task] = acq
     path = ds.path_for(plan.meta)
     path.parent.mkdir(parents=True, exist_ok=True)
     if path.exists() and overwrite:

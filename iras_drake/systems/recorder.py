@@ -138,6 +138,19 @@ class Acquisition:
     systems: dict = field(default_factory=dict)
     start_q: np.ndarray | None = None
 
+    def set_plan(self, plan: Trial) -> None:
+        """Drive the next acquisition with another synthetic trial (same diagram, no rebuild).
+
+        Only for diagrams from :func:`build_acquisition` with a plan."""
+        intent, labels = self.systems.get("surgeon_intent"), self.systems.get("plan_labels")
+        if intent is None or labels is None:
+            raise ValueError("set_plan: this acquisition is not driven by a plan (build_acquisition(plan))")
+        from pydrake.trajectories import PiecewisePolynomial
+
+        intent.UpdateTrajectory(_intent_spline(plan))
+        labels.UpdateTrajectory(PiecewisePolynomial.ZeroOrderHold(*_label_knots(plan)))
+        self.plan = plan
+
     def create_context(self):
         """A root context with the plant at rest at the plan's first frame (or the operator's start)."""
         ctx = self.diagram.CreateDefaultContext()
@@ -148,13 +161,22 @@ class Acquisition:
         return ctx
 
 
-def _zoh_source(builder, name: str, t: np.ndarray, values: np.ndarray):
-    from pydrake.systems.primitives import TrajectorySource
+def _intent_spline(plan: Trial):
+    """C2 cubic spline through the plan's joints with zero end velocities."""
     from pydrake.trajectories import PiecewisePolynomial
 
-    tt = np.append(t, t[-1] + 1.0)
-    vv = np.vstack([values, values[-1:]]).T.astype(float)
-    return builder.AddNamedSystem(name, TrajectorySource(PiecewisePolynomial.ZeroOrderHold(tt, vv)))
+    return PiecewisePolynomial.CubicWithContinuousSecondDerivatives(
+        plan.time, plan.measured_js.T, np.zeros(N_JOINTS), np.zeros(N_JOINTS))
+
+
+def _label_knots(plan: Trial) -> tuple[np.ndarray, np.ndarray]:
+    """Zero-order-hold knots of [subtask, primitive (2), tool_id (2), footswitch] (6 rows)."""
+    n = plan.n_frames
+    sub = plan.subtask if plan.subtask is not None else np.full(n, -1)
+    prim = plan.primitive if plan.primitive is not None else np.full((n, 2), -1)
+    values = np.column_stack([sub, prim, plan.tool_id, plan.footswitch.astype(float)])
+    tt = np.append(plan.time, plan.time[-1] + 1.0)
+    return tt, np.vstack([values, values[-1:]]).T.astype(float)
 
 
 def build_acquisition(plan: Trial | None, rate_hz: float = 100.0, plant_cfg=None, hand_cfg=None,
@@ -198,10 +220,8 @@ def build_acquisition(plan: Trial | None, rate_hz: float = 100.0, plant_cfg=None
     trainer = add_trainer_plant(b, plant_cfg, n_force_inputs=1)
     systems: dict = {"plant": trainer.plant}
     if plan is not None:
-        t = plan.time
-        spline = PiecewisePolynomial.CubicWithContinuousSecondDerivatives(
-            t, plan.measured_js.T, np.zeros(N_JOINTS), np.zeros(N_JOINTS))
-        intent = b.AddNamedSystem("surgeon_intent", TrajectorySource(spline, output_derivative_order=1))
+        intent = b.AddNamedSystem("surgeon_intent", TrajectorySource(_intent_spline(plan),
+                                                                     output_derivative_order=1))
         intent_port = intent.get_output_port()
     else:
         intent = b.AddNamedSystem("operator", operator)
@@ -231,11 +251,9 @@ def build_acquisition(plan: Trial | None, rate_hz: float = 100.0, plant_cfg=None
     b.Connect(trainer.state, rec.GetInputPort("state"))
     b.Connect(sensors.GetOutputPort("handle_wrench"), rec.GetInputPort("handle_wrench"))
     if plan is not None:
-        n = plan.n_frames
-        sub = plan.subtask if plan.subtask is not None else np.full(n, -1)
-        prim = plan.primitive if plan.primitive is not None else np.full((n, 2), -1)
-        labels = np.column_stack([sub, prim, plan.tool_id, plan.footswitch.astype(float)])
-        lab = _zoh_source(b, "plan_labels", t, labels)
+        lab = b.AddNamedSystem("plan_labels", TrajectorySource(PiecewisePolynomial.ZeroOrderHold(
+            *_label_knots(plan))))
+        systems["plan_labels"] = lab
         split = b.AddNamedSystem("plan_labels_split", Demultiplexer([1, 2, 2, 1]))
         b.Connect(lab.get_output_port(), split.get_input_port())
         for i, port in enumerate(("subtask", "primitive", "tool_id", "footswitch")):
