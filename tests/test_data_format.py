@@ -15,8 +15,11 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from iras_drake.data import synthetic as S
+from iras_drake.data.csv_io import read_csv, write_csv
 from iras_drake.data.dataset import Dataset
 from iras_drake.data.format import (
     SCHEMA_VERSION,
@@ -26,7 +29,7 @@ from iras_drake.data.format import (
     load_trial,
     save_trial,
 )
-from iras_drake.data.trial import Event, TrialMeta
+from iras_drake.data.trial import Event, Trial, TrialMeta
 from iras_drake.trainer.kinematics import tip_position_world
 
 FIELDS = ("time", "measured_js", "measured_jv", "measured_cp", "measured_cf", "footswitch", "tool_id",
@@ -372,3 +375,27 @@ def test_save_is_atomic(trial, tmp_path):
     with pytest.raises(TrialFormatError, match="measured_js"):
         save_trial(bad, p, overwrite=True)
     assert_same(load_trial(p), trial)  # the old file is untouched
+
+
+
+@settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(n=st.integers(1, 40), seed=st.integers(0, 2**31 - 1), labels=st.booleans())
+def test_random_trials_round_trip_through_hdf5_and_csv(tmp_path, n, seed, labels):
+    rng = np.random.default_rng(seed)
+    meta = TrialMeta("r", "novice", "free", 1, 50.0, subtask_names=("a", "b"),
+                     primitive_names=("p", "q", "r"))
+    t = Trial(time=np.cumsum(rng.uniform(1e-3, 0.1, n)), measured_js=rng.normal(0, 1e3, (n, 10)),
+              measured_jv=rng.normal(0, 1, (n, 10)), measured_cp=rng.normal(0, 1, (n, 2, 7)),
+              measured_cf=rng.normal(0, 1e-6, (n, 2, 6)), footswitch=rng.random(n) < 0.5,
+              tool_id=rng.integers(0, 5, (n, 2)), meta=meta,
+              subtask=rng.integers(-1, 2, n) if labels else None,
+              primitive=rng.integers(-1, 3, (n, 2)) if labels else None)
+    h = load_trial(save_trial(t, tmp_path / f"h{seed}_{n}.h5", overwrite=True))
+    c = read_csv(write_csv(t, tmp_path / f"c{seed}_{n}.csv"))
+    for back in (h, c):
+        for f in FIELDS[:7]:
+            assert np.array_equal(getattr(back, f), getattr(t, f)), f
+        if labels:
+            assert np.array_equal(back.subtask, t.subtask) and np.array_equal(back.primitive, t.primitive)
+        else:
+            assert back.subtask is None and back.primitive is None
