@@ -400,8 +400,10 @@ class TrialWriter:
             self._maybe_flush()
 
     def add_event(self, event: Event) -> None:
-        """Record a surgical event (written with the next flush)."""
+        """Record a surgical event (written with the next flush); refused at once if it cannot be
+        stored (non-finite time, kind over 32 or arm over 16 characters, info over 1024 bytes of JSON)."""
         self._check_open()
+        _events_to_array([event])
         self._events.append(event)
 
     def _maybe_flush(self) -> None:
@@ -593,6 +595,10 @@ def _events_to_array(events: list[Event]) -> np.ndarray:
         info = _dumps(e.info).encode()
         if len(info) > 1024:
             raise ValueError(f"event {i} info: {len(info)} bytes of JSON, at most 1024")
+        if len(e.kind.encode()) > 32 or len(e.arm.encode()) > 16:
+            raise ValueError(f"event {i}: kind {e.kind!r} (max 32) or arm {e.arm!r} (max 16) too long")
+        if not np.isfinite(e.time) or not np.all(np.isfinite(e.position)):
+            raise ValueError(f"event {i}: time {e.time!r} / position {e.position!r} must be finite")
         a[i] = (e.time, e.kind.encode(), e.arm.encode(), np.asarray(e.position, float), info)
     return a
 
