@@ -27,8 +27,8 @@ friction_id:
   v_min_mps: 0.002
   v_max_mps: 0.125
   ramp_s: 0.2
-  settle_s: 0.05
-  steady_s: 0.2
+  settle_s: 0.0
+  steady_s: 0.15
   sample_period_s: 0.01
   methods: [none, motion_based, dob]
   seed: 0

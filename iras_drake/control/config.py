@@ -179,8 +179,9 @@ class SupervisorConfig:
     (N*m/rad, N/m) and ``wall_damping`` (N*m*s/rad, N*s/m). ``hold_time_constant_s``: the
     deceleration time constant when the hand leaves the handle (active mode) or on e-stop;
     ``rest_speed`` (rad/s, m/s): below it the arm is at rest and its pose is held by a PD of
-    natural frequency ``1 / hold_time_constant_s``. ``overspeed_time_constant_s``: the braking of
-    a joint faster than ``max_velocity``.
+    natural frequency ``1 / hold_time_constant_s``; the hold engages at the latest ``brake_max_s``
+    after the stop (a hand still on the handle can keep it creeping). ``overspeed_time_constant_s``:
+    the braking of a joint faster than ``max_velocity``.
     """
 
     max_effort: tuple[float, ...] = (5.0, 5.0, 0.5, 20.0, 1.0)
@@ -190,6 +191,7 @@ class SupervisorConfig:
     wall_damping: tuple[float, ...] = (0.4, 0.4, 0.005, 40.0, 0.01)
     rest_speed: tuple[float, ...] = (0.01, 0.01, 0.05, 0.001, 0.05)
     hold_time_constant_s: float = 0.005
+    brake_max_s: float = 0.02
     overspeed_time_constant_s: float = 0.02
     period_s: float = 0.001
 
@@ -201,6 +203,7 @@ class SupervisorConfig:
         _check_tuple("supervisor.wall_damping", self.wall_damping, 0.0, 1e4)
         _check_tuple("supervisor.rest_speed", self.rest_speed, 1e-6, 10.0)
         _check_range("supervisor.hold_time_constant_s", self.hold_time_constant_s, 1e-4, 1.0)
+        _check_range("supervisor.brake_max_s", self.brake_max_s, 0.0, 10.0)
         _check_range("supervisor.overspeed_time_constant_s", self.overspeed_time_constant_s, 1e-4, 1.0)
         _check_range("supervisor.period_s", self.period_s, 1e-5, 0.05)
         check(self.hold_time_constant_s >= self.period_s, "supervisor.hold_time_constant_s",
@@ -234,8 +237,8 @@ class FrictionIdConfig:
     v_max_mps: float = 0.125
     speed_jitter: float = 0.1
     ramp_s: float = 0.2
-    settle_s: float = 0.05
-    steady_s: float = 0.2
+    settle_s: float = 0.0
+    steady_s: float = 0.15
     sample_period_s: float = 0.01
     record_ramp: bool = True
     bin_width_mps: float = 0.005

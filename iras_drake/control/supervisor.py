@@ -11,9 +11,9 @@ may reach the motors plus flags. In order:
    flag is raised for every period with a non-finite input.
 2. Stop (hand off the handle, or e-stop for both arms): in the ``active`` mode the arm brakes with
    ``-M v / hold_time_constant_s`` on top of the gravity hold until every joint is slower than
-   ``rest_speed``; then it holds the pose with a PD of natural frequency ``1 / hold_time_constant_s``
-   (critically damped). In the ``passive`` mode the haptic output goes to zero: only the gravity
-   hold remains.
+   ``rest_speed`` (or for at most ``brake_max_s``, when a hand still pushes); then it holds the
+   pose with a PD of natural frequency ``1 / hold_time_constant_s`` (critically damped). In the
+   ``passive`` mode the haptic output goes to zero: only the gravity hold remains.
 3. Over-speed: a joint faster than ``max_velocity`` is braked on the excess speed.
 4. Soft walls: within ``wall_width`` of a joint limit a spring-damper pushes back (damping only
    while moving into the wall).
@@ -86,15 +86,16 @@ class SupervisorLaw:
         self._bias = np.zeros(N_JOINTS)
         self._holding = np.zeros(2, dtype=bool)
         self._q_hold = np.zeros(N_JOINTS)
+        self._brake_t = np.zeros(2)
         self.flags = np.zeros(len(FLAG_NAMES))
 
-    STATE_SIZE = 1 + 10 + 10 + 10 + 2 + 10
+    STATE_SIZE = 1 + 10 + 10 + 10 + 2 + 10 + 2
 
     def get_state(self) -> np.ndarray:
-        """``[init, q_last, v_last, bias_last, holding (2), q_hold]`` (43,) for a Drake discrete state."""
+        """``[init, q_last, v_last, bias_last, holding (2), q_hold, braking time (2)]`` (45,)."""
         q = np.zeros(N_JOINTS) if self._q is None else self._q
         return np.concatenate([[0.0 if self._q is None else 1.0], q, self._v, self._bias,
-                               self._holding.astype(float), self._q_hold])
+                               self._holding.astype(float), self._q_hold, self._brake_t])
 
     def set_state(self, x) -> None:
         """Restore :meth:`get_state`'s vector."""
@@ -104,6 +105,7 @@ class SupervisorLaw:
         self._bias = x[21:31].copy()
         self._holding = x[31:33] > 0.5
         self._q_hold = x[33:43].copy()
+        self._brake_t = x[43:45].copy()
 
     def step(self, command, q, v, presence=(1.0, 1.0), estop=0.0, bias=None, inertia=None) -> np.ndarray:
         """Safe actuation (10,), N*m / N; also sets :attr:`flags`."""
@@ -180,14 +182,17 @@ class SupervisorLaw:
                 continue
             if not stop:
                 self._holding[a] = False
+                self._brake_t[a] = 0.0
                 continue
             if self.mode == "passive":
                 out[sl] = bias_use[sl]
                 self._holding[a] = False
                 continue
-            if not self._holding[a] and np.all(np.abs(v_use[sl]) < self.rest_speed[sl]):
+            at_rest = np.all(np.abs(v_use[sl]) < self.rest_speed[sl])
+            if not self._holding[a] and (at_rest or self._brake_t[a] >= cfg.brake_max_s):
                 self._holding[a] = True
                 self._q_hold[sl] = q_use[sl]
+            self._brake_t[a] += self.dt
             if self._holding[a]:
                 pd = w * w * (self._q_hold[sl] - q_use[sl]) - 2.0 * w * v_use[sl]
                 out[sl] = bias_use[sl] + m[sl] * pd

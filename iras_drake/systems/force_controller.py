@@ -3,9 +3,10 @@
 :class:`ForceController` -- inputs ``measured_state`` (20), ``handle_wrench`` (12, the force
 sensors), ``haptic_force_desired`` (10, N per axis) and ``friction_compensation`` (10, N per axis);
 outputs ``actuation_command`` (10, N*m / N), ``gravity_hold`` (10: the generalized force that holds
-the arms against gravity, for the supervisor) and ``haptic_force_measured`` (10: ``f_hap`` per
-axis, N). The output is a direct function of the inputs and of the derivative filter's discrete
-state (updated every ``period_s``).
+the arms against gravity, for the supervisor), ``haptic_force_measured`` (10: ``f_hap`` per
+axis, N) and ``haptic_force_rendered`` (10: the desired force it renders, non-finite samples
+replaced by 0 -- this, not the raw request, loads the plant's friction of eq 3.17).
+Sampled every ``period_s`` and held (the outputs are discrete state).
 
 :class:`PlantModel` keeps its own plant context for gravity, the mass-matrix diagonal and the
 sensor-wrench-to-joint mapping; it is shared by the haptic systems.
@@ -116,11 +117,13 @@ class ForceController(LeafSystem):
         self._cmd = self.DeclareDiscreteState(N_JOINTS)
         self._grav = self.DeclareDiscreteState(N_JOINTS)
         self._fhap = self.DeclareDiscreteState(N_JOINTS)
+        self._fcmd = self.DeclareDiscreteState(N_JOINTS)
         self.DeclarePeriodicDiscreteUpdateEvent(self._cfg.period_s, 0.0, self._update)
         self.DeclareInitializationDiscreteUpdateEvent(self._update)
         self.DeclareStateOutputPort("actuation_command", self._cmd)
         self.DeclareStateOutputPort("gravity_hold", self._grav)
         self.DeclareStateOutputPort("haptic_force_measured", self._fhap)
+        self.DeclareStateOutputPort("haptic_force_rendered", self._fcmd)
 
     @property
     def law(self) -> ForceControlLaw:
@@ -141,6 +144,8 @@ class ForceController(LeafSystem):
         discrete_state.get_mutable_vector(self._cmd).SetFromVector(tau)
         discrete_state.get_mutable_vector(self._grav).SetFromVector(grav)
         discrete_state.get_mutable_vector(self._fhap).SetFromVector(f_hap)
+        discrete_state.get_mutable_vector(self._fcmd).SetFromVector(
+            np.where(np.isfinite(f_des), f_des, 0.0))
 
 
 __all__ = ["wrench_to_joint", "PlantModel", "ForceController"]

@@ -9,7 +9,9 @@ the common parts (plant, encoders, force sensors, hand). Per mode it adds::
     force_sensors --handle_wrench--> compensator -----+  <--actuation (applied)---------+--> plant
     hand --presence--> supervisor <-- estop (constant 0, settable in the context)
 
-and returns ``{"systems", "log", "haptic_force_desired", "trajectory"}`` (see build_diagram).
+and returns ``{"systems", "log", "haptic_force_desired", "trajectory"}`` (see build_diagram); its
+``haptic_force_desired`` is the controller's ``haptic_force_rendered`` (the f_des of eq 3.17 the
+plant's friction sees; a NaN request never reaches the plant through it).
 The hand, in the ``intent`` mode, gets its intended pose from: the scenario's trajectory
 (``passive``), the trainee's path -- the reference with a sideways deviation -- (``haptic_cue``),
 or the stroke source of the experiment (``friction_id``).
@@ -180,14 +182,15 @@ def wire_haptics(builder: DiagramBuilder, parts, scenario) -> dict:
     builder.Connect(sup.GetOutputPort("actuation"), trainer.actuation)
 
     systems.update(force_controller=ctrl, friction_compensator=comp, supervisor=sup, estop=estop)
+    rendered = ctrl.GetOutputPort("haptic_force_rendered")  # what loads the plant's friction
     if mode == "friction_id":  # the experiment reads state and sensors at 1 kHz; keep the rest out
-        return {"systems": systems, "log": log, "haptic_force_desired": f_des, "trajectory": trajectory,
+        return {"systems": systems, "log": log, "haptic_force_desired": rendered, "trajectory": trajectory,
                 "plant_model": model}
     log.update(actuation=sup.GetOutputPort("actuation"), haptic_force_desired=f_des,
                supervisor_flags=sup.GetOutputPort("supervisor_flags"),
                friction_compensation=comp.GetOutputPort("friction_compensation"),
                haptic_force_measured=ctrl.GetOutputPort("haptic_force_measured"))
-    return {"systems": systems, "log": log, "haptic_force_desired": f_des, "trajectory": trajectory,
+    return {"systems": systems, "log": log, "haptic_force_desired": rendered, "trajectory": trajectory,
             "plant_model": model}
 
 
@@ -267,19 +270,22 @@ def build_supervised_guidance(scenario):
             "trajectory": traj, "supervisor": sup, "estop": estop, "hand": hand, "controller": ctrl, **logs}
 
 
-def presence_stop_time(built: dict, leave_at_s: float, duration_s: float, rest_speed=None) -> float:
-    """Simulate ``build_supervised_guidance`` output and return the time (s) from the hand leaving
-    (``leave_at_s``) until both arms are at rest (every joint below ``rest_speed``, default the
-    supervisor's), or ``inf``."""
+def presence_stop_time(built: dict, leave_at_s: float, duration_s: float, rest_speed=None,
+                       context=None) -> float:
+    """Simulate ``build_supervised_guidance`` output (or read ``context`` if given, already
+    simulated) and return the time (s) from the hand leaving (``leave_at_s``) until both arms are at
+    rest for good (every joint below ``rest_speed``, default the supervisor's), or ``inf``."""
     from pydrake.systems.analysis import Simulator
 
     diagram, plant, perm = built["diagram"], built["plant"], built["permutation"]
-    ctx = diagram.CreateDefaultContext()
-    plant_ctx = plant.GetMyMutableContextFromRoot(ctx)
-    plant.SetPositions(plant_ctx, perm.T @ built["trajectory"].q[0])
-    sim = Simulator(diagram, ctx)
-    sim.Initialize()
-    sim.AdvanceTo(duration_s)
+    ctx = context
+    if ctx is None:
+        ctx = diagram.CreateDefaultContext()
+        plant_ctx = plant.GetMyMutableContextFromRoot(ctx)
+        plant.SetPositions(plant_ctx, perm.T @ built["trajectory"].q[0])
+        sim = Simulator(diagram, ctx)
+        sim.Initialize()
+        sim.AdvanceTo(duration_s)
     log = built["log_state"].FindLog(ctx)
     t, v = log.sample_times(), log.data()[N_JOINTS:].T
     sup_cfg = built["supervisor"].law.config

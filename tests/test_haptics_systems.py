@@ -1,0 +1,161 @@
+"""Haptic systems on the real Drake plant: force tracking, NaN guard, presence stop, e-stop, haptic cue."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+
+from iras_drake.config import from_dict
+from iras_drake.control.supervisor import FLAG_NAMES
+from iras_drake.conventions import ARC_RADIUS_M, N_JOINTS
+from iras_drake.diagram import build_diagram
+from iras_drake.operator.hand import HandConfig, hand_forces
+from iras_drake.scenario import Scenario, load_scenario, scenarios_dir
+from iras_drake.systems.force_controller import wrench_to_joint
+from iras_drake.systems.haptics_wiring import EXPERIMENT_START, build_supervised_guidance, presence_stop_time
+from iras_drake.trainer.friction import PITCH_THESIS, stribeck_force
+from iras_drake.trainer.trajectory import save_trajectory_csv, validate_trajectory
+
+F_DES = 3.0  # N, rendered against the push on the left pitch axis
+KPF = 4.0
+
+
+def test_wrench_to_joint_matches_the_hand_models_own_joint_torques():
+    rng = np.random.default_rng(0)
+    q = np.array([0.2, -0.3, 0.4, 0.15, 0.3, -0.1, 0.25, -0.2, 0.2, 0.1])
+    tau, wrench = hand_forces(HandConfig(mode="intent"), q, rng.normal(size=10), target_q=q + 0.05)
+    got = wrench_to_joint(q, wrench)
+    np.testing.assert_allclose(got[[0, 1, 2, 3, 5, 6, 7, 8]], tau[[0, 1, 2, 3, 5, 6, 7, 8]], atol=1e-12)
+
+
+@pytest.fixture(scope="module")
+def passive(tmp_path_factory):
+    """Passive mode: the hand pushes the left pitch at a steady 0.3 rad/s against 3 N, force loop kpf = 4."""
+    t = np.arange(0.0, 1.6, 0.01)
+    q = np.tile(EXPERIMENT_START, (t.size, 1))
+    q[:, 0] = -0.6 + 0.3 * np.clip(t - 0.2, 0.0, None)
+    path = tmp_path_factory.mktemp("passive") / "push.csv"
+    save_trajectory_csv(validate_trajectory(t, q), path)
+    f_des = [0.0] * 10
+    f_des[0] = -F_DES
+    sc = from_dict(Scenario, {
+        "name": "passive_test", "mode": "passive", "trajectory": {"source": "csv", "path": str(path)},
+        "hand": {"mode": "intent", "stiffness": 270.0, "damping": 23.0},
+        "logging": {"rate_hz": 1000.0}, "force_control": {"kpf": KPF, "desired_force_n": f_des},
+        "compensation": {"method": "none"},
+    })
+    return build_diagram(sc)
+
+
+def test_force_controller_tracks_the_desired_force_with_the_loops_steady_state_error(passive):
+    sim = passive.simulate(1.5)
+    ctx = sim.get_context()
+    f_hap = passive.loggers["haptic_force_measured"].FindLog(ctx)
+    st = passive.loggers["state"].FindLog(ctx)
+    t = f_hap.sample_times()
+    sel = (t > 0.9) & (t < 1.5)
+    measured = f_hap.data()[0, sel]
+    v_contact = st.data()[N_JOINTS, sel] * ARC_RADIUS_M
+    p = PITCH_THESIS
+    friction = stribeck_force(v_contact, F_DES, p.mu_e, p.a2, p.a1, p.a0, p.v_s)
+    # steady state of eq 3.11 with f_des' = 0: e_f = F_friction / (1 + kpf)
+    expected_error = friction.mean() / (1.0 + KPF)
+    error = (-F_DES) - measured.mean()
+    assert v_contact.mean() == pytest.approx(0.3 * ARC_RADIUS_M, rel=0.1)
+    assert abs(error) == pytest.approx(expected_error, abs=0.05)
+    assert abs(error) < 0.3 * friction.mean()  # the loop removes most of the friction
+
+
+def test_nan_sample_never_reaches_the_actuators_and_raises_the_flag(passive):
+    ctx = passive.create_context()
+    src = passive.systems["haptic_force_desired"]
+    bad = np.zeros(N_JOINTS)
+    bad[0] = np.nan
+    src.get_mutable_source_value(src.GetMyMutableContextFromRoot(ctx)).set_value(bad)
+    sim = passive.simulate(0.1, context=ctx)
+    act = passive.loggers["actuation"].FindLog(sim.get_context()).data()
+    flags = passive.loggers["supervisor_flags"].FindLog(sim.get_context()).data()
+    assert np.all(np.isfinite(act))
+    assert np.all(np.abs(act) <= np.tile(passive.scenario.supervisor.max_effort, 2)[:, None])
+    assert flags[FLAG_NAMES.index("fault"), -1] == 1.0
+    assert flags[FLAG_NAMES.index("stop_left"), -1] == 1.0
+    assert flags[FLAG_NAMES.index("stop_right"), -1] == 0.0
+
+
+@pytest.fixture(scope="module")
+def guidance():
+    sc = load_scenario(scenarios_dir() / "complete_guidance.yaml")
+    sc.trajectory = dataclasses.replace(sc.trajectory, duration_s=6.0)
+    sc.hand = dataclasses.replace(sc.hand, leave_at_s=3.0)
+    return build_supervised_guidance(sc)
+
+
+def test_presence_loss_in_active_mode_stops_the_robot_within_50_ms_and_holds(guidance):
+    ctx = guidance["diagram"].CreateDefaultContext()
+    plant = guidance["plant"]
+    q0 = guidance["permutation"].T @ guidance["trajectory"].q[0]
+    plant.SetPositions(plant.GetMyMutableContextFromRoot(ctx), q0)
+    sim = Simulator(guidance["diagram"], ctx)
+    sim.Initialize()
+    sim.AdvanceTo(2.9)
+    moving = np.abs(guidance["log_state"].FindLog(ctx).data()[N_JOINTS:, -1]).max()
+    sim.AdvanceTo(3.15)
+    assert moving > 0.05  # it was moving before the hand left
+    stop = presence_stop_time(guidance, 3.0, 3.15, context=ctx)
+    assert stop <= 0.05
+    f = guidance["log_flags"].FindLog(ctx).data()
+    assert f[FLAG_NAMES.index("holding_left"), -1] == 1.0 and f[FLAG_NAMES.index("holding_right"), -1] == 1.0
+    assert f[FLAG_NAMES.index("stop_left"), -1] == 1.0
+
+
+def test_estop_stops_both_arms(guidance):
+    ctx = guidance["diagram"].CreateDefaultContext()
+    plant = guidance["plant"]
+    q0 = guidance["permutation"].T @ guidance["trajectory"].q[0]
+    plant.SetPositions(plant.GetMyMutableContextFromRoot(ctx), q0)
+    sim = Simulator(guidance["diagram"], ctx)
+    sim.Initialize()
+    sim.AdvanceTo(2.5)
+    v_before = np.abs(guidance["log_state"].FindLog(ctx).data()[N_JOINTS:, -1])
+    estop = guidance["estop"]
+    estop.get_mutable_source_value(estop.GetMyMutableContextFromRoot(ctx)).set_value([1.0])
+    sim.AdvanceTo(2.56)
+    v = np.abs(guidance["log_state"].FindLog(ctx).data()[N_JOINTS:, -1])
+    # the user still holds the handles (and pulls): braked, then held against the hand
+    assert v.max() < 0.05 * v_before.max()
+    f = guidance["log_flags"].FindLog(ctx).data()[:, -1]
+    assert f[FLAG_NAMES.index("estop")] == 1.0
+    assert f[FLAG_NAMES.index("holding_left")] == 1.0 and f[FLAG_NAMES.index("holding_right")] == 1.0
+
+
+@pytest.fixture(scope="module")
+def cue_run():
+    sc = load_scenario(scenarios_dir() / "haptic_cue_practice.yaml")
+    sc = dataclasses.replace(sc, trajectory=dataclasses.replace(sc.trajectory, duration_s=6.0),
+                             logging=dataclasses.replace(sc.logging, rate_hz=200.0))
+    built = build_diagram(sc)
+    sim = built.simulate(3.0)  # the quiet start and the first cues of the stray (middle third)
+    return built, sim.get_context()
+
+
+def test_haptic_cue_is_zero_within_the_threshold_and_bounded_and_rate_limited(cue_run):
+    built, ctx = cue_run
+    cfg = built.scenario.haptic_cue
+    dev = built.loggers["deviation"].FindLog(ctx)
+    force = built.loggers["cue_force"].FindLog(ctx)
+    t = force.sample_times()
+    f = force.data().T.reshape(-1, 2, 3)
+    norm = np.linalg.norm(f, axis=2)
+    d = dev.data().T
+    assert np.all(norm <= cfg.max_force_n + 1e-9)
+    step = np.linalg.norm(np.diff(f, axis=0), axis=2)
+    assert np.all(step <= cfg.rate_limit_n_per_s * np.diff(t)[:, None] + 1e-9)
+    early = t < 1.5  # the trainee follows the path: deviation below the threshold, no cue
+    assert np.all(d[early] < cfg.threshold_m)
+    np.testing.assert_allclose(norm[early], 0.0, atol=1e-12)
+    assert norm.max() > 0.5  # it does cue once the trainee strays
+    active = norm > 0.5
+    assert np.all(d[active].max(axis=0) >= cfg.threshold_m - 1e-3)
