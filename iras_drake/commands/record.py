@@ -37,6 +37,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "browser: a label (default free)")
     g.add_argument("--skill", type=float, default=0.8, help="synthetic: skill 0 (novice) .. 1 (expert)")
     g.add_argument("--seed", type=int, default=0, help="synthetic: subject seed")
+    g.add_argument("--scenario", default=None,
+                   help="synthetic, --via diagram: a scenario YAML to start from (e.g. with a patient); its "
+                        "mode, hand intent, trajectory and recorder are set for acquisition")
     g.add_argument("--duration", type=float, default=None, help="synthetic: record at most this long, s")
     g.add_argument("--via", choices=["diagram", "fast"], default="diagram",
                    help="synthetic: 'diagram' = the project's Diagram in its passive mode (force control, "
@@ -85,12 +88,17 @@ def _synthetic(args, ds) -> list:
     if not 0.0 <= args.skill <= 1.0:
         raise ValueError(f"--skill = {args.skill!r}: must be in [0, 1]")
     prof = make_profile(args.subject or "S", args.skill, args.seed)
+    scenario = None
+    if args.scenario:
+        from iras_drake.scenario import load_scenario
+
+        scenario = load_scenario(args.scenario)
     written = []
     args.trials = args.trials or 1
     for i in range(args.trials):
         plan = generate_trial(args.task, prof, i, 100.0)
         if args.via == "diagram":
-            acq = build_acquisition_diagram(plan, rate_hz=args.rate)
+            acq = build_acquisition_diagram(plan, rate_hz=args.rate, scenario=scenario)
         else:
             acq = build_acquisition(plan, rate_hz=args.rate)
         path = ds.path_for(plan.meta)

@@ -339,7 +339,7 @@ def acquire(acq: Acquisition, path: str | Path, meta: TrialMeta | None = None,
     """Run one acquisition and record it to ``path``; returns the path.
 
     ``meta`` defaults to the plan's (its ``extra`` gains ``"acquired": True``); the plan's events
-    are written with the trial. ``progress(t, total)`` is called about once per simulated second.
+    are written with the trial (``info["source"] = "plan"``, ``info["frame"]`` at the recorder's rate). ``progress(t, total)`` is called about once per simulated second.
     """
     from pydrake.systems.analysis import Simulator
 
@@ -364,7 +364,11 @@ def acquire(acq: Acquisition, path: str | Path, meta: TrialMeta | None = None,
     except BaseException:
         acq.recorder.abort()
         raise
-    events = [e for e in plan.events if e.time <= total]
+    r = acq.recorder.rate_hz
+    # the surgeon's planned events (a patient model in the diagram adds its own, simulated ones)
+    events = [Event(e.time, e.kind, e.arm, e.position,
+                    {**e.info, "source": "plan", "frame": int(np.ceil(e.time * r - 1e-9))})
+              for e in plan.events if e.time <= total]
     m.landmarks = _rescaled_landmarks(plan, acq.recorder.rate_hz, acq.recorder.frames_recorded)
     out = acq.recorder.stop(m, events)
     if via_diagram:
