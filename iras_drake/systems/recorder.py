@@ -339,7 +339,8 @@ def acquire(acq: Acquisition, path: str | Path, meta: TrialMeta | None = None,
     """Run one acquisition and record it to ``path``; returns the path.
 
     ``meta`` defaults to the plan's (its ``extra`` gains ``"acquired": True``); the plan's events
-    are written with the trial (``info["source"] = "plan"``, ``info["frame"]`` at the recorder's rate). ``progress(t, total)`` is called about once per simulated second.
+    are written with the trial (``info["source"] = "plan"``, ``info["frame"]`` at the recorder's
+    rate). ``progress(t, total)`` is called about once per simulated second.
     """
     from pydrake.systems.analysis import Simulator
 
