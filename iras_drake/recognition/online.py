@@ -1,0 +1,179 @@
+"""Online stacked-HMM intention estimator: one frame at a time, equal to the offline model.
+
+Every HMM's window log-likelihood is kept up to date by scaled forward recursions advanced one
+frame per call, never by re-scoring the window: a ring of ``W`` recursions per HMM, started one
+frame apart, so that at every frame one of them has covered exactly the last ``W`` frames (its
+summed log scale factors are the window's log P(O | lambda), eq 5.3) and is then restarted. All
+HMMs of a layer are advanced together by one batched matrix product; log emissions use the
+precomputed inverse Cholesky factors of :class:`iras_drake.recognition.hmm.HmmBank`.
+
+A frame with NaN/inf input is skipped: the estimate is held and :attr:`OnlineEstimator.fault` is
+raised until the next valid frame (the estimator's clock counts valid frames).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from iras_drake.recognition import features as F
+from iras_drake.recognition.hmm import HmmBank
+
+
+def log_emission_frame(bank: HmmBank, x: np.ndarray) -> np.ndarray:
+    """Log emission densities ``(H, N)`` of one frame ``x (d,)`` (same arithmetic as the batch path)."""
+    h, n, m, d = bank.n_hmm, bank.n_states, bank.n_mix, bank.dim
+    y = (bank.linv_flat @ x - bank.linv_mu).reshape(h * n * m, d)
+    comp = bank.logconst - 0.5 * np.einsum("ci,ci->c", y, y)
+    comp = comp.reshape(h, n, m)
+    if m == 1:
+        return comp[..., 0]
+    mx = comp.max(-1)
+    return mx + np.log(np.exp(comp - mx[..., None]).sum(-1))
+
+
+class OnlineBank:
+    """Staggered scaled forward recursions giving every HMM's ``width``-frame window log-likelihood."""
+
+    def __init__(self, pi: np.ndarray, A: np.ndarray, width: int):
+        self.pi = np.asarray(pi, float)
+        self.A = np.asarray(A, float)
+        self.width = int(width)
+        h, n = self.pi.shape
+        self.alpha = np.zeros((h, self.width, n))
+        self.logc = np.zeros((h, self.width))
+        self.t = 0
+
+    def reset(self) -> None:
+        """Forget all frames."""
+        self.alpha[:] = 0.0
+        self.logc[:] = 0.0
+        self.t = 0
+
+    def step(self, log_b: np.ndarray) -> np.ndarray | None:
+        """Advance by one frame of log emissions ``(H, N)``; the window log-likelihoods ``(H,)`` or None.
+
+        Forward variable alpha_t(j) = [sum_i alpha_{t-1}(i) a_ij] b_j(o_t), scaled to sum 1 each
+        step; the log of the scale factors summed over the window is log P(O | lambda).
+        """
+        w = self.width
+        j = self.t % w  # slot restarted at this frame
+        pred = np.matmul(self.alpha, self.A)  # (H, w, N)
+        pred[:, j] = self.pi
+        with np.errstate(divide="ignore"):
+            v = np.log(pred) + log_b[:, None, :]
+        shift = v.max(-1)  # (H, w)
+        alpha = np.exp(v - shift[..., None])
+        c = alpha.sum(-1)
+        self.alpha = alpha / c[..., None]
+        lc = np.log(c) + shift
+        self.logc += lc
+        self.logc[:, j] = lc[:, j]
+        self.t += 1
+        if self.t < w:
+            return None
+        return self.logc[:, (j + 1) % w].copy()
+
+
+class OnlineEstimator:
+    """The stacked HMM of a fitted :class:`iras_drake.recognition.stacked.StackedHMM`, frame by frame.
+
+    Feed ``step_pose(p)`` with the position features of both arms ``(2, 10)`` (or ``step_joints``
+    with the 10 joint positions); read :attr:`primitive` ``(2,)``, :attr:`subtask_posterior`
+    ``(S,)``, :attr:`subtask` and :attr:`fault` after each call.
+    """
+
+    def __init__(self, model, rate_hz: float):
+        model._check_fitted()
+        if not (np.isfinite(rate_hz) and rate_hz > 0):
+            raise ValueError(f"rate_hz = {rate_hz!r}: must be a finite number > 0")
+        self.model = model
+        cfg = model.config
+        self.rate = float(rate_hz)
+        self.domain = cfg.domain
+        pl = model.primitive_layer
+        self.banks = pl.banks
+        self.k0 = len(pl.labels[0])
+        self.labels = pl.labels
+        self.mean, self.std = pl.norm_mean, pl.norm_std
+        pi = np.concatenate([b.pi for b in pl.banks])
+        A = np.concatenate([b.A for b in pl.banks])
+        self.prim = OnlineBank(pi, A, cfg.primitive_window)
+        self.W = cfg.primitive_window
+        self.stride = cfg.subtask_stride
+        self.sub_bank = model.subtask_bank
+        self.n_sub = 0 if self.sub_bank is None else self.sub_bank.n_hmm
+        if self.sub_bank is not None:
+            self.sub = OnlineBank(self.sub_bank.pi, self.sub_bank.A, cfg.subtask_samples)
+        self.organ_point = model._organ_point()
+        self.reset()
+
+    def reset(self) -> None:
+        """Start a new trial."""
+        self.prim.reset()
+        if self.sub_bank is not None:
+            self.sub.reset()
+        self.t = 0
+        self._p_prev = None
+        self._v_prev = None
+        self._hist = None
+        self.primitive = np.array([-1, -1])
+        self.primitive_loglik = None
+        self.subtask = -1
+        self.subtask_posterior = np.full(self.n_sub, 1.0 / max(self.n_sub, 1))
+        self.fault = False
+
+    def _features(self, p: np.ndarray) -> np.ndarray:
+        if self.domain == "spatial":
+            if self._p_prev is None:
+                v = np.zeros_like(p)
+                a = np.zeros_like(p)
+            else:
+                v = (p - self._p_prev) * self.rate
+                a = np.zeros_like(p) if self._v_prev is None else (v - self._v_prev) * self.rate
+            self._v_prev = None if self._p_prev is None else v
+            self._p_prev = p
+            x = np.concatenate([p, v, a], axis=-1)
+        else:
+            if self._hist is None:
+                self._hist = np.repeat(p[:, None, :], F.FFT_LEN, axis=1)  # (2, 16, 10)
+            else:
+                self._hist = np.concatenate([self._hist[:, 1:], p[:, None, :]], axis=1)
+            x = F.psd_bins(np.swapaxes(self._hist, 1, 2)).reshape(2, -1)
+        return (x - self.mean) / self.std
+
+    def step_joints(self, q10: np.ndarray) -> None:
+        """One frame from the 10 joint positions (project order)."""
+        q10 = np.asarray(q10, dtype=float)
+        if not np.all(np.isfinite(q10)):
+            self.fault = True
+            return
+        self.step_pose(F.position_features_from_joints(q10[None], self.organ_point)[0])
+
+    def step_pose(self, p: np.ndarray) -> None:
+        """One frame from the position features ``(2, 10)`` of both arms (eq 5.4's p)."""
+        p = np.asarray(p, dtype=float)
+        if not np.all(np.isfinite(p)):
+            self.fault = True
+            return
+        self.fault = False
+        x = self._features(p)
+        lb = np.concatenate([log_emission_frame(self.banks[0], x[0]),
+                             log_emission_frame(self.banks[1], x[1])], axis=0)
+        s = self.prim.step(lb)
+        t = self.t
+        self.t += 1
+        if s is None:
+            return
+        self.primitive_loglik = s
+        k0 = self.k0
+        self.primitive = np.array([self.labels[0][int(np.argmax(s[:k0]))],
+                                   self.labels[1][int(np.argmax(s[k0:]))]])
+        if self.sub_bank is None or (t - (self.W - 1)) % self.stride:
+            return
+        o = (self.model.subtask_observation_raw(s) - self.model.sub_mean) / self.model.sub_std
+        ll = self.sub.step(log_emission_frame(self.sub_bank, o))
+        if ll is None:
+            return
+        p = np.exp(ll - ll.max())
+        self.subtask_posterior = p / p.sum()
+        self.subtask = int(self.model.subtask_labels[int(np.argmax(ll))])
