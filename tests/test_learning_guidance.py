@@ -104,76 +104,24 @@ def test_source_loads_a_saved_model(tmp_path, model):
                                + [0.0] * 10)
 
 
-def _own_guidance_diagram(model_dir, duration_s: float):
-    """Complete guidance with the GMR source, wired from the project's parts like
-    :func:`iras_drake.diagram.build_diagram` wires it (no hand; plant friction on)."""
-    from pydrake.systems.framework import DiagramBuilder
-    from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
-
-    from iras_drake.scenario import Scenario
-    from iras_drake.systems.computed_torque import ComputedTorqueController
-    from iras_drake.systems.encoder import Encoders
-    from iras_drake.systems.gmr_source import GmrTrajectorySource
-    from iras_drake.systems.trainer_plant import add_trainer_plant
-    from iras_drake.trainer.friction import JointFriction
-
-    sc = Scenario()
-    b = DiagramBuilder()
-    trainer = add_trainer_plant(b, sc.plant, n_force_inputs=0)
-    enc = b.AddNamedSystem("encoders", Encoders(sc.sensors.encoder_quantisation))
-    b.Connect(trainer.state, enc.get_input_port())
-    src = b.AddNamedSystem("reference", GmrTrajectorySource(model_dir, duration_s, limit_policy="refuse"))
-    est = JointFriction(tuple(p.scaled(sc.controller.friction_scale) for p in sc.plant.friction.per_arm()))
-    if trainer.friction is not None:
-        est.bands = trainer.friction.law.bands
-        zero = b.AddNamedSystem("no_haptic", ConstantVectorSource(np.zeros(10)))
-        b.Connect(zero.get_output_port(), trainer.friction.GetInputPort("haptic_force_desired"))
-    ctrl = b.AddNamedSystem("controller", ComputedTorqueController(trainer.urdf, sc.controller, est))
-    b.Connect(enc.GetOutputPort("measured_state"), ctrl.GetInputPort("measured_state"))
-    b.Connect(src.GetOutputPort("desired_state"), ctrl.GetInputPort("desired_state"))
-    b.Connect(src.GetOutputPort("desired_acceleration"), ctrl.GetInputPort("desired_acceleration"))
-    b.Connect(ctrl.GetOutputPort("actuation"), trainer.actuation)
-    logs = {"state": LogVectorOutput(trainer.state, b, 0.01),
-            "desired_state": LogVectorOutput(src.GetOutputPort("desired_state"), b, 0.01)}
-    return b.Build(), trainer, src, logs
-
-
 def test_guidance_from_the_gmr_source_tracks_within_one_millimetre(tmp_path, model):
-    """Max tip error <= 1 mm (the foundation's bound with a user's hand; here without a hand)."""
-    from pydrake.systems.analysis import Simulator
-
+    """Max tip error <= 1 mm (the foundation's bound with a user's hand; here without a hand),
+    through :func:`iras_drake.diagram.build_diagram` with ``trajectory.source = skill_model``."""
+    from iras_drake.diagram import build_diagram
+    from iras_drake.guidance import run_guidance
+    from iras_drake.scenario import Scenario, TrajectoryConfig
     from iras_drake.trainer.tracking import tracking_errors
 
     path = str(model.save(tmp_path / "skill"))
     duration = 8.0
-    built = None
-    try:
-        from iras_drake.diagram import build_diagram
-        from iras_drake.scenario import Scenario, TrajectoryConfig
-
-        sc = Scenario(trajectory=TrajectoryConfig(source="skill_model", path=path, duration_s=duration))
-        sc.hand.mode = "none"
-        built = build_diagram(sc)
-    except NotImplementedError:
-        built = None
-    if built is not None:
-        from iras_drake.guidance import run_guidance
-
-        run = run_guidance(built, duration)
-        q, q_ref = run.q, run.q_ref
-    else:
-        diagram, trainer, src, logs = _own_guidance_diagram(path, duration)
-        ctx = diagram.CreateDefaultContext()
-        pctx = trainer.plant.GetMyMutableContextFromRoot(ctx)
-        trainer.plant.SetPositions(pctx, trainer.permutation.T @ src.initial_state()[:10])
-        sim = Simulator(diagram, ctx)
-        sim.Initialize()
-        sim.AdvanceTo(duration)
-        st, rf = logs["state"].FindLog(ctx), logs["desired_state"].FindLog(ctx)
-        n = min(st.num_samples(), rf.num_samples())
-        q, q_ref = st.data()[:10, :n].T, rf.data()[:10, :n].T
+    sc = Scenario(trajectory=TrajectoryConfig(source="skill_model", path=path, duration_s=duration))
+    sc.hand.mode = "none"
+    run = run_guidance(build_diagram(sc), duration)
+    q, q_ref = run.q, run.q_ref
+    # The logged reference is the learned skill's GMR mean, time-scaled.
+    gmr = GmrTrajectory(model, duration)
+    np.testing.assert_allclose(q_ref[10], gmr.evaluate(run.t[10])[0], atol=1e-4)
     err = tracking_errors(q, q_ref)
-    print("tip max mm", err.tip_max_mm(), "via build_diagram" if built is not None else "own wiring")
     assert max(err.tip_max_mm().values()) <= 1.0, err.tip_max_mm()
     # The reference really moved the tips (tens of mm), so the bound is not trivial.
     from iras_drake.trainer.kinematics import tip_position_world
