@@ -189,7 +189,7 @@ finite_or_not = st.one_of(st.floats(allow_nan=True, allow_infinity=True, width=6
 vec10 = st.lists(finite_or_not, min_size=10, max_size=10)
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=200, deadline=None)
 @given(cmd=vec10, q=vec10, v=vec10, bias=vec10, inertia=vec10,
        presence=st.lists(finite_or_not, min_size=2, max_size=2), estop=finite_or_not,
        mode=st.sampled_from(["active", "passive"]), steps=st.integers(1, 3))

@@ -85,6 +85,34 @@ def test_nan_sample_never_reaches_the_actuators_and_raises_the_flag(passive):
     assert flags[FLAG_NAMES.index("stop_right"), -1] == 0.0
 
 
+def test_nan_force_sensor_sample_is_held_off_the_actuators(passive):
+    ctx = passive.create_context()
+    sim = Simulator(passive.diagram, ctx)
+    sim.Initialize()
+    sim.AdvanceTo(0.3)
+    hand = passive.systems["hand"]  # its held wrench is what the force sensors read
+    xd = hand.GetMyMutableContextFromRoot(ctx).get_mutable_discrete_state_vector()
+    x = xd.CopyToVector()
+    x[10:22] = np.nan  # one lost sample of both handle sensors (the plant still gets the true force)
+    xd.SetFromVector(x)
+    sim.AdvanceTo(0.35)
+    act = passive.loggers["actuation"].FindLog(ctx).data()
+    flags = passive.loggers["supervisor_flags"].FindLog(ctx).data()
+    assert np.all(np.isfinite(act))
+    assert flags[FLAG_NAMES.index("fault")].max() == 1.0  # raised on the bad sample
+    assert flags[FLAG_NAMES.index("fault"), -1] == 0.0  # and cleared once the samples are good again
+
+
+@pytest.mark.parametrize("name", ["passive_haptics", "haptic_cue_practice", "friction_identification"])
+def test_each_haptic_scenario_builds_and_runs(name):
+    built = build_diagram(load_scenario(scenarios_dir() / f"{name}.yaml"))
+    assert {"force_controller", "friction_compensator", "supervisor"} <= set(built.systems)
+    sim = built.simulate(0.02)
+    act = built.diagram.GetSubsystemByName("supervisor").GetOutputPort("actuation").Eval(
+        built.diagram.GetSubsystemByName("supervisor").GetMyContextFromRoot(sim.get_context()))
+    assert np.all(np.isfinite(act))
+
+
 @pytest.fixture(scope="module")
 def guidance():
     sc = load_scenario(scenarios_dir() / "complete_guidance.yaml")
