@@ -116,7 +116,7 @@ def run(args) -> int:
     for ax, m in res.metrics.items():
         for method in cfg.methods:
             if method == "none":
-                print(f"{ax:6s} {'none':13s} volume {m['none']['volume_n2_s_per_m']:.4f} N^2*s/m, "
+                print(f"{ax:6s} {'none':13s} volume {m['none']['volume_n2_m_per_s']:.4f} N^2*m/s, "
                       f"max {m['none']['max_residual_N']:.3f} N")
             else:
                 print(f"{ax:6s} {method:13s} reduction {m[method]['volume_reduction_pct']:6.2f} %, "

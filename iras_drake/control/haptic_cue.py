@@ -169,18 +169,6 @@ class HapticCueLaw:
         return self._force.copy()
 
 
-def circle_path(center, radius: float, period_s: float, duration_s: float | None = None,
-                rate_hz: float = 100.0) -> ReferencePath:
-    """Demo reference: both tips circle in the horizontal plane about ``center`` (2, 3) m."""
-    center = np.asarray(center, dtype=float).reshape(2, 3)
-    duration_s = period_s if duration_s is None else duration_s
-    t = np.arange(0.0, duration_s + 0.5 / rate_hz, 1.0 / rate_hz)
-    ang = 2 * np.pi * t / period_s
-    off = np.stack([radius * (np.cos(ang) - 1.0), radius * np.sin(ang), np.zeros_like(t)], axis=1)
-    pts = center[None, :, :] + off[:, None, :]
-    return ReferencePath(t, pts)
-
-
 def load_reference(path) -> ReferencePath:
     """Reference tip path from JSON (``{"t": [...], "points": [[[x,y,z],[x,y,z]], ...]}``) or CSV
     (columns ``t, lx, ly, lz, rx, ry, rz``, one header line), m and s."""
@@ -199,4 +187,4 @@ def load_reference(path) -> ReferencePath:
 
 
 __all__ = ["ReferencePath", "nearest_on_segments", "cue_force", "bound_norm", "HapticCueLaw",
-           "circle_path", "load_reference"]
+           "load_reference"]

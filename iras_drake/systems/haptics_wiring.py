@@ -458,7 +458,7 @@ def run_friction_experiment(scenario, progress: bool = True) -> FrictionExperime
         rms = rms_vs_truth(fits[ax].params, truth[ax], cfg.levels_n, base.v_centers)
         m = {"fit": fits[ax].to_json(), "fit_rms_error_vs_truth_N": rms,
              "truth": {k: float(getattr(truth[ax], k)) for k in ("mu_e", "a2", "a1", "a0", "v_s")},
-             "none": {"volume_n2_s_per_m": surface_volume(base), "max_residual_N": max_residual(base)}}
+             "none": {"volume_n2_m_per_s": surface_volume(base), "max_residual_N": max_residual(base)}}
         for method in order[1:]:
             s = surfaces[method][ax]
             m[method] = {"volume_reduction_pct": volume_reduction_pct(base, s),

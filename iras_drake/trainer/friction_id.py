@@ -246,7 +246,7 @@ def bin_samples(samples: FrictionSamples, levels, bin_width: float, v_max: float
 
 
 def surface_volume(surface: BinnedSurface, mask: np.ndarray | None = None) -> float:
-    """Volume under the |mean friction| surface, N * (m/s) * N (bins x levels, midpoint rule).
+    """Volume under the |mean friction| surface, N * (m/s) * N = N^2*m/s (bins x levels, midpoint rule).
 
     ``mask`` restricts to the bins filled in every compared surface (default: this one's).
     """
