@@ -262,3 +262,14 @@ def test_active_presence_loss_brakes_a_moving_mass_to_rest_and_holds():
 
 def test_supervisor_config_is_a_plain_dataclass():
     assert dataclasses.is_dataclass(SupervisorConfig())
+
+
+def test_observer_leaves_unsensed_joints_alone():
+    """The grasp has no force sensor: a user's grasp torque must not be 'compensated' away."""
+    dob = make_compensator(CompensationConfig(method="dob", observer_model_feedforward=False), dt=1e-3)
+    for _ in range(300):
+        out = dob.step(CompensatorInputs(q=np.full(10, 0.1), v=np.zeros(10), f_des=np.zeros(10),
+                                         tau_applied=np.full(10, 0.01), tau_hand=np.zeros(10),
+                                         inertia=np.full(10, 0.05)))
+    assert out[4] == 0.0 and out[9] == 0.0
+    assert out[0] == pytest.approx(0.01 / ARC_RADIUS_M, rel=0.05)

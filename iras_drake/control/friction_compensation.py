@@ -184,7 +184,8 @@ class DisturbanceObserverCompensator(FrictionCompensator):
     With ``model`` (a :class:`MotionBasedCompensator` with the identified eq 3.17) the observer
     runs *model-aided*: the model's friction ``f_model(v)`` is a known input, the observer only
     estimates what the model misses (the friction before motion, model error, damping), and the
-    compensation is ``f_model - d_hat / R``. The model supplies the fast part of the friction once
+    compensation is ``f_model - d_hat / R`` (``d_hat`` only on the ``observed`` joints, those
+    with a force measurement). The model supplies the fast part of the friction once
     the handle moves; the observer supplies the part no velocity reveals (stiction, breakaway).
     This pairing of a friction model with a disturbance observer is one of the schemes surveyed by
     B. Bona, M. Indri, "Friction compensation in robotics: an overview", IEEE CDC-ECC 2005.
@@ -193,9 +194,13 @@ class DisturbanceObserverCompensator(FrictionCompensator):
     name = "dob"
 
     def __init__(self, radii, dt: float, bandwidth_hz: float = 20.0, default_inertia=None,
-                 model: MotionBasedCompensator | None = None, **kw):
+                 model: MotionBasedCompensator | None = None, observed=None, **kw):
         super().__init__(radii, **kw)
         self.dt = float(dt)
+        #: joints whose external force is measured; elsewhere (the grasp has no sensor) the
+        #: observer would take the user's own force for a disturbance and cancel it, so it is off
+        self.observed = (np.ones(len(self.radii), bool) if observed is None
+                         else np.asarray(observed, dtype=bool))
         self.L = observer_gains(2 * np.pi * bandwidth_hz, self.dt)
         self.model = model
         n = len(self.radii)
@@ -259,7 +264,7 @@ class DisturbanceObserverCompensator(FrictionCompensator):
             f_model = self.model.step(dataclasses.replace(inputs, v=x[1].copy()))
             u = u - self.radii * f_model
         self._u_prev = u / m
-        d_hat = m * x[2]
+        d_hat = np.where(self.observed, m * x[2], 0.0)
         return self._bound(f_model - d_hat / self.radii)
 
 
@@ -278,8 +283,12 @@ def make_compensator(config: CompensationConfig, dt: float, default_inertia=None
         if config.observer_model_feedforward:
             model = MotionBasedCompensator(axes, dt, config.velocity_filter_hz, config.velocity_deadband_mps,
                                            from_position=False)
+        observed = np.ones(len(radii), bool)
+        if len(radii) == 2 * N_ARM_JOINTS:
+            observed[N_ARM_JOINTS - 1::N_ARM_JOINTS] = False  # no grasp force sensor
         return DisturbanceObserverCompensator(radii, dt, config.observer_bandwidth_hz,
-                                              default_inertia=default_inertia, model=model, **kw)
+                                              default_inertia=default_inertia, model=model,
+                                              observed=observed, **kw)
     raise ValueError(f"compensation.method = {config.method!r}: unknown")
 
 
