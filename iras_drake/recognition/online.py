@@ -41,11 +41,11 @@ class OnlineBank:
         h, n = self.pi.shape
         self.alpha = np.zeros((h, self.width, n))
         self.logc = np.zeros((h, self.width))
-        self.t = 0
+        self.reset()
 
     def reset(self) -> None:
-        """Forget all frames."""
-        self.alpha[:] = 0.0
+        """Forget all frames (slots not yet started hold ``pi``; they are restarted before use)."""
+        self.alpha[:] = self.pi[:, None, :]
         self.logc[:] = 0.0
         self.t = 0
 

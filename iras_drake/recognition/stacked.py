@@ -464,23 +464,29 @@ class StackedHMM:
         """
         self._check_fitted()
         tfs = self.prepare(trials)
-        prim_rates, sub_rates = [], []
-        for tf in tfs:
-            rec = self.predict_one(tf)
+        truths = []
+        for tf in tfs:  # every label check before any scoring
             truth = self.primitive_truth(tf)
-            rates = []
             for a in range(2):
-                unknown = set(np.unique(truth[:, a])) - set(self.primitive_layer.labels[a]) - {-1}
+                known = set(self.primitive_layer.labels[a].tolist())
+                unknown = set(np.unique(truth[:, a]).tolist()) - known - {-1}
                 if unknown:
                     raise ValueError(f"{tf.name}: arm {a} primitive label(s) {sorted(unknown)} were never "
                                      "trained")
+            if self.subtask_bank is not None and tf.subtask is not None:
+                unknown = set(np.unique(tf.subtask).tolist()) - set(self.subtask_labels.tolist()) - {-1}
+                if unknown:
+                    raise ValueError(f"{tf.name}: subtask label(s) {sorted(unknown)} were never trained")
+            truths.append(truth)
+        prim_rates, sub_rates = [], []
+        for tf, truth in zip(tfs, truths, strict=True):
+            rec = self.predict_one(tf)
+            rates = []
+            for a in range(2):
                 m = pure_window_mask(truth[:, a], self.config.primitive_window)
                 rates.append(float(np.mean(rec.primitive[m, a] == truth[m, a])) if m.any() else np.nan)
             prim_rates.append(rates)
             if self.subtask_bank is not None and tf.subtask is not None:
-                unknown = set(np.unique(tf.subtask)) - set(self.subtask_labels) - {-1}
-                if unknown:
-                    raise ValueError(f"{tf.name}: subtask label(s) {sorted(unknown)} were never trained")
                 sub_rates.append(subtask_rate(rec.subtask[rec.subtask_frames], tf.subtask[rec.subtask_frames],
                                               self.config.subtask_samples))
         pr = np.asarray(prim_rates, float)
