@@ -1,8 +1,8 @@
 """Browser check (issue 9, item 5): a person opening the Meshcat page sees the trainer and the patient.
 
-A complete-guidance Diagram with Meshcat (``build_diagram(scenario, meshcat=...)``) is simulated for
-a moment; the virtual patient is drawn into the same Meshcat (by the scenario's patient section when
-it has one, else by :class:`~iras_drake.systems.patient_scene.PatientScene` directly). Debian's
+A complete-guidance Diagram with Meshcat and the virtual patient (``scenario.patient``;
+``build_diagram(scenario, meshcat=...)``: MeshcatVisualizer draws the trainer, the patient's
+``patient_scene`` system the organs) is simulated for a moment. Debian's
 headless Chromium opens ``meshcat.web_url()`` with software WebGL (SwiftShader) and writes a
 screenshot. The test fixes the camera (position, target, field of view), projects known 3-D points
 of the scene -- points on each instrument's shaft between its trocar and its tip (eq 3.1 forward
@@ -108,7 +108,7 @@ def screenshot(url: str, out: Path, budget_ms: int = 8000) -> np.ndarray:
 
 
 def _build_scene():
-    """The Diagram with Meshcat, simulated for SIM_S; returns (meshcat, q at the end, scene)."""
+    """The Diagram with Meshcat, simulated for SIM_S; returns (meshcat, q at the end, scene, built)."""
     from pydrake.geometry import Meshcat, MeshcatParams
 
     from iras_drake.diagram import build_diagram
@@ -119,25 +119,21 @@ def _build_scene():
     meshcat = Meshcat(MeshcatParams(host="localhost", port=None))
     scenario = Scenario()
     scenario.trajectory.duration_s = 2.0
+    cfg = PatientConfig()
+    if hasattr(scenario, "patient"):
+        scenario.patient = cfg  # build_diagram adds the patient and draws it into the Meshcat
     built = build_diagram(scenario, meshcat=meshcat)
-    patient_cfg = getattr(scenario, "patient", None)
-    if "patient_scene" not in built.systems and not _diagram_has(built, "patient_scene"):
-        # The scenario draws no patient (yet): draw the built-in one into the same Meshcat.
+    if not _diagram_has(built, "patient_scene"):
+        # A Scenario without a patient section: draw the built-in patient into the same Meshcat.
         from iras_drake.systems.patient_scene import PatientScene
 
-        cfg = patient_cfg if isinstance(patient_cfg, PatientConfig) else PatientConfig()
-        drawing = PatientScene(meshcat, scene_for(cfg), cfg)
-        built.extra["browser_test_patient_drawing"] = drawing  # keep it alive
-        scene = scene_for(cfg)
-    else:
-        cfg = patient_cfg if isinstance(patient_cfg, PatientConfig) else PatientConfig()
-        scene = scene_for(cfg)
+        built.extra["browser_test_patient_drawing"] = PatientScene(meshcat, scene_for(cfg), cfg)
     sim = built.simulate(SIM_S)
     ctx = sim.get_context()
     q_plant = built.plant.GetPositions(built.plant.GetMyContextFromRoot(ctx))
     q = built.extra["permutation"] @ q_plant
     built.extra["simulator"] = sim
-    return meshcat, q, scene, built
+    return meshcat, q, scene_for(cfg), built
 
 
 def _diagram_has(built, name: str) -> bool:
@@ -150,6 +146,7 @@ def shots(tmp_path_factory):
 
     tmp = tmp_path_factory.mktemp("browser")
     meshcat, q, scene, built = _build_scene()
+    assert _diagram_has(built, "patient_scene") or "browser_test_patient_drawing" in built.extra
     frame_camera(meshcat)
     img = screenshot(meshcat.web_url(), tmp / "scene.png")
     if colour_mask(img, LEFT_RGB).sum() == 0:  # the websocket scene may arrive late on a busy machine
