@@ -17,7 +17,9 @@ drawn.
 from __future__ import annotations
 
 import colorsys
+import os
 import shutil
+import signal
 import subprocess
 from pathlib import Path
 
@@ -25,10 +27,7 @@ import numpy as np
 import pytest
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
-pytestmark = [
-    pytest.mark.skipif(CHROMIUM is None, reason="no Debian chromium (apt-get install chromium)"),
-    pytest.mark.timeout(240),
-]
+pytestmark = pytest.mark.timeout(240)
 
 WIDTH, HEIGHT = 1280, 900
 FOV_DEG = 45.0  # vertical field of view of the perspective camera we set
@@ -94,14 +93,22 @@ def screenshot(url: str, out: Path, budget_ms: int = 8000) -> np.ndarray:
     """Open ``url`` in headless Chromium (software WebGL) and return the screenshot, (H, W, 3) in [0, 1]."""
     import matplotlib.image as mpimg
 
+    assert CHROMIUM is not None, "no chromium on PATH: install Debian's chromium (README test command)"
     profile = out.parent / f"profile_{out.stem}"
     cmd = [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader",
            "--use-angle=swiftshader", "--disable-quic", "--no-first-run", "--disable-background-networking",
            "--disable-component-update", "--disable-sync", "--hide-scrollbars", f"--user-data-dir={profile}",
            f"--window-size={WIDTH},{HEIGHT}", f"--virtual-time-budget={budget_ms}",
            f"--screenshot={out}", url]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
-    assert out.is_file(), f"chromium wrote no screenshot (rc {proc.returncode}): {proc.stderr[-2000:]}"
+    # Own process group, so that a hung browser and its helper processes are all ended on timeout.
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    try:
+        _, err = proc.communicate(timeout=120)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        _, err = proc.communicate()
+    assert out.is_file(), f"chromium wrote no screenshot (rc {proc.returncode}): {err[-2000:]}"
     img = mpimg.imread(str(out))[..., :3].astype(float)
     assert img.shape[:2] == (HEIGHT, WIDTH), f"screenshot is {img.shape}, expected {(HEIGHT, WIDTH)}"
     return img
