@@ -160,7 +160,7 @@ def _wire_complete_guidance(builder: DiagramBuilder, common: CommonParts, scenar
 
 
 def _supervisor(builder: DiagramBuilder, common: CommonParts, scenario: Scenario, mode: str,
-                command, gravity_hold, name: str = "supervisor"):
+                command, gravity_hold, name: str = "supervisor", gate: bool = False):
     """The safety supervisor between a controller's ``command`` and the plant (issue 3).
 
     Presence comes from the hand's laser sensors; with no hand at all (the unattended test of
@@ -171,8 +171,11 @@ def _supervisor(builder: DiagramBuilder, common: CommonParts, scenario: Scenario
     from iras_drake.systems.supervisor import SafetySupervisor
 
     trainer = common.trainer
-    sup = builder.AddNamedSystem(name, SafetySupervisor(
-        scenario.supervisor, mode, PlantModel(trainer.plant, trainer.permutation)))
+    from iras_drake.systems.gating import gated
+
+    cls = gated(SafetySupervisor) if gate else SafetySupervisor
+    model = PlantModel(trainer.plant, trainer.permutation)
+    sup = builder.AddNamedSystem(name, cls(scenario.supervisor, mode, model))
     estop = common.systems.get("estop")
     if estop is None:
         estop = builder.AddNamedSystem("estop", ConstantVectorSource(np.zeros(1)))
@@ -276,7 +279,9 @@ def _wire_training(builder: DiagramBuilder, common: CommonParts, scenario: Scena
     est_f = JointFriction(tuple(p.scaled(ctrl_cfg.friction_scale) for p in scenario.plant.friction.per_arm()))
     if trainer.friction is not None:
         est_f.bands = trainer.friction.law.bands
-    ct = builder.AddNamedSystem("controller", ComputedTorqueController(trainer.urdf, ctrl_cfg, est_f))
+    from iras_drake.systems.gating import gated
+
+    ct = builder.AddNamedSystem("controller", gated(ComputedTorqueController)(trainer.urdf, ctrl_cfg, est_f))
     builder.Connect(measured, ct.GetInputPort("measured_state"))
     builder.Connect(ref.GetOutputPort("desired_state"), ct.GetInputPort("desired_state"))
     builder.Connect(ref.GetOutputPort("desired_acceleration"), ct.GetInputPort("desired_acceleration"))
@@ -301,7 +306,7 @@ def _wire_training(builder: DiagramBuilder, common: CommonParts, scenario: Scena
     radii = axis_radii(scenario.compensation.axes())
     law = IntentAwareCueLaw(scenario.haptic_cue, {names.index(k): p for k, p in paths.items()},
                             len(names), cfg.min_confidence)
-    cue = builder.AddNamedSystem("intent_cue", IntentAwareCue(law, radii))
+    cue = builder.AddNamedSystem("intent_cue", gated(IntentAwareCue)(law, radii))
     builder.Connect(measured, cue.GetInputPort("measured_state"))
     builder.Connect(posterior, cue.GetInputPort("subtask_posterior"))
     no_cue = builder.AddNamedSystem("no_haptic_cue", ConstantVectorSource(np.zeros(N_JOINTS)))
@@ -311,9 +316,9 @@ def _wire_training(builder: DiagramBuilder, common: CommonParts, scenario: Scena
     pm = PlantModel(trainer.plant, trainer.permutation)
     fc_cfg = scenario.force_control
     wrench = common.force_sensors.GetOutputPort("handle_wrench")
-    fc = builder.AddNamedSystem("force_controller", ForceController(pm, fc_cfg, radii,
-                                                                     scenario.hand.handle_offset_m))
-    comp = builder.AddNamedSystem("friction_compensator", FrictionCompensatorSystem(
+    fc = builder.AddNamedSystem("force_controller", gated(ForceController)(pm, fc_cfg, radii,
+                                                                            scenario.hand.handle_offset_m))
+    comp = builder.AddNamedSystem("friction_compensator", gated(FrictionCompensatorSystem)(
         make_compensator(scenario.compensation, fc_cfg.period_s), pm, fc_cfg.period_s,
         scenario.hand.handle_offset_m))
     builder.Connect(measured, fc.GetInputPort("measured_state"))
@@ -326,9 +331,9 @@ def _wire_training(builder: DiagramBuilder, common: CommonParts, scenario: Scena
 
     # one supervisor per controller, the phase switch picks which reaches the plant
     sup_a = _supervisor(builder, common, scenario, "active", ct.GetOutputPort("actuation"),
-                        ct.GetOutputPort("gravity_hold"), "supervisor_active")
+                        ct.GetOutputPort("gravity_hold"), "supervisor_active", gate=True)
     sup_p = _supervisor(builder, common, scenario, "passive", fc.GetOutputPort("actuation_command"),
-                        fc.GetOutputPort("gravity_hold"), "supervisor_passive")
+                        fc.GetOutputPort("gravity_hold"), "supervisor_passive", gate=True)
     act_sw, act_sel, act_idx = _switch(builder, "controller_switch", N_JOINTS, {
         "active": sup_a.GetOutputPort("actuation"), "passive": sup_p.GetOutputPort("actuation")})
     builder.Connect(act_sw.get_output_port(), trainer.actuation)
@@ -344,14 +349,18 @@ def _wire_training(builder: DiagramBuilder, common: CommonParts, scenario: Scena
     # what the patient and the recorder see: tools and footswitch of the plan (updated per trial)
     tools = _zoh_source(builder, "tool_id", np.array([0.0, 1.0]))
     foot = _zoh_source(builder, "footswitch", np.zeros(1))
-    record = {"tool_id": tools.get_output_port(), "footswitch": foot.get_output_port()}
+    subtask = _zoh_source(builder, "subtask_label", -np.ones(1))
+    primitive = _zoh_source(builder, "primitive_label", -np.ones(2))
+    record = {"tool_id": tools.get_output_port(), "footswitch": foot.get_output_port(),
+              "subtask": subtask.get_output_port(), "primitive": primitive.get_output_port()}
     if common.patient is not None:
         builder.Connect(tools.get_output_port(), common.patient.tool_id)
         builder.Connect(foot.get_output_port(), common.patient.footswitch)
 
     systems.update(reference=ref, controller=ct, intent_cue=cue, force_controller=fc,
                    friction_compensator=comp, supervisor_active=sup_a, supervisor_passive=sup_p,
-                   trainee_plan=plan, tool_id=tools, footswitch=foot)
+                   trainee_plan=plan, tool_id=tools, footswitch=foot, subtask_label=subtask,
+                   primitive_label=primitive)
     switches = {"controller_switch": (act_sel, act_idx), "haptic_output_switch": (fdes_sel, fdes_idx),
                 "intent_switch": (intent_sel, intent_idx)}
     return {
@@ -363,7 +372,8 @@ def _wire_training(builder: DiagramBuilder, common: CommonParts, scenario: Scena
                 "cue_force": cue.GetOutputPort("cue_force"),
                 "active_subtask": cue.GetOutputPort("active_subtask"),
                 "cue_deviation": cue.GetOutputPort("deviation"), "subtask_posterior": posterior},
-        "extra": {"switches": switches, "skill_model": model, "subtask_names": names},
+        "extra": {"switches": switches, "skill_model": model, "subtask_names": names,
+                  "gates": {"active": (ct, sup_a), "passive": (fc, comp, sup_p), "cue": (cue,)}},
     }
 
 
@@ -372,8 +382,13 @@ def set_phase(built: BuiltDiagram, context, phase: str) -> None:
     ``practice``, ``test``): which controller drives the plant, cue on or off, the hand's intent."""
     if phase not in PHASE_ROUTES:
         raise ValueError(f"phase = {phase!r}: must be one of {list(PHASE_ROUTES)}")
-    for (sel, idx), choice in zip(built.extra["switches"].values(), PHASE_ROUTES[phase], strict=True):
+    route = PHASE_ROUTES[phase]
+    for (sel, idx), choice in zip(built.extra["switches"].values(), route, strict=True):
         sel.select(sel.GetMyMutableContextFromRoot(context), int(idx[choice]))
+    on = {"active": route[0] == "active", "passive": route[0] == "passive", "cue": route[1] == "cue"}
+    for branch, systems in built.extra["gates"].items():
+        for system in systems:  # the branch the switch does not select holds instead of computing
+            system.set_enabled(system.GetMyMutableContextFromRoot(context), on[branch])
 
 
 def build_diagram(scenario: Scenario, meshcat: Meshcat | None = None) -> BuiltDiagram:

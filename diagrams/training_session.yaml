@@ -1,0 +1,43 @@
+# The training loop of issue 9 (thesis 1.2, 5, 6.1.2): one Diagram with both controllers behind a
+# phase switch (guided replay by computed torque; familiarisation, practice and tests in the
+# passive mode with force control), the online intention estimator choosing the subtask model of
+# the intention-aware haptic cue, the virtual patient and the recorder. `iras session` fills in
+# training.skill_model and training.recognizer (it learns them from the expert first).
+# The session runs the trainer at 500 Hz (the data rates are 42 Hz); the 1 kHz and 20 kHz loops
+# are measured by benchmarks/tracking.py. Units: SI (s, m, rad, N).
+name: training_session
+mode: training
+plant:
+  time_step_s: 0.002
+controller:
+  rate_hz: 500.0
+force_control:
+  period_s: 0.002
+supervisor:
+  period_s: 0.002
+haptic_cue:
+  period_s: 0.01
+  max_force_n: 3.0
+  phi_n_per_m: 150.0
+  threshold_m: 0.005
+hand:
+  mode: intent
+  stiffness: 400.0
+  damping: 8.0
+  roll_stiffness: 0.2
+  roll_damping: 0.004
+  grasp_stiffness: 0.2
+  grasp_damping: 0.002
+  rate_hz: 500.0
+patient:
+  rendering: direct
+  update_period_s: 0.004
+recorder:
+  rate_hz: 42.0
+logging:
+  rate_hz: 42.0
+training:
+  skill_model: (set by iras session)
+  recognizer: (set by iras session)
+  min_confidence: 0.6
+  estimator_rate_hz: 42.0

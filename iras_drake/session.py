@@ -1,0 +1,409 @@
+"""A training session (thesis 6.1.2) for one trainee on the training Diagram of issue 9.
+
+The curriculum: familiarisation (the trainee operates freely), then ``cycles`` times a guided
+replay of the expert's learned model (complete guidance: the robot moves the trainee's hands) and
+a practice run with intention-aware haptic cues, then ``tests`` runs without guidance, then the
+evaluation report against the expert. Every trial is recorded to ``out/trials/``; the session's
+progress is written to ``out/session.json`` after each trial, so a stopped session resumes where
+it stopped without losing or repeating a recorded trial.
+
+Embedded defaults: the synthetic expert (``cohort("cholecystectomy_expert")``) and a synthetic
+trainee of skill ``trainee_skill`` (their hand follows their own plan from
+:func:`iras_drake.data.synthetic.generate_trial`); the built-in patient. Every default can be
+replaced: the expert's recorded trials (``expert_dataset``), a learned skill model and a
+recogniser (folders), the trainee's own plans (``trainee_dataset``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from iras_drake.config import ConfigError, check, check_positive, load_yaml
+from iras_drake.conventions import N_JOINTS
+
+TASK = "cholecystectomy"
+SUBTASKS = ("dissection", "clearance_check", "clipping", "division")
+#: Right-port tool per subtask (5.3.1); the left port holds the grasping forceps (index 0).
+RIGHT_TOOL = {"dissection": 1, "clearance_check": 2, "clipping": 3, "division": 4}
+STATE_VERSION = 1
+
+
+@dataclass
+class SessionConfig:
+    """What a session does; units s, m, rad. See the module docstring.
+
+    ``max_trial_s`` > 0 cuts every trial to that many seconds (a quick look; the evaluation
+    needs whole trials, so set ``report`` false with it).
+    """
+
+    out: str = "iras_out/session"
+    trainee: str = "trainee"
+    trainee_skill: float = 0.5
+    seed: int = 7
+    familiarisation: int = 1
+    cycles: int = 1
+    tests: int = 1
+    expert_dataset: str = ""
+    expert_subject: str = "expert"
+    trainee_dataset: str = ""
+    skill_model: str = ""
+    recognizer: str = ""
+    scenario: str = ""
+    meshcat: bool = False
+    max_trial_s: float = 0.0
+    report: bool = True
+
+    def __post_init__(self) -> None:
+        check(0.0 <= self.trainee_skill <= 1.0, "trainee_skill", self.trainee_skill, "must be in [0, 1]")
+        for name in ("familiarisation", "cycles", "tests"):
+            v = getattr(self, name)
+            check(isinstance(v, int) and 0 <= v <= 50, name, v, "must be an integer in [0, 50]")
+        check(self.tests >= 1 or not self.report, "tests", self.tests,
+              "the evaluation report needs at least one test")
+        check(self.max_trial_s >= 0, "max_trial_s", self.max_trial_s, "must be >= 0 (0: whole trials)")
+        for name in ("expert_dataset", "trainee_dataset", "skill_model", "recognizer", "scenario"):
+            v = getattr(self, name)
+            if v and not Path(v).exists():
+                raise FileNotFoundError(f"{name} = {v!r}: does not exist")
+
+    def curriculum(self) -> list[str]:
+        """The phases in order (6.1.2)."""
+        return (["familiarisation"] * self.familiarisation + ["guided", "practice"] * self.cycles
+                + ["test"] * self.tests)
+
+
+def _progress(msg: str) -> None:
+    print(f"[session] {msg}", file=sys.stderr, flush=True)
+
+
+def _write_json_atomic(path: Path, doc: dict) -> None:
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(doc, indent=1))
+    os.replace(tmp, path)
+
+
+# --- inputs: expert, trainee plans, models ------------------------------------------------------
+
+
+def check_trials(trials, what: str) -> None:
+    """Refuse trials of another task, another trainer layout or without the session's subtasks."""
+    if not trials:
+        raise ConfigError(f"{what}: no trials")
+    for t in trials:
+        where = f"{what}: trial {t.meta.subject!r} #{t.meta.trial_number}"
+        if t.meta.task != TASK:
+            raise ConfigError(f"{where}: task = {t.meta.task!r}, the session trains {TASK!r}")
+        if t.measured_js.shape[1:] != (N_JOINTS,):
+            raise ConfigError(f"{where}: measured_js shape {t.measured_js.shape}: not this trainer's "
+                              f"two 5-joint arms ({N_JOINTS} joints)")
+        missing = [s for s in SUBTASKS if s not in tuple(t.meta.subtask_names)]
+        if missing:
+            raise ConfigError(f"{where}: subtask_names {list(t.meta.subtask_names)} lack {missing}")
+
+
+def check_skill_model(model, where: str) -> None:
+    """The model must be of the session's task, with one model per subtask."""
+    if model.task != TASK:
+        raise ConfigError(f"{where}: a model of task {model.task!r}; the session trains {TASK!r}")
+    missing = [s for s in SUBTASKS if s not in model.subtasks]
+    if missing:
+        raise ConfigError(f"{where}: the model has no subtask model for {missing}")
+
+
+def check_recognizer(model, where: str) -> None:
+    """The recogniser must know the session's subtasks."""
+    names = tuple(getattr(model, "subtask_names", ()) or ())
+    if names and names != SUBTASKS:
+        raise ConfigError(f"{where}: recognises subtasks {list(names)}, the session needs {list(SUBTASKS)}")
+
+
+def expert_trials(cfg: SessionConfig):
+    """The expert's trials: a dataset folder, or the built-in synthetic expert."""
+    if cfg.expert_dataset:
+        from iras_drake.data.dataset import Dataset
+
+        ds = Dataset(cfg.expert_dataset)
+        trials = list(ds.trials(subject=cfg.expert_subject))
+        if not trials:
+            raise ConfigError(f"expert_subject = {cfg.expert_subject!r}: no trials of that subject in "
+                              f"{cfg.expert_dataset}")
+    else:
+        from iras_drake.data.synthetic import cohort
+
+        trials = cohort("cholecystectomy_expert")
+    check_trials(trials, "expert")
+    return trials
+
+
+def trainee_plan(cfg: SessionConfig, index: int, own=None):
+    """The trial the simulated trainee intends at step ``index`` (their own recordings cycle)."""
+    if own:
+        return own[index % len(own)]
+    from iras_drake.data.synthetic import generate_trial, make_profile
+
+    profile = make_profile(cfg.trainee, cfg.trainee_skill, cfg.seed)
+    return generate_trial(TASK, profile, index)
+
+
+def learn_models(cfg: SessionConfig, experts, out: Path) -> tuple[str, str]:
+    """Skill model and recogniser folders: the given ones, or learned from the expert now."""
+    from iras_drake.learning.pipeline import SkillModel, fit_skill
+
+    models = out / "models"
+    skill_path = cfg.skill_model
+    if skill_path:
+        check_skill_model(SkillModel.load(skill_path), f"skill_model {skill_path}")
+    else:
+        skill_path = str(models / "skill_model")
+        if not (Path(skill_path) / "model.json").is_file():
+            _progress(f"learning the expert's skill model from {len(experts)} trials (DTW, PCA, mean "
+                      "shift, GMM, GMR)")
+            fit_skill(experts).save(skill_path)
+    rec_path = cfg.recognizer
+    from iras_drake.recognition.stacked import StackedHMM
+
+    if rec_path:
+        check_recognizer(StackedHMM.load(rec_path), f"recognizer {rec_path}")
+    else:
+        rec_path = str(models / "recognizer")
+        if not Path(rec_path).exists():
+            _progress("training the stacked HMM intention recogniser on the expert's trials")
+            StackedHMM().fit(experts).save(rec_path)
+    return skill_path, rec_path
+
+
+# --- the Diagram and one trial ------------------------------------------------------------------
+
+
+def training_scenario(cfg: SessionConfig, skill_path: str, rec_path: str, force_subtask: int = -1):
+    """The training scenario (``diagrams/training_session.yaml`` or ``cfg.scenario``) with the models."""
+    from iras_drake.scenario import Scenario, TrainingConfig, scenarios_dir
+
+    path = cfg.scenario or scenarios_dir() / "training_session.yaml"
+    sc = load_yaml(Scenario, path)
+    if sc.mode != "training":
+        raise ConfigError(f"{path}: mode = {sc.mode!r}, the session needs 'training'")
+    base = sc.training or TrainingConfig(skill_model=skill_path, recognizer=rec_path)
+    sc.training = dataclasses.replace(base, skill_model=skill_path, recognizer=rec_path,
+                                      force_subtask=force_subtask)
+    if cfg.meshcat:
+        sc.visualizer.enabled = True
+    return sc
+
+
+def _zoh(t, values):
+    from pydrake.trajectories import PiecewisePolynomial
+
+    v = np.asarray(values, float).reshape(len(t), -1)
+    tt = np.append(np.asarray(t, float), t[-1] + 1.0)
+    return PiecewisePolynomial.ZeroOrderHold(tt, np.vstack([v, v[-1:]]).T)
+
+
+def guided_schedule(model, reference=None):
+    """Tools, footswitch and labels over the guided replay (s): from the expert's reference trial
+    when given (time-scaled to the model), else from the model's subtask bounds."""
+    t = np.linspace(0.0, model.duration_s, max(2, int(model.duration_s * 10)))
+    sub = np.zeros(t.size)
+    for i, name in enumerate(SUBTASKS):
+        lo, hi = model.subtask_bounds.get(name, (np.inf, np.inf))
+        sub[(t >= lo) & (t <= hi)] = i
+    tools = np.column_stack([np.zeros(t.size), [RIGHT_TOOL[SUBTASKS[int(k)]] for k in sub]])
+    foot = np.zeros(t.size)
+    if reference is not None:
+        tr = (reference.time - reference.time[0]) * model.duration_s / max(reference.duration_s, 1e-9)
+        idx = np.clip(np.searchsorted(tr, t), 0, len(tr) - 1)
+        foot = reference.footswitch[idx].astype(float)
+    return t, tools, foot, sub
+
+
+def run_trial(built, phase: str, plan, path: Path, meta, reference=None, progress=_progress,
+              max_s: float = 0.0) -> dict:
+    """Simulate one trial of ``phase`` (at most ``max_s`` s if > 0) and record it to ``path``;
+    returns its figures."""
+    from pydrake.systems.analysis import Simulator
+    from pydrake.trajectories import PiecewisePolynomial
+
+    from iras_drake.diagram import set_phase
+
+    s = built.systems
+    model = built.extra["skill_model"]
+    if phase == "guided":
+        duration = model.duration_s
+        t, tools, foot, sub = guided_schedule(model, reference)
+        q0 = s["reference"].trajectory.evaluate(0.0)[0]
+        prim = -np.ones((t.size, 2))
+    else:
+        duration = plan.duration_s
+        t = plan.time - plan.time[0]
+        tools, foot = plan.tool_id, plan.footswitch
+        sub = plan.subtask if plan.subtask is not None else -np.ones(t.size)
+        prim = plan.primitive if plan.primitive is not None else -np.ones((t.size, 2))
+        s["trainee_plan"].UpdateTrajectory(PiecewisePolynomial.CubicWithContinuousSecondDerivatives(
+            t, plan.measured_js.T, np.zeros(N_JOINTS), np.zeros(N_JOINTS)))
+        q0 = plan.measured_js[0]
+    if max_s > 0:
+        duration = min(duration, max_s)
+    for name, values in (("tool_id", tools), ("footswitch", foot), ("subtask_label", sub),
+                         ("primitive_label", prim)):
+        s[name].UpdateTrajectory(_zoh(t, values))
+    s["intent_cue"].reset()
+    if "intention_estimator" in s and hasattr(s["intention_estimator"], "reset"):
+        s["intention_estimator"].reset()
+    ctx = built.diagram.CreateDefaultContext()
+    set_phase(built, ctx, phase)
+    plant_ctx = built.plant.GetMyMutableContextFromRoot(ctx)
+    built.plant.SetPositions(plant_ctx, built.extra["permutation"].T @ q0)
+    rec = s["recorder"]
+    rec.start(path, meta, labels=True)
+    sim = Simulator(built.diagram, ctx)
+    sim.Initialize()
+    wall0 = time.perf_counter()
+    steps = max(1, int(duration // 10))
+    try:
+        for k in range(1, steps + 1):
+            sim.AdvanceTo(duration * k / steps)
+            progress(f"{phase}: {duration * k / steps:6.1f} / {duration:.1f} s simulated")
+    except BaseException:
+        rec.abort()
+        raise
+    rec.stop()
+    wall = time.perf_counter() - wall0
+    logs = built.loggers
+    cue = logs["cue_force"].FindLog(ctx).data().T.reshape(-1, 2, 3)
+    return {"phase": phase, "file": str(path), "duration_s": float(duration), "wall_s": wall,
+            "rtf": float(duration / wall) if wall > 0 else float("inf"),
+            "max_cue_force_n": float(np.linalg.norm(cue, axis=-1).max()) if cue.size else 0.0}
+
+
+def deviation_from_model(trial, model, rate_hz: float = 50.0) -> float:
+    """Mean distance (m) of the trial's tips from the expert model's mean tip path (nearest point)."""
+    from scipy.spatial import cKDTree
+
+    from iras_drake.trainer.kinematics import tip_position_world
+
+    t = np.arange(0.0, model.duration_s, 1.0 / rate_hz)
+    ref = tip_position_world(np.nan_to_num(model.predict_joints(t)))
+    tips = trial.tip_positions()
+    d = [cKDTree(ref[:, a]).query(tips[:, a])[0] for a in range(2)]
+    return float(np.mean(np.concatenate(d)))
+
+
+# --- the session ---------------------------------------------------------------------------------
+
+
+@dataclass
+class SessionResult:
+    """What a session produced: trial figures in curriculum order, the report, the figures."""
+
+    out: Path
+    trials: list[dict] = field(default_factory=list)
+    report: Path | None = None
+    figures: dict = field(default_factory=dict)
+
+
+def run_session(cfg: SessionConfig, stop_after: int | None = None, progress=_progress) -> SessionResult:
+    """Run (or resume) a session; ``stop_after`` trials run in this call at most (then it returns,
+    as a user stopping the session would; calling again resumes)."""
+    from iras_drake.data.format import load_trial
+    from iras_drake.data.trial import TrialMeta
+    from iras_drake.diagram import build_diagram
+
+    out = Path(cfg.out)
+    (out / "trials").mkdir(parents=True, exist_ok=True)
+    state_path = out / "session.json"
+    state = {"version": STATE_VERSION, "config": dataclasses.asdict(cfg), "completed": []}
+    if state_path.is_file():
+        old = json.loads(state_path.read_text())
+        if old.get("version") != STATE_VERSION:
+            raise ConfigError(f"{state_path}: version = {old.get('version')!r}, "
+                              f"this code reads {STATE_VERSION}")
+        keep = {k: v for k, v in old["config"].items() if k not in ("meshcat", "out")}
+        now = {k: v for k, v in dataclasses.asdict(cfg).items() if k not in ("meshcat", "out")}
+        if keep != now:
+            diff = sorted(k for k in now if keep.get(k) != now[k])
+            raise ConfigError(f"{state_path}: a session with other settings ({diff}) is in this folder; "
+                              "use another --out or the same settings to resume")
+        state["completed"] = [c for c in old["completed"] if Path(c["file"]).is_file()]
+    t_start = time.perf_counter()
+    experts = expert_trials(cfg)
+    own = None
+    if cfg.trainee_dataset:
+        from iras_drake.data.dataset import Dataset
+
+        own = list(Dataset(cfg.trainee_dataset).trials(subject=cfg.trainee))
+        check_trials(own, "trainee_dataset")
+    skill_path, rec_path = learn_models(cfg, experts, out)
+    state["models"] = {"skill_model": skill_path, "recognizer": rec_path}
+    _write_json_atomic(state_path, state)
+    phases = cfg.curriculum()
+    done = len(state["completed"])
+    result = SessionResult(out, list(state["completed"]))
+    if done < len(phases):
+        progress(f"building the training Diagram ({len(phases) - done} of {len(phases)} trials to run)")
+        built = build_diagram(training_scenario(cfg, skill_path, rec_path))
+        ref_trial = max(experts, key=lambda t: t.n_frames)
+        ran = 0
+        for i in range(done, len(phases)):
+            if stop_after is not None and ran >= stop_after:
+                return result
+            phase = phases[i]
+            plan = None if phase == "guided" else trainee_plan(cfg, i, own)
+            meta = TrialMeta(subject=cfg.trainee, skill_level=f"trainee ({cfg.trainee_skill:.2f})", task=TASK,
+                             trial_number=i, rate_hz=built.scenario.recorder.rate_hz, subtask_names=SUBTASKS,
+                             extra={"phase": phase, "skill": cfg.trainee_skill,
+                                    "test_session": phases[: i + 1].count("test")})
+            path = out / "trials" / f"{i:02d}_{phase}.h5"
+            if path.exists():
+                path.unlink()  # an unfinished trial of a stopped session: record it again
+            progress(f"trial {i + 1}/{len(phases)}: {phase}")
+            fig = run_trial(built, phase, plan, path, meta, ref_trial, progress, cfg.max_trial_s)
+            state["completed"].append(fig)
+            _write_json_atomic(state_path, state)
+            result.trials.append(fig)
+            ran += 1
+        if built.meshcat is not None:
+            (out / "replay.html").write_text(built.meshcat.StaticHtml())
+    if not cfg.report:
+        result.figures = {"trials": len(result.trials), "session_s": time.perf_counter() - t_start}
+        return result
+    # evaluation of the tests against the expert
+    from iras_drake.evaluation.pipeline import evaluate
+    from iras_drake.evaluation.report import write_report
+    from iras_drake.learning.pipeline import SkillModel
+
+    recorded = {c["phase"]: [] for c in result.trials}
+    for c in result.trials:
+        recorded[c["phase"]].append(load_trial(c["file"]))
+    tests = recorded.get("test", [])
+    progress(f"evaluating {len(tests)} test trial(s) against the expert's HMMs")
+    ev = evaluate(experts, tests, {cfg.trainee: "trainee"}, progress=lambda m: progress(m))
+    result.report = write_report(ev, out / "report", title=f"IRAS training session: {cfg.trainee}",
+                                 notes=["The trainee is simulated: a synthetic surgeon of the stated skill."])
+    model = SkillModel.load(skill_path)
+    dev = {ph: float(np.mean([deviation_from_model(t, model) for t in ts])) * 1e3
+           for ph, ts in recorded.items() if ph != "guided"}
+    result.figures = {
+        "trials": len(result.trials),
+        "deviation_mm": dev,
+        "max_cue_force_n": max((c["max_cue_force_n"] for c in result.trials), default=0.0),
+        "rtf": {c["phase"]: c["rtf"] for c in result.trials},
+        "report": str(result.report),
+        "session_s": time.perf_counter() - t_start,
+    }
+    return result
+
+
+def load_session_config(path: str | Path) -> SessionConfig:
+    """A session configuration from YAML (strict)."""
+    return load_yaml(SessionConfig, path)
+
+
+__all__ = ["SessionConfig", "run_session", "run_trial", "deviation_from_model", "check_positive"]
