@@ -43,7 +43,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="subtask HMM states (window study; default 7)")
     p.add_argument("--subtask-mix", type=int, default=3,
                    help="subtask HMM components (window study; default 3)")
-    p.add_argument("--stride", type=int, default=6, help="frames between subtask-layer samples (default 6)")
+    p.add_argument("--stride", type=int, default=12, help="frames between subtask-layer samples (default 12)")
     p.add_argument("--n-iter", type=int, default=10, help="EM iterations cap per HMM (default 10)")
     p.add_argument("--n-jobs", type=int, default=2, help="local parallel workers (joblib; default 2)")
     p.add_argument("--scheduler", default=None, help="Dask scheduler address: run the sweep on that cluster")

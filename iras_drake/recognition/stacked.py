@@ -39,6 +39,8 @@ class RecognitionConfig:
     #: number of primitive HMMs per arm (K-means clusters); ignored with primitive_labels="trial"
     n_primitives: int = 8
     primitive_labels: Literal["kmeans", "trial"] = "kmeans"
+    #: what K-means clusters: the spatial observation O of eq 5.4 (p, v, a), p and v, or p alone
+    cluster_on: Literal["observation", "position_velocity", "position"] = "position"
     primitive_states: int = 3
     #: Gaussian components per state (1: GaussianHMM, fast; > 1: GMMHMM)
     primitive_mix: int = 1
@@ -53,7 +55,7 @@ class RecognitionConfig:
     #: frames in the subtask observation window (thesis 100-600)
     subtask_window: int = 600
     #: frames between subtask-layer samples (the subtask layer runs at rate / stride)
-    subtask_stride: int = 6
+    subtask_stride: int = 12
     #: lower clip of the per-frame primitive log-likelihood relative to the best HMM, nats
     loglik_floor: float = 30.0
     organ_point: str = "reference_point"
@@ -256,6 +258,12 @@ class StackedHMM:
                              f"{pl.norm_mean.shape[-1]}")
         return (x - pl.norm_mean) / pl.norm_std
 
+    def _cluster_features(self, tf: TrialFeatures) -> np.ndarray:
+        if self.config.cluster_on == "position":
+            return tf.p
+        o = F.spatial_features(tf.p, tf.rate_hz)
+        return o if self.config.cluster_on == "observation" else o[..., : 2 * F.N_P]
+
     def primitive_truth(self, tf: TrialFeatures) -> np.ndarray:
         """The primitive labels a trial is scored against ``(N, 2)``: K-means clusters or the trial's."""
         pl = self.primitive_layer
@@ -263,7 +271,7 @@ class StackedHMM:
             if tf.primitive is None:
                 raise ValueError(f"{tf.name}: primitive_labels='trial' needs trials with primitive labels")
             return tf.primitive
-        z = (tf.p - pl.p_mean) / pl.p_std
+        z = (self._cluster_features(tf) - pl.p_mean) / pl.p_std
         out = np.empty((tf.n_frames, 2), int)
         for a in range(2):
             d = ((z[:, a, None, :] - pl.centres[a][None]) ** 2).sum(-1)
@@ -290,7 +298,7 @@ class StackedHMM:
         xn = [(x - mean) / std for x in xs]
         centres, p_mean, p_std = None, None, None
         if cfg.primitive_labels == "kmeans":
-            allp = np.concatenate([tf.p for tf in tfs], axis=0)
+            allp = np.concatenate([self._cluster_features(tf) for tf in tfs], axis=0)
             p_mean, p_std = allp.mean(0), allp.std(0)
             p_std = np.where(p_std > 0, p_std, 1.0)
             centres = []
@@ -588,8 +596,11 @@ def _ms(x: np.ndarray) -> dict:
 
 def fit_subtask_bank(obs: list[np.ndarray], labels: list[np.ndarray], n_states: int, n_mix: int,
                      covariance: str, n_iter: int, tol_per_frame: float, min_covar: float, seed: int,
-                     progress=None) -> tuple[HmmBank, np.ndarray, list[FitReport]]:
-    """One HMM per subtask label, trained on every labelled segment (the whole subtask) of ``obs``."""
+                     progress=None, max_sequences: int = 12) -> tuple[HmmBank, np.ndarray, list[FitReport]]:
+    """One HMM per subtask label, trained on every labelled segment (the whole subtask) of ``obs``.
+
+    Segments beyond ``max_sequences`` are joined end to end (in order) into that many sequences.
+    """
     segs: dict[int, list[np.ndarray]] = {}
     for o, lab in zip(obs, labels, strict=True):
         s = 0
@@ -605,7 +616,11 @@ def fit_subtask_bank(obs: list[np.ndarray], labels: list[np.ndarray], n_states: 
         raise ValueError(f"subtask layer: only {len(labs)} subtask label(s) in the training data")
     hmms, reps = [], []
     for lab in labs:
-        p, r = fit_hmm(segs[lab], n_states, n_mix, covariance, n_iter, tol_per_frame, min_covar,
+        seq = segs[lab]
+        if len(seq) > max_sequences:  # hmmlearn's cost grows with the number of sequences
+            groups = np.array_split(np.arange(len(seq)), max_sequences)
+            seq = [np.concatenate([seq[i] for i in g]) for g in groups]
+        p, r = fit_hmm(seq, n_states, n_mix, covariance, n_iter, tol_per_frame, min_covar,
                        seed=seed + 7 * lab, name=f"subtask {lab}")
         hmms.append(p)
         reps.append(r)

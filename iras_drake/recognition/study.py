@@ -151,22 +151,36 @@ def subtask_job(obs_train: list[np.ndarray], lab_train: list[np.ndarray], obs_te
 
 
 def subtask_inputs(cfg: RecognitionConfig, train: list[TrialFeatures], test: list[TrialFeatures]):
-    """Fit the primitive layer once and return normalised O_sub sequences and labels of both sets."""
+    """Fit the primitive layer once and return normalised O_sub sequences and labels of both sets.
+
+    The returned model carries ``primitive_test_rates`` ``(n_test, 2)`` from the same scores.
+    """
     model = StackedHMM(cfg)
     model.fit_primitives(train)
 
-    def raw(tfs):
+    w = cfg.primitive_window
+    prim = np.full((len(test), 2), np.nan)
+
+    def raw(tfs, rates=None):
         obs, labs = [], []
-        for tf in tfs:
+        for i, tf in enumerate(tfs):
             frames = model.subtask_frames(tf.n_frames)
-            obs.append(model.subtask_observation_raw(model.primitive_scores(tf)[frames]))
+            sc = model.primitive_scores(tf)
+            obs.append(model.subtask_observation_raw(sc[frames]))
             labs.append(tf.subtask[frames])
+            if rates is not None:
+                pred, truth = model.primitive_decision(sc), model.primitive_truth(tf)
+                for a in range(2):
+                    m = pure_window_mask(truth[:, a], w)
+                    rates[i, a] = np.mean(pred[m, a] == truth[m, a]) if m.any() else np.nan
         return obs, labs
 
     otr, ltr = raw(train)
-    ote, lte = raw(test)
+    ote, lte = raw(test, prim)
     allo = np.concatenate(otr)
     mean, std = allo.mean(0), np.where(allo.std(0) > 0, allo.std(0), 1.0)
+    model.sub_mean, model.sub_std = mean, std
+    model.primitive_test_rates = prim
     return [(o - mean) / std for o in otr], ltr, [(o - mean) / std for o in ote], lte, model
 
 
