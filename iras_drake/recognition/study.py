@@ -3,7 +3,8 @@
 Studies (each returns a table: a list of row dicts with the rates as mean +- std over test trials):
 
 * ``n_hmms``      -- primitive rate vs number of primitive HMMs (Fig 5-6), 3 states, 3 components
-* ``components``  -- primitive rate vs Gaussian components 3-6, 3 HMMs, 3 states (Tables 5-1, 5-2)
+* ``components``  -- primitive rate vs Gaussian components 3-6, 3 HMMs, 3 states (Tables 5-1, 5-2);
+  GMMHMM with diagonal components
 * ``states``      -- primitive rate vs states 3-6, 8 HMMs, 3 components (Tables 5-3, 5-4)
 * ``subtask_grid`` -- subtask rate over states 3-17 x components 3-9 (Figs 5-9, 5-10, 5-13, 5-14)
 * ``window``      -- subtask rate vs window width 100-600 frames (Figs 5-11, 5-15)
@@ -201,7 +202,9 @@ def run_study(name: str, train: list[TrialFeatures], test: list[TrialFeatures], 
             cfgs = [replace(base, n_primitives=v) for v in vals]
         elif name == "components":
             vals = list(values) or [3, 4, 5, 6]
-            cfgs = [replace(base, n_primitives=3, primitive_states=3, primitive_mix=v) for v in vals]
+            # GMMHMM with full covariances is slow and fragile (DESIGN pitfalls): diagonal components
+            cfgs = [replace(base, n_primitives=3, primitive_states=3, primitive_mix=v,
+                            primitive_covariance="diag") for v in vals]
         else:
             vals = list(values) or [3, 4, 5, 6]
             cfgs = [replace(base, n_primitives=8, primitive_mix=base.primitive_mix, primitive_states=v)
