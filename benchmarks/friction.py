@@ -10,6 +10,10 @@ Targets (issue 3): dob >= 80 % volume reduction on both axes with max residual <
 fit within 0.1 N RMS of the plant's true friction; presence_stop_ms <= 50. Thesis: 49.46 % / 62.08 %
 reduction (pitch / yaw), max residual about 1 N, R^2 96.75 % / 93.92 %.
 
+A wear study repeats the experiment (fewer repetitions) on a plant whose friction has grown by
+``--wear-scale`` while both compensators keep the parameters identified before: the real robot's
+friction drifts with wear (3.3), which a fixed model cannot follow and an observer can.
+
 The last line printed is one JSON object. ``--reps`` / ``--levels`` shrink the run for a quick look.
 """
 
@@ -45,10 +49,30 @@ def presence_stop_ms() -> dict:
     return {"presence_stop_ms": 1e3 * stop, "leave_at_s": leave, "tip_speed_at_leave_mps": float(speed[k])}
 
 
+def worn_plant(sc, fits: dict, scale: float, reps: int) -> dict:
+    """The same experiment after the friction changed (wear: every eq 3.17 force coefficient of the
+    plant times ``scale``) while both compensators keep the parameters identified before."""
+    from iras_drake.systems.haptics_wiring import run_friction_experiment
+    from iras_drake.trainer.config import FrictionAxis
+
+    axes = dict(sc.plant.friction.axes)
+    for name in ("pitch", "yaw"):
+        a = axes[name]
+        axes[name] = FrictionAxis(a.mu_e * scale, a.a2 * scale, a.a1 * scale, a.a0 * scale, a.v_s, a.radius_m)
+    plant = dataclasses.replace(sc.plant, friction=dataclasses.replace(sc.plant.friction, axes=axes))
+    fid = dataclasses.replace(sc.friction_id, repetitions=reps)
+    worn = dataclasses.replace(sc, plant=plant, friction_id=fid)
+    res = run_friction_experiment(worn, progress=True, compensation_params=fits)
+    return {ax: {m: res.metrics[ax][m] for m in ("motion_based", "dob")} for ax in res.metrics}
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--reps", type=int, default=None, help="repetitions per level (default: scenario, 50)")
     ap.add_argument("--levels", type=float, nargs="+", default=None, help="output levels, N (default 1-7)")
+    ap.add_argument("--wear-scale", type=float, default=1.3,
+                    help="friction of the worn plant relative to the identified one (0: skip)")
+    ap.add_argument("--wear-reps", type=int, default=10, help="repetitions per level of the wear study")
     args = ap.parse_args(argv)
 
     from iras_drake.scenario import load_scenario, scenarios_dir
@@ -73,6 +97,11 @@ def main(argv=None) -> int:
             "motion_based": m["motion_based"],
             "dob": m["dob"],
         }
+    if args.wear_scale > 0:
+        print(f"wear study: plant friction x {args.wear_scale}, models identified before", file=sys.stderr)
+        out["worn_plant"] = {"friction_scale": args.wear_scale, "repetitions": args.wear_reps,
+                             **worn_plant(sc, {ax: f.params for ax, f in res.fits.items()},
+                                          args.wear_scale, args.wear_reps)}
     print("friction experiment done; timing the presence stop", file=sys.stderr)
     stop = presence_stop_ms()
     out.update(stop)

@@ -418,10 +418,14 @@ class FrictionExperimentResult:
     metrics: dict  # axis -> {...} (JSON-ready)
 
 
-def run_friction_experiment(scenario, progress: bool = True) -> FrictionExperimentResult:
+def run_friction_experiment(scenario, progress: bool = True, compensation_params: dict | None = None
+                            ) -> FrictionExperimentResult:
     """All methods of ``scenario.friction_id``: identify with ``none``, fit eq 3.17, then run the
     compensated methods with the identified parameters; volume reduction and maximum residual
-    per method and axis (3.4.2), fit statistics (Table 3-3), fit error against the plant's truth."""
+    per method and axis (3.4.2), fit statistics (Table 3-3), fit error against the plant's truth.
+
+    ``compensation_params`` (axis -> StribeckParams) makes the compensated runs use those instead
+    of this run's fit (e.g. a model identified before the friction changed with wear)."""
     from iras_drake.diagram import build_diagram
     from iras_drake.trainer.friction_id import (
         bin_samples,
@@ -443,7 +447,8 @@ def run_friction_experiment(scenario, progress: bool = True) -> FrictionExperime
     samples, surfaces, fits = {}, {}, {}
     order = ["none"] + [m for m in cfg.methods if m != "none"]
     for method in order:
-        sc = friction_scenario(scenario, method, {ax: f.params for ax, f in fits.items()})
+        params = compensation_params or {ax: f.params for ax, f in fits.items()}
+        sc = friction_scenario(scenario, method, params)
         built = build_diagram(sc)
         samples[method] = run_friction_method(built, progress=progress)
         surfaces[method] = {ax: bin_samples(s, cfg.levels_n, cfg.bin_width_mps, cfg.v_max_mps)
