@@ -115,7 +115,8 @@ def one_axis_runs():
     comps = {
         "motion_based": MotionBasedCompensator([p1] * n, 1e-3, 50.0, 0.002, max_compensation_n=6.0),
         "dob": DisturbanceObserverCompensator(np.ones(n), 1e-3, 20.0, default_inertia=model.mass_kg,
-                                              model=MotionBasedCompensator([p1] * n, 1e-3, 50.0, 0.002),
+                                              model=MotionBasedCompensator([p1] * n, 1e-3, 50.0, 0.002,
+                                                                           from_position=False),
                                               max_compensation_n=6.0),
     }
     for name, comp in comps.items():
@@ -138,3 +139,28 @@ def test_compensation_reduces_the_friction_volume(one_axis_runs):
     # the observer does not wait for velocity: less residual at the start of motion (first bin)
     first = np.abs(one_axis_runs["dob"].mean[:, 0]).max()
     assert first < np.abs(one_axis_runs["motion_based"].mean[:, 0]).max()
+
+
+def test_observer_follows_friction_the_identified_model_does_not_know():
+    """Wear: the plant's friction grows 30 % after identification; the fixed model under-compensates,
+    the observer measures what is there."""
+    nominal = PITCH_THESIS
+    worn = nominal.scaled(1.3)
+    speeds = stroke_speeds(len(LEVELS), 10, 0.002, 0.125, 0.1, np.random.default_rng(2))
+    model = AxisModel(worn)
+    n = speeds.size
+    p1 = dataclasses.replace(nominal, radius_m=1.0)
+    base_samples = simulate_axis(model, LEVELS, speeds, None, rng=np.random.default_rng(3))
+    base = bin_samples(base_samples, LEVELS, 0.005, 0.125)
+    mb = MotionBasedCompensator([p1] * n, 1e-3, 50.0, 0.002, max_compensation_n=6.0)
+    dob = DisturbanceObserverCompensator(np.ones(n), 1e-3, 20.0, default_inertia=model.mass_kg,
+                                         model=MotionBasedCompensator([p1] * n, 1e-3, 50.0, 0.002,
+                                                                      from_position=False),
+                                         max_compensation_n=6.0)
+    res = {}
+    for name, comp in (("motion_based", mb), ("dob", dob)):
+        s = simulate_axis(model, LEVELS, speeds, comp, rng=np.random.default_rng(3))
+        res[name] = bin_samples(s, LEVELS, 0.005, 0.125)
+    assert volume_reduction_pct(base, res["dob"]) > volume_reduction_pct(base, res["motion_based"])
+    assert max_residual(res["dob"]) < 0.5 * max_residual(res["motion_based"])
+    assert volume_reduction_pct(base, res["dob"]) >= 80.0
