@@ -41,7 +41,8 @@ class SessionConfig:
     """What a session does; units s, m, rad. See the module docstring.
 
     ``max_trial_s`` > 0 cuts every trial to that many seconds (a quick look; the evaluation
-    needs whole trials, so set ``report`` false with it).
+    needs whole trials, so set ``report`` false with it). ``evaluate_phases``: whose trials the
+    report scores against the expert (the thesis scored the tests).
     """
 
     out: str = "iras_out/session"
@@ -60,14 +61,20 @@ class SessionConfig:
     meshcat: bool = False
     max_trial_s: float = 0.0
     report: bool = True
+    evaluate_phases: tuple[str, ...] = ("test",)
 
     def __post_init__(self) -> None:
         check(0.0 <= self.trainee_skill <= 1.0, "trainee_skill", self.trainee_skill, "must be in [0, 1]")
         for name in ("familiarisation", "cycles", "tests"):
             v = getattr(self, name)
             check(isinstance(v, int) and 0 <= v <= 50, name, v, "must be an integer in [0, 50]")
-        check(self.tests >= 1 or not self.report, "tests", self.tests,
-              "the evaluation report needs at least one test")
+        for ph in self.evaluate_phases:
+            check(ph in ("familiarisation", "practice", "test"), "evaluate_phases", ph,
+                  "must be familiarisation, practice or test")
+        if self.report:
+            n = sum(self.curriculum().count(ph) for ph in self.evaluate_phases)
+            check(n >= 1, "evaluate_phases", list(self.evaluate_phases),
+                  "the evaluation report needs at least one trial of these phases (e.g. --tests 1)")
         check(self.max_trial_s >= 0, "max_trial_s", self.max_trial_s, "must be >= 0 (0: whole trials)")
         for name in ("expert_dataset", "trainee_dataset", "skill_model", "recognizer", "scenario"):
             v = getattr(self, name)
@@ -263,6 +270,9 @@ def run_trial(built, phase: str, plan, path: Path, meta, reference=None, progres
     built.plant.SetPositions(plant_ctx, built.extra["permutation"].T @ q0)
     rec = s["recorder"]
     rec.start(path, meta, labels=True)
+    record_view = built.visualizer is not None and phase == "guided"
+    if record_view:
+        built.visualizer.StartRecording()
     sim = Simulator(built.diagram, ctx)
     sim.Initialize()
     wall0 = time.perf_counter()
@@ -276,6 +286,9 @@ def run_trial(built, phase: str, plan, path: Path, meta, reference=None, progres
         raise
     rec.stop()
     wall = time.perf_counter() - wall0
+    if record_view:
+        built.visualizer.StopRecording()
+        built.visualizer.PublishRecording()
     logs = built.loggers
     cue = logs["cue_force"].FindLog(ctx).data().T.reshape(-1, 2, 3)
     return {"phase": phase, "file": str(path), "duration_s": float(duration), "wall_s": wall,
@@ -309,9 +322,11 @@ class SessionResult:
     figures: dict = field(default_factory=dict)
 
 
-def run_session(cfg: SessionConfig, stop_after: int | None = None, progress=_progress) -> SessionResult:
+def run_session(cfg: SessionConfig, stop_after: int | None = None, progress=_progress,
+                meshcat=None) -> SessionResult:
     """Run (or resume) a session; ``stop_after`` trials run in this call at most (then it returns,
-    as a user stopping the session would; calling again resumes)."""
+    as a user stopping the session would; calling again resumes). ``meshcat``: draw the trials
+    there (the guided replay is recorded into ``out/replay.html``)."""
     from iras_drake.data.format import load_trial
     from iras_drake.data.trial import TrialMeta
     from iras_drake.diagram import build_diagram
@@ -348,7 +363,12 @@ def run_session(cfg: SessionConfig, stop_after: int | None = None, progress=_pro
     result = SessionResult(out, list(state["completed"]))
     if done < len(phases):
         progress(f"building the training Diagram ({len(phases) - done} of {len(phases)} trials to run)")
-        built = build_diagram(training_scenario(cfg, skill_path, rec_path))
+        if cfg.meshcat and meshcat is None:
+            from pydrake.geometry import Meshcat
+
+            meshcat = Meshcat()
+            progress(f"Meshcat: {meshcat.web_url()}")
+        built = build_diagram(training_scenario(cfg, skill_path, rec_path), meshcat=meshcat)
         ref_trial = max(experts, key=lambda t: t.n_frames)
         ran = 0
         for i in range(done, len(phases)):
@@ -371,6 +391,7 @@ def run_session(cfg: SessionConfig, stop_after: int | None = None, progress=_pro
             ran += 1
         if built.meshcat is not None:
             (out / "replay.html").write_text(built.meshcat.StaticHtml())
+            result.figures["replay_html"] = str(out / "replay.html")
     if not cfg.report:
         result.figures = {"trials": len(result.trials), "session_s": time.perf_counter() - t_start}
         return result
@@ -382,8 +403,8 @@ def run_session(cfg: SessionConfig, stop_after: int | None = None, progress=_pro
     recorded = {c["phase"]: [] for c in result.trials}
     for c in result.trials:
         recorded[c["phase"]].append(load_trial(c["file"]))
-    tests = recorded.get("test", [])
-    progress(f"evaluating {len(tests)} test trial(s) against the expert's HMMs")
+    tests = [t for ph in cfg.evaluate_phases for t in recorded.get(ph, [])]
+    progress(f"evaluating {len(tests)} {'/'.join(cfg.evaluate_phases)} trial(s) against the expert's HMMs")
     ev = evaluate(experts, tests, {cfg.trainee: "trainee"}, progress=lambda m: progress(m))
     result.report = write_report(ev, out / "report", title=f"IRAS training session: {cfg.trainee}",
                                  notes=["The trainee is simulated: a synthetic surgeon of the stated skill."])
@@ -391,7 +412,9 @@ def run_session(cfg: SessionConfig, stop_after: int | None = None, progress=_pro
     dev = {ph: float(np.mean([deviation_from_model(t, model) for t in ts])) * 1e3
            for ph, ts in recorded.items() if ph != "guided"}
     result.figures = {
+        **result.figures,
         "trials": len(result.trials),
+        "cue_bound_n": training_scenario(cfg, skill_path, rec_path).haptic_cue.max_force_n,
         "deviation_mm": dev,
         "max_cue_force_n": max((c["max_cue_force_n"] for c in result.trials), default=0.0),
         "rtf": {c["phase"]: c["rtf"] for c in result.trials},

@@ -8,14 +8,17 @@ import sys
 from pathlib import Path
 
 NAME = "demo"
-HELP = "replay the built-in trajectory in complete guidance (no user / with user), show it in Meshcat"
+HELP = "the trainer's tracking test (Table 3-2) and a short training session, shown in Meshcat"
 DESCRIPTION = (
-    "The 3.4.1 experiment of the thesis on the simulated trainer: the robot replays a built-in "
-    "two-arm trajectory spanning about 0.2 x 0.2 x 0.2 m with the computed-torque controller "
-    "(eq 3.9), once with nobody at the handles and once with a simulated user holding them. Prints "
-    "the maximum error per joint (deg; translation mm) and tip (mm) beside the thesis' Table 3-2, "
-    "writes an HTML replay and a PNG plot to --out, and serves the replay in Meshcat until Ctrl-C "
-    "(only in an interactive terminal; --no-serve exits at once). Needs no files."
+    "Two parts, no files needed. (1) The 3.4.1 experiment: the robot replays a built-in two-arm "
+    "trajectory spanning about 0.2 x 0.2 x 0.2 m with the computed-torque controller (eq 3.9), once "
+    "with nobody at the handles and once with a simulated user holding them; prints the maximum "
+    "error per joint (deg; translation mm) and tip (mm) beside the thesis' Table 3-2 and writes a "
+    "PNG plot. (2) The short version of `iras session`: learn the built-in expert's skill, then one "
+    "guided replay of it and one practice run of a simulated trainee with intention-aware haptic "
+    "cues on the virtual patient; prints the figures and writes the evaluation report. Both parts "
+    "are drawn in Meshcat (URL printed) and saved as self-contained HTML replays in --out; in an "
+    "interactive terminal Meshcat keeps serving until Ctrl-C (--no-serve exits at once)."
 )
 
 
@@ -29,6 +32,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "settings built in)")
     p.add_argument("--no-serve", action="store_true", help="do not keep serving Meshcat; exit when done")
     p.add_argument("--no-meshcat", action="store_true", help="do not start Meshcat at all")
+    p.add_argument("--part", choices=("all", "tracking", "session"), default="all",
+                   help="run only the tracking experiment or only the short session (default: all)")
+    p.add_argument("--trainee-skill", type=float, default=0.5,
+                   help="skill of the simulated trainee in the session part, 0..1 (default: 0.5)")
     p.add_argument("--json", action="store_true", help="print the figures as one JSON object")
 
 
@@ -66,47 +73,31 @@ def figures(runs) -> dict:
 
 
 def run(args: argparse.Namespace) -> int:
-    from iras_drake.config import check_positive
+    from iras_drake.config import check, check_positive
     from iras_drake.scenario import Scenario, load_scenario
 
     check_positive("--duration", args.duration)
+    check(args.duration > 4.0, "--duration", args.duration, "must be > 4 s (2 s ramps at each end)")
+    check(0.0 <= args.trainee_skill <= 1.0, "--trainee-skill", args.trainee_skill, "must be in [0, 1]")
     scenario = load_scenario(args.scenario) if args.scenario else Scenario()
     scenario.trajectory.duration_s = args.duration
-    if args.duration <= 4.0:
-        raise ValueError(f"--duration = {args.duration}: must be > 4 s (2 s ramps at each end)")
     args.out.mkdir(parents=True, exist_ok=True)
-
-    from iras_drake.guidance import guidance_experiment
-    from iras_drake.plots import guidance_figure
 
     meshcat = None
     if not args.no_meshcat:
         from pydrake.geometry import Meshcat, MeshcatParams
 
         meshcat = Meshcat(MeshcatParams(host="localhost", port=None))
-    print(f"simulating {args.duration:.1f} s of complete guidance twice (no user, with user) ...",
-          file=sys.stderr, flush=True)
-    runs = guidance_experiment(scenario, meshcat=meshcat)
-    plot = guidance_figure(runs, args.out / "guidance.png")
-    html = None
-    if meshcat is not None:
-        html = args.out / "replay.html"
-        html.write_text(meshcat.StaticHtml())
-    figs = figures(runs)
-    figs["files"] = {"plot": str(plot), "replay_html": str(html) if html else None}
+        print(f"Meshcat: {meshcat.web_url()}", file=sys.stderr, flush=True)
+    figs: dict = {"files": {}}
+    if args.part in ("all", "tracking"):
+        figs.update(_tracking(args, scenario, meshcat))
+    if args.part in ("all", "session"):
+        figs["session"] = _session(args, meshcat)
     if args.json:
         print(json.dumps(figs))
-    else:
-        print(_table(runs))
-        print(f"\npeak handle force with user: {figs['peak_handle_force_n']['with_user']:.2f} N "
-              f"(thesis: 3.6 N); real-time factor: "
-              + ", ".join(f"{k.replace('_', ' ')} {v:.1f}x" for k, v in figs["rtf"].items()))
-        print(f"plot: {plot}")
-        if html:
-            print(f"replay: {html} (a self-contained page: open it in any browser)")
     if meshcat is not None:
-        print(f"Meshcat: {meshcat.web_url()}  (the 'with user' run; press play in the Animation panel)",
-              file=sys.stderr)
+        print(f"Meshcat: {meshcat.web_url()}  (press play in the Animation panel)", file=sys.stderr)
         if not args.no_serve and sys.stdin.isatty() and sys.stdout.isatty():
             print("serving Meshcat; press Ctrl-C to stop", file=sys.stderr, flush=True)
             try:
@@ -117,3 +108,49 @@ def run(args: argparse.Namespace) -> int:
             except KeyboardInterrupt:
                 print("", file=sys.stderr)
     return 0
+
+
+def _tracking(args, scenario, meshcat) -> dict:
+    from iras_drake.guidance import guidance_experiment
+    from iras_drake.plots import guidance_figure
+
+    print(f"[1/2] complete guidance of the built-in trajectory, {args.duration:.0f} s, without and with "
+          "a user ...", file=sys.stderr, flush=True)
+    runs = guidance_experiment(scenario, meshcat=meshcat)
+    plot = guidance_figure(runs, args.out / "guidance.png")
+    figs = figures(runs)
+    figs["files"] = {"plot": str(plot)}
+    if meshcat is not None:
+        html = args.out / "replay.html"
+        html.write_text(meshcat.StaticHtml())
+        figs["files"]["replay_html"] = str(html)
+    if not args.json:
+        print(_table(runs))
+        print(f"\npeak handle force with user: {figs['peak_handle_force_n']['with_user']:.2f} N "
+              f"(thesis: 3.6 N); real-time factor: "
+              + ", ".join(f"{k.replace('_', ' ')} {v:.1f}x" for k, v in figs["rtf"].items()))
+        print(f"plot: {plot}")
+        if meshcat is not None:
+            print(f"replay: {figs['files']['replay_html']} (a self-contained page: open it in any browser)")
+    return figs
+
+
+def _session(args, meshcat) -> dict:
+    from iras_drake.session import SessionConfig, run_session
+
+    print("[2/2] short training session: learn the expert, one guided replay, one practice run with "
+          "intention-aware cues ...", file=sys.stderr, flush=True)
+    cfg = SessionConfig(out=str(args.out / "session"), trainee_skill=args.trainee_skill, familiarisation=0,
+                        cycles=1, tests=0, evaluate_phases=("practice",), meshcat=meshcat is not None)
+    res = run_session(cfg, meshcat=meshcat)
+    figs = res.figures
+    if not args.json:
+        print(f"\nshort session ({figs['trials']} trials, {figs['session_s']:.0f} s):")
+        for phase, dev in figs["deviation_mm"].items():
+            print(f"  mean tip deviation from the expert model, {phase}: {dev:.1f} mm")
+        print(f"  largest cue force: {figs['max_cue_force_n']:.2f} N (bound "
+              f"{figs.get('cue_bound_n', 3.0):.1f} N)")
+        print(f"report: {figs['report']}")
+        if figs.get("replay_html"):
+            print(f"replay: {figs['replay_html']}")
+    return figs
