@@ -27,7 +27,8 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--n-jobs", type=int, default=2)
     ap.add_argument("--frames", type=int, default=600, help="frames timed for the estimator")
-    ap.add_argument("--grid-iter", type=int, default=5, help="EM iteration cap of the grid's subtask HMMs")
+    ap.add_argument("--stride", type=int, default=24, help="frames between subtask-layer samples")
+    ap.add_argument("--grid-iter", type=int, default=4, help="EM iteration cap of the grid's subtask HMMs")
     args = ap.parse_args(argv)
 
     from iras_drake.data.synthetic import cohort
@@ -40,7 +41,7 @@ def main(argv=None) -> int:
     if args.quick:
         trials = trials[::6]
     train, test = split_trials(trials, len(trials) // 2, 0)
-    cfg = RecognitionConfig(domain="spatial", n_primitives=8, subtask_window=600)
+    cfg = RecognitionConfig(domain="spatial", n_primitives=8, subtask_window=600, subtask_stride=args.stride)
     prep = StackedHMM(cfg)
     train, test = prep.prepare(train), prep.prepare(test)
     t0 = time.perf_counter()

@@ -194,7 +194,16 @@ def fit_hmm(seqs: list[np.ndarray], n_states: int, n_mix: int = 1, covariance_ty
         params.startprob = np.full(n_states, 1.0 / n_states)
     params.weights = np.where(np.isfinite(params.weights), params.weights, 1.0 / n_mix)
     params.weights /= params.weights.sum(axis=1, keepdims=True)
+    # Dead states: hmmlearn can leave NaN/inf means or covariances when a state loses all frames.
+    bad_mean = ~np.all(np.isfinite(params.means), axis=-1)
+    bad_cov = ~np.all(np.isfinite(params.covars), axis=(-1, -2))
+    n_dead = int(np.sum(bad_mean | bad_cov))
+    if n_dead:
+        params.means[bad_mean] = 0.0
+        params.covars[bad_mean | bad_cov] = np.eye(d)
+        reason = reason or f"{n_dead} component(s) with non-finite parameters reset"
     params.covars, n_bad = repair_covariances(params.covars, min_covar)
+    n_bad += n_dead
     report = FitReport(name=name, n_frames=int(len(x)), n_sequences=len(lengths),
                        n_iter=int(mon.iter), converged=not reason, log_likelihood=ll, reason=reason,
                        floored_covariances=n_bad, warnings=warn_msgs)

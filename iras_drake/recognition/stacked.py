@@ -225,6 +225,7 @@ class StackedHMM:
         self.sub_mean: np.ndarray | None = None
         self.sub_std: np.ndarray | None = None
         self.reports: list[FitReport] = []
+        self._warnings: list[str] = []
         self.organ_point: np.ndarray | None = None
         self.input_dim: int | None = None
 
@@ -319,6 +320,16 @@ class StackedHMM:
             labs = sorted(per_label)
             if cfg.primitive_labels == "kmeans":
                 missing = sorted(set(range(cfg.n_primitives)) - set(labs))
+                short = max(2, cfg.primitive_states)
+                for x, tr in zip(xn, truths, strict=True):  # fragmented clusters: shorter runs
+                    for lab, runs in runs_of_labels(tr[:, a], short).items():
+                        if lab in missing:
+                            per_label.setdefault(lab, []).extend(x[s:e, a] for s, e in runs)
+                if missing:
+                    warn = f"arm {a}: primitives {missing} have no run of {w} frames; trained on shorter runs"
+                    self._warnings.append(warn)
+                labs = sorted(per_label)
+                missing = sorted(set(range(cfg.n_primitives)) - set(labs))
                 if missing:
                     raise ValueError(f"arm {a}: primitives {missing} have no run of {w} frames; use fewer "
                                      f"primitives (n_primitives = {cfg.n_primitives}) or a shorter window")
@@ -326,7 +337,8 @@ class StackedHMM:
                 raise ValueError(f"arm {a}: only {len(labs)} primitive label(s) in the training data")
             hmms = []
             for lab in labs:
-                seqs = training_sequences(per_label[lab], cfg.max_frames_per_primitive, w, rng)
+                wl = w if any(len(r) >= w for r in per_label[lab]) else max(2, cfg.primitive_states)
+                seqs = training_sequences(per_label[lab], cfg.max_frames_per_primitive, wl, rng)
                 params, rep = fit_hmm(seqs, cfg.primitive_states, cfg.primitive_mix, cfg.primitive_covariance,
                                       cfg.n_iter, cfg.tol_per_frame, cfg.min_covar,
                                       seed=cfg.seed + 101 * a + lab, name=f"primitive arm {a} label {lab}")
@@ -578,7 +590,7 @@ class StackedHMM:
 
     def fit_problems(self) -> list[str]:
         """Human-readable list of non-converged fits and repaired covariances."""
-        out = []
+        out = list(self._warnings)
         for r in self.reports:
             if not r.converged:
                 out.append(f"{r.name}: not converged ({r.reason})")
