@@ -2,7 +2,8 @@
 # phase switch (guided replay by computed torque; familiarisation, practice and tests in the
 # passive mode with force control), the online intention estimator choosing the subtask model of
 # the intention-aware haptic cue, the virtual patient and the recorder. `iras session` fills in
-# training.skill_model and training.recognizer (it learns them from the expert first).
+# training.skill_model with the model it learns from the expert first; the defaults below are
+# the models shipped in models/ (regenerate: see README).
 # The session runs the trainer at 500 Hz (the data rates are 42 Hz); the 1 kHz and 20 kHz loops
 # are measured by benchmarks/tracking.py. Units: SI (s, m, rad, N).
 name: training_session
@@ -37,7 +38,7 @@ recorder:
 logging:
   rate_hz: 42.0
 training:
-  skill_model: (set by iras session)
-  recognizer: (set by iras session)
+  skill_model: models/skills/cholecystectomy   # iras session learns its own from the expert
+  recognizer: models/recognizer/cholecystectomy
   min_confidence: 0.6
   estimator_rate_hz: 42.0

@@ -93,6 +93,16 @@ def repo_root() -> Path:
     return Path(__file__).resolve().parents[1]
 
 
+def resolve_path(path: str | Path) -> Path:
+    """A path as given if it exists, else relative to the checkout's top folder (so scenario files
+    can name shipped models as ``models/...`` from any working directory)."""
+    p = Path(path)
+    if p.exists() or p.is_absolute():
+        return p
+    q = repo_root() / p
+    return q if (q.exists() or q.with_name(q.name + ".json").exists()) else p
+
+
 def models_dir() -> Path:
     """``models/`` of the checkout."""
     return repo_root() / "models"

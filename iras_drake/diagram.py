@@ -87,15 +87,16 @@ def _reference(scenario: Scenario) -> JointTrajectory:
         return builtin_trajectory(tr.duration_s, tr.rate_hz)
     if tr.source == "csv":
         return load_trajectory_csv(tr.path)
-    from pathlib import Path
 
+    from iras_drake.conventions import resolve_path
     from iras_drake.learning.pipeline import SkillModel
     from iras_drake.learning.trajectory import GmrTrajectory
     from iras_drake.trainer.trajectory import validate_trajectory
 
-    if not Path(tr.path).exists():
+    path = resolve_path(tr.path)
+    if not path.exists():
         raise FileNotFoundError(f"trajectory.path = {tr.path!r}: no skill model there")
-    gmr = GmrTrajectory(SkillModel.load(tr.path), tr.duration_s if tr.duration_s > 0 else None)
+    gmr = GmrTrajectory(SkillModel.load(path), tr.duration_s if tr.duration_s > 0 else None)
     t = np.arange(0.0, gmr.duration_s + 0.5 / tr.rate_hz, 1.0 / tr.rate_hz)
     q = np.array([gmr.evaluate(min(ti, gmr.duration_s))[0] for ti in t])
     return validate_trajectory(t, q, f"skill model {tr.path}")
@@ -261,11 +262,13 @@ def _wire_training(builder: DiagramBuilder, common: CommonParts, scenario: Scena
     if common.hand is None or scenario.hand.mode != "intent":
         raise ValueError(f"hand.mode = {scenario.hand.mode!r}: the training loop needs 'intent' "
                          "(the simulated trainee's hand)")
-    from pathlib import Path
 
-    if not Path(cfg.skill_model).exists():
+    from iras_drake.conventions import resolve_path
+
+    skill_path = resolve_path(cfg.skill_model)
+    if not skill_path.exists():
         raise FileNotFoundError(f"training.skill_model = {cfg.skill_model!r}: no model folder there")
-    model = SkillModel.load(cfg.skill_model)
+    model = SkillModel.load(skill_path)
     names = tuple(model.meta.get("subtask_names") or model.subtasks.keys())
     if not model.subtasks:
         raise ValueError(f"training.skill_model = {cfg.skill_model!r}: the model has no subtasks "
@@ -293,12 +296,14 @@ def _wire_training(builder: DiagramBuilder, common: CommonParts, scenario: Scena
         posterior = builder.AddNamedSystem("forced_subtask", ConstantVectorSource(post)).get_output_port()
     else:
         from iras_drake.recognition.stacked import StackedHMM
+        from iras_drake.session import model_exists
         from iras_drake.systems.intention_estimator import IntentionEstimator
 
-        if not Path(cfg.recognizer).exists():
-            raise FileNotFoundError(f"training.recognizer = {cfg.recognizer!r}: no model folder there")
+        rec_path = resolve_path(cfg.recognizer)
+        if not model_exists(rec_path):
+            raise FileNotFoundError(f"training.recognizer = {cfg.recognizer!r}: no saved model there")
         est = builder.AddNamedSystem("intention_estimator", IntentionEstimator(
-            StackedHMM.load(cfg.recognizer), cfg.estimator_rate_hz))
+            StackedHMM.load(rec_path), cfg.estimator_rate_hz))
         builder.Connect(trainer.state, est.GetInputPort("state"))
         posterior = est.GetOutputPort("subtask_posterior")
         systems["intention_estimator"] = est

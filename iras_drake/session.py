@@ -78,7 +78,7 @@ class SessionConfig:
         check(self.max_trial_s >= 0, "max_trial_s", self.max_trial_s, "must be >= 0 (0: whole trials)")
         for name in ("expert_dataset", "trainee_dataset", "skill_model", "recognizer", "scenario"):
             v = getattr(self, name)
-            if v and not Path(v).exists():
+            if v and not model_exists(v):
                 raise FileNotFoundError(f"{name} = {v!r}: does not exist")
 
     def curriculum(self) -> list[str]:
@@ -174,17 +174,52 @@ def learn_models(cfg: SessionConfig, experts, out: Path) -> tuple[str, str]:
             _progress(f"learning the expert's skill model from {len(experts)} trials (DTW, PCA, mean "
                       "shift, GMM, GMR)")
             fit_skill(experts).save(skill_path)
-    rec_path = cfg.recognizer
     from iras_drake.recognition.stacked import StackedHMM
 
-    if rec_path:
-        check_recognizer(StackedHMM.load(rec_path), f"recognizer {rec_path}")
-    else:
+    rec_path = cfg.recognizer or str(default_recognizer_path())
+    if not model_exists(rec_path):
         rec_path = str(models / "recognizer")
-        if not Path(rec_path).exists():
-            _progress("training the stacked HMM intention recogniser on the expert's trials")
-            StackedHMM().fit(experts).save(rec_path)
+        if not model_exists(rec_path):
+            train_default_recognizer(rec_path, experts)
+    check_recognizer(StackedHMM.load(rec_path), f"recognizer {rec_path}")
     return skill_path, rec_path
+
+
+def model_exists(path: str | Path) -> bool:
+    """A saved model: a folder, or the ``PATH.json`` + ``PATH.npz`` pair of a stacked HMM."""
+    p = Path(path)
+    return p.exists() or p.with_name(p.name + ".json").is_file()
+
+
+def default_recognizer_path() -> Path:
+    """The recogniser shipped with the project (``models/recognizer/cholecystectomy``)."""
+    from iras_drake.conventions import models_dir
+
+    return models_dir() / "recognizer" / "cholecystectomy"
+
+
+def recognizer_config():
+    """The stacked HMM configuration of the session's recogniser (a light one: it trains in
+    about a minute and runs online at 42 Hz)."""
+    from iras_drake.recognition.stacked import RecognitionConfig
+
+    return RecognitionConfig(n_primitives=4, subtask_states=3, subtask_mix=1, subtask_window=120,
+                             subtask_stride=6, max_frames_per_primitive=1000)
+
+
+def train_default_recognizer(path: str | Path, experts=None, n_trainee_trials: int = 24, seed: int = 0):
+    """Train the session's recogniser on the expert and ``n_trainee_trials`` random trials of the
+    built-in trainee cohort (thesis 5.3.2 trained on many subjects), and save it at ``path``."""
+    from iras_drake.data.synthetic import cohort
+    from iras_drake.recognition.stacked import StackedHMM
+
+    experts = experts if experts is not None else cohort("cholecystectomy_expert")
+    trainees = cohort("cholecystectomy_trainees")
+    pick = np.random.default_rng(seed).permutation(len(trainees))[:n_trainee_trials]
+    _progress(f"training the stacked-HMM intention recogniser on {len(experts)} expert and "
+              f"{len(pick)} trainee trials (about a minute)")
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    return StackedHMM(recognizer_config()).fit(list(experts) + [trainees[i] for i in pick]).save(path)
 
 
 # --- the Diagram and one trial ------------------------------------------------------------------

@@ -1,0 +1,168 @@
+"""The whole training loop (issue 9) as system tests on the one training Diagram."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from iras_drake.session import SUBTASKS
+
+CLIPPING = SUBTASKS.index("clipping")
+
+
+@pytest.fixture(scope="module")
+def models(tmp_path_factory):
+    from iras_drake.data.synthetic import cohort
+    from iras_drake.learning.pipeline import fit_skill
+    from iras_drake.session import default_recognizer_path
+
+    root = tmp_path_factory.mktemp("models")
+    experts = cohort("cholecystectomy_expert")
+    skill = fit_skill(experts).save(root / "skill_model")
+    # the recogniser shipped with the project (trained on the expert and 36 trainee trials)
+    return experts, str(skill), str(default_recognizer_path())
+
+
+def training(models, force_subtask=-1, **kw):
+    from iras_drake.diagram import build_diagram
+    from iras_drake.session import SessionConfig, training_scenario
+
+    _, skill, rec = models
+    cfg = SessionConfig(**kw)
+    return build_diagram(training_scenario(cfg, skill, rec, force_subtask=force_subtask))
+
+
+def simulate(built, phase, plan, t0, t1):
+    """Run ``phase`` with the trainee's hand on ``plan`` from plan time t0 to t1 (s)."""
+    from pydrake.systems.analysis import Simulator
+    from pydrake.trajectories import PiecewisePolynomial
+
+    from iras_drake.diagram import set_phase
+
+    s = built.systems
+    k = plan.time >= t0 - 1e-9
+    t = plan.time[k] - t0
+    q = plan.measured_js[k]
+    s["trainee_plan"].UpdateTrajectory(PiecewisePolynomial.CubicWithContinuousSecondDerivatives(
+        t, q.T, np.zeros(10), np.zeros(10)))
+    s["intent_cue"].reset()
+    if "intention_estimator" in s and hasattr(s["intention_estimator"], "reset"):
+        s["intention_estimator"].reset()
+    ctx = built.diagram.CreateDefaultContext()
+    set_phase(built, ctx, phase)
+    plant_ctx = built.plant.GetMyMutableContextFromRoot(ctx)
+    built.plant.SetPositions(plant_ctx, built.extra["permutation"].T @ q[0])
+    sim = Simulator(built.diagram, ctx)
+    sim.Initialize()
+    sim.AdvanceTo(t1 - t0)
+    return ctx
+
+
+def straying_plan(experts, offset_m, t_from):
+    """The expert's first trial, with the right tip pushed ``offset_m`` (world x) from ``t_from`` on."""
+    from iras_drake.trainer.kinematics import joints_from_tip_world, tip_position_world
+
+    plan = dataclasses.replace(experts[0], measured_js=experts[0].measured_js.copy())
+    tips = tip_position_world(plan.measured_js)
+    ramp = np.clip((plan.time - t_from) / 1.0, 0.0, 1.0)
+    p = tips[:, 1] + ramp[:, None] * np.asarray(offset_m)
+    q = plan.measured_js
+    q[:, 5:] = joints_from_tip_world(p, "right", roll=q[:, 7], grasp=q[:, 9])
+    return plan
+
+
+def test_trainee_straying_in_subtask_3_is_pulled_towards_the_clip_deployment_model(models):
+    from iras_drake.control.haptic_cue import nearest_on_segments
+    from iras_drake.control.intent_cue import subtask_paths
+    from iras_drake.learning.pipeline import SkillModel
+
+    experts, skill, _ = models
+    trial = experts[0]
+    start = trial.time[trial.meta.landmarks["clipping_start"]]
+    end = trial.time[trial.meta.landmarks["clipping_end"]]
+    t_stray = start + 0.5 * (end - start)
+    plan = straying_plan(experts, (0.0, 0.0, 0.03), t_stray)  # 30 mm up, out of the clipping path
+    built = training(models)
+    ctx = simulate(built, "practice", plan, start - 16.0, min(end, t_stray + 6.0))
+    logs = built.loggers
+    t = logs["cue_force"].FindLog(ctx).sample_times() + (start - 16.0)
+    force = logs["cue_force"].FindLog(ctx).data().T.reshape(-1, 2, 3)
+    active = logs["active_subtask"].FindLog(ctx).data()[0]
+    x = logs["state"].FindLog(ctx).data().T
+    late = t > t_stray + 2.0
+    assert late.sum() > 20
+    # the estimator recognised clipping, so the cue came from the clip-deployment model
+    assert np.mean(active[late] == CLIPPING) > 0.8
+    assert np.linalg.norm(force[late, 1], axis=-1).max() > 0.5
+    # and it points from the right tip towards the clipping path, not towards another subtask's
+    from iras_drake.trainer.kinematics import tip_position_world
+
+    paths = subtask_paths(SkillModel.load(skill))
+    tips = tip_position_world(x[late, :10])[:, 1]
+    f = force[late, 1]
+    strong = np.linalg.norm(f, axis=-1) > 0.5
+    cos = {}
+    for name, path in paths.items():
+        pts = path.points[:, 1]
+        to = np.array([nearest_on_segments(pts, p, 0, len(pts) - 1)[0] - p for p in tips[strong]])
+        cos[name] = float(np.mean(np.einsum("ij,ij->i", f[strong], to)
+                                  / (np.linalg.norm(f[strong], axis=-1) * np.linalg.norm(to, axis=-1))))
+    assert cos["clipping"] > 0.9, cos
+    assert cos["clipping"] >= max(cos.values()) - 1e-9
+
+
+def test_wrong_subtask_forced_keeps_the_cue_within_the_bound(models):
+    experts, _, _ = models
+    trial = experts[0]
+    start = trial.time[trial.meta.landmarks["division_start"]]
+    built = training(models, force_subtask=SUBTASKS.index("dissection"))  # wrong: it is division
+    ctx = simulate(built, "practice", trial, start, start + 4.0)
+    force = built.loggers["cue_force"].FindLog(ctx).data().T.reshape(-1, 2, 3)
+    dev = built.loggers["cue_deviation"].FindLog(ctx).data()
+    bound = built.scenario.haptic_cue.max_force_n
+    # far from the (wrong) dissection path, so the cue is at its bound, never beyond it
+    assert dev.max() > 0.01
+    assert np.linalg.norm(force, axis=-1).max() == pytest.approx(bound, rel=1e-6)
+    assert np.linalg.norm(force, axis=-1).max() <= bound + 1e-9
+    # and what reached the motors stayed within the supervisor's effort bounds
+    act = built.loggers["actuation"].FindLog(ctx).data().T
+    limit = np.tile(built.scenario.supervisor.max_effort, 2)
+    assert np.all(np.abs(act) <= limit + 1e-9)
+
+
+def test_session_stop_and_resume_keeps_every_trial(models, tmp_path):
+    from iras_drake.data.format import load_trial
+    from iras_drake.session import SessionConfig, run_session
+
+    _, skill, rec = models
+    cfg = SessionConfig(out=str(tmp_path / "s"), familiarisation=1, cycles=1, tests=1,
+                        skill_model=skill, recognizer=rec, max_trial_s=1.5, report=False)
+    first = run_session(cfg, stop_after=2, progress=lambda m: None)
+    assert [c["phase"] for c in first.trials] == ["familiarisation", "guided"]
+    kept = {c["file"]: load_trial(c["file"]).n_frames for c in first.trials}
+    stamps = {f: (tmp_path / f).stat().st_mtime_ns for f in kept}
+    second = run_session(cfg, progress=lambda m: None)
+    assert [c["phase"] for c in second.trials] == ["familiarisation", "guided", "practice", "test"]
+    for f, n in kept.items():  # the recorded trials were kept, not recorded again
+        assert (tmp_path / f).stat().st_mtime_ns == stamps[f]
+        assert load_trial(f).n_frames == n
+    for c in second.trials:
+        tr = load_trial(c["file"])
+        assert tr.n_frames >= 1.5 * tr.meta.rate_hz - 2
+        assert tr.meta.extra["phase"] == c["phase"]
+
+
+def test_session_refuses_models_of_another_task(models, tmp_path):
+    from iras_drake.config import ConfigError
+    from iras_drake.data.synthetic import cohort
+    from iras_drake.learning.pipeline import fit_skill
+    from iras_drake.session import SessionConfig, run_session
+
+    other = fit_skill(cohort("tissue_division")).save(tmp_path / "tissue")
+    _, _, rec = models
+    cfg = SessionConfig(out=str(tmp_path / "s"), skill_model=str(other), recognizer=rec)
+    with pytest.raises(ConfigError, match="tissue_division"):
+        run_session(cfg, progress=lambda m: None)
+    assert not list((tmp_path / "s" / "trials").glob("*.h5"))
