@@ -16,6 +16,8 @@ force_control:
   period_s: 0.002
 supervisor:
   period_s: 0.002
+  # the grasp rests closed at 0 rad: a narrow wall there, so the trainee's closed grip is not pushed open
+  wall_width: [0.08, 0.08, 0.2, 0.01, 0.005]
 haptic_cue:
   period_s: 0.01
   max_force_n: 3.0
@@ -27,8 +29,8 @@ hand:
   damping: 8.0
   roll_stiffness: 0.2
   roll_damping: 0.004
-  grasp_stiffness: 0.2
-  grasp_damping: 0.002
+  grasp_stiffness: 1.0
+  grasp_damping: 0.01
   rate_hz: 500.0
 patient:
   rendering: direct

@@ -370,7 +370,7 @@ def _wire_training(builder: DiagramBuilder, common: CommonParts, scenario: Scena
                 "intent_switch": (intent_sel, intent_idx)}
     return {
         "systems": systems,
-        "haptic_force_desired": f_des,
+        "haptic_force_desired": fc.GetOutputPort("haptic_force_rendered"),
         "record": record,
         "log": {"desired_state": ref.GetOutputPort("desired_state"),
                 "actuation": act_sw.get_output_port(),

@@ -376,7 +376,8 @@ def run_session(cfg: SessionConfig, stop_after: int | None = None, progress=_pro
             raise ConfigError(f"{state_path}: version = {old.get('version')!r}, "
                               f"this code reads {STATE_VERSION}")
         keep = {k: v for k, v in old["config"].items() if k not in ("meshcat", "out")}
-        now = {k: v for k, v in dataclasses.asdict(cfg).items() if k not in ("meshcat", "out")}
+        now = {k: v for k, v in json.loads(json.dumps(dataclasses.asdict(cfg))).items()
+               if k not in ("meshcat", "out")}
         if keep != now:
             diff = sorted(k for k in now if keep.get(k) != now[k])
             raise ConfigError(f"{state_path}: a session with other settings ({diff}) is in this folder; "

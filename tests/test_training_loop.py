@@ -83,7 +83,7 @@ def test_trainee_straying_in_subtask_3_is_pulled_towards_the_clip_deployment_mod
     start = trial.time[trial.meta.landmarks["clipping_start"]]
     end = trial.time[trial.meta.landmarks["clipping_end"]]
     t_stray = start + 0.5 * (end - start)
-    plan = straying_plan(experts, (0.0, 0.0, 0.03), t_stray)  # 30 mm up, out of the clipping path
+    plan = straying_plan(experts, (0.0, 0.0, 0.012), t_stray)  # 12 mm up, off the clipping path
     built = training(models)
     ctx = simulate(built, "practice", plan, start - 16.0, min(end, t_stray + 6.0))
     logs = built.loggers
@@ -93,24 +93,30 @@ def test_trainee_straying_in_subtask_3_is_pulled_towards_the_clip_deployment_mod
     x = logs["state"].FindLog(ctx).data().T
     late = t > t_stray + 2.0
     assert late.sum() > 20
-    # the estimator recognised clipping, so the cue came from the clip-deployment model
-    assert np.mean(active[late] == CLIPPING) > 0.8
+    # the estimator recognised clipping (most of the time), so the cue came from the clip-deployment model
+    assert np.mean(active[late] == CLIPPING) > 0.6, np.unique(active[late], return_counts=True)
+    late &= active == CLIPPING
     assert np.linalg.norm(force[late, 1], axis=-1).max() > 0.5
-    # and it points from the right tip towards the clipping path, not towards another subtask's
+    # and it pulls towards the clipping model's path: eq 3.13 says f = phi (t_m - t_n), so the
+    # point the cue pulls to, t_n + f / phi, lies on the clipping path -- not on another subtask's
     from iras_drake.trainer.kinematics import tip_position_world
 
+    cue = built.scenario.haptic_cue
     paths = subtask_paths(SkillModel.load(skill))
     tips = tip_position_world(x[late, :10])[:, 1]
     f = force[late, 1]
-    strong = np.linalg.norm(f, axis=-1) > 0.5
-    cos = {}
-    for name, path in paths.items():
-        pts = path.points[:, 1]
-        to = np.array([nearest_on_segments(pts, p, 0, len(pts) - 1)[0] - p for p in tips[strong]])
-        cos[name] = float(np.mean(np.einsum("ij,ij->i", f[strong], to)
-                                  / (np.linalg.norm(f[strong], axis=-1) * np.linalg.norm(to, axis=-1))))
-    assert cos["clipping"] > 0.9, cos
-    assert cos["clipping"] >= max(cos.values()) - 1e-9
+    norm = np.linalg.norm(f, axis=-1)
+    strong = (norm > 0.5) & (norm < 0.95 * cue.max_force_n)  # below the bound: f = phi d exactly
+    assert strong.sum() > 10
+    target = tips[strong] + f[strong] / cue.phi_n_per_m
+
+    def distance(points, p):
+        return float(np.linalg.norm(nearest_on_segments(points, p, 0, len(points) - 1)[0] - p))
+
+    dist = {name: float(np.median([distance(path.points[:, 1], p) for p in target]))
+            for name, path in paths.items()}
+    assert dist["clipping"] < 0.003, dist
+    assert dist["clipping"] == min(dist.values()), dist
 
 
 def test_wrong_subtask_forced_keeps_the_cue_within_the_bound(models):

@@ -40,7 +40,7 @@ class RecognitionConfig:
     n_primitives: int = 8
     primitive_labels: Literal["kmeans", "trial"] = "kmeans"
     #: what K-means clusters: the spatial observation O of eq 5.4 (p, v, a), p and v, or p alone
-    cluster_on: Literal["observation", "position_velocity", "position"] = "position"
+    cluster_on: Literal["observation", "position_velocity", "position"] = "position_velocity"
     primitive_states: int = 3
     #: Gaussian components per state (1: GaussianHMM, fast; > 1: GMMHMM)
     primitive_mix: int = 1

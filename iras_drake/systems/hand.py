@@ -26,7 +26,9 @@ class SimulatedHand(LeafSystem):
         self._intent = (self.DeclareVectorInputPort("intended_state", 2 * N_JOINTS)
                         if cfg.mode == "intent" else None)
         # discrete state: [hand_force 10 | wrench 12 | presence 2 | lagging intent q 10 | started 1]
-        self._x = self.DeclareDiscreteState(35)
+        x0 = np.zeros(35)
+        x0[22:24] = 1.0 if present(cfg, 0.0) else 0.0  # the presence sensors read "on" from the start
+        self._x = self.DeclareDiscreteState(x0)
         self.DeclarePeriodicDiscreteUpdateEvent(self._dt, 0.0, self._update)
         self.DeclareVectorOutputPort("hand_force", N_JOINTS, lambda c, o: o.SetFromVector(
             c.get_discrete_state(self._x).get_value()[:10]))
