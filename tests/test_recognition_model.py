@@ -12,8 +12,8 @@ from iras_drake.recognition import features as F
 from iras_drake.recognition.online import OnlineEstimator
 from iras_drake.recognition.stacked import RecognitionConfig, StackedHMM, TrialFeatures
 
-CFG = RecognitionConfig(n_primitives=3, max_frames_per_primitive=800, n_iter=6, subtask_states=3,
-                        subtask_mix=2, subtask_window=120, subtask_stride=6, seed=3)
+CFG = RecognitionConfig(n_primitives=3, cluster_on="position", max_frames_per_primitive=800, n_iter=6,
+                        subtask_states=3, subtask_mix=2, subtask_window=120, subtask_stride=6, seed=3)
 
 
 @pytest.fixture(scope="module")
