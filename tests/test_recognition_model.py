@@ -176,3 +176,23 @@ def test_trial_gesture_labels_as_primitives(data):
     k = [len(x) for x in model.primitive_layer.labels]
     assert s["primitive_rate"]["left"]["mean"] > 2.0 / k[0]
     assert s["primitive_rate"]["right"]["mean"] > 2.0 / k[1]
+
+
+def test_frequency_domain_online_equals_offline(data):
+    """PSD features (eq 5.5): the estimator's own 16-sample history gives the offline numbers."""
+    _, train, test = data
+    cfg = replace(CFG, domain="frequency", n_primitives=2, max_frames_per_primitive=400, n_iter=3)
+    trs = [replace(t, subtask=None) for t in train[:2]]
+    model = StackedHMM(cfg).fit(trs)
+    tf = model.prepare([replace(test[0], subtask=None)])[0]
+    n = 300
+    tf = TrialFeatures(tf.p[:n], tf.rate_hz, None, None, "psd")
+    rec = model.predict_one(tf)
+    est = OnlineEstimator(model, tf.rate_hz)
+    prim, ll = [], []
+    for t in range(n):
+        est.step_pose(tf.p[t])
+        prim.append(est.primitive.copy())
+        ll.append(np.full(4, np.nan) if est.primitive_loglik is None else est.primitive_loglik)
+    np.testing.assert_array_equal(np.array(prim), rec.primitive)
+    np.testing.assert_allclose(np.array(ll), rec.primitive_loglik, rtol=1e-9, equal_nan=True)
