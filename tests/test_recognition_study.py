@@ -78,3 +78,16 @@ def test_study_command_writes_table_and_plot(tmp_path, capsys):
     assert all(0.0 <= r["mean"] <= 1.0 for r in out["rows"])
     for ext in ("csv", "json", "png"):
         assert (tmp_path / f"window_spatial_k3.{ext}").stat().st_size > 0
+
+
+def test_recognize_command_saves_a_loadable_model(tmp_path, capsys):
+    from iras_drake.cli import main
+    from iras_drake.recognition.stacked import StackedHMM
+
+    rc = main(["recognize", "--max-trials", "6", "--train", "4", "--n-hmms", "3", "--subtask-states", "3",
+               "--subtask-mix", "2", "--window", "120", "--out", str(tmp_path / "m"), "--json"])
+    assert rc == 0
+    out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert out["n_test"] == 2 and 0.0 <= out["primitive_rate"]["left"]["mean"] <= 1.0
+    model = StackedHMM.load(tmp_path / "m.json")
+    assert len(model.primitive_layer.labels[0]) == 3
