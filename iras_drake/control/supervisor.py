@@ -108,7 +108,8 @@ class SupervisorLaw:
         self._brake_t = x[43:45].copy()
 
     def step(self, command, q, v, presence=(1.0, 1.0), estop=0.0, bias=None, inertia=None) -> np.ndarray:
-        """Safe actuation (10,), N*m / N; also sets :attr:`flags`."""
+        """Safe actuation (10,), N*m / N; also sets :attr:`flags`. ``inertia``: the mass-matrix
+        diagonal (10,) for braking, or a function returning it (called only when needed)."""
         with np.errstate(all="ignore"):  # overflow of absurd inputs is caught below, not warned
             return self._step(command, q, v, presence, estop, bias, inertia)
 
@@ -141,6 +142,8 @@ class SupervisorLaw:
         fast = self._fast(command, q, v, presence, estop, bias)
         if fast is not None:
             return fast
+        if callable(inertia):  # computed only off the fast path (it costs a mass matrix)
+            inertia = inertia()
         cfg = self.config
         flags = np.zeros(len(FLAG_NAMES))
         command = np.broadcast_to(np.asarray(command, dtype=float), (N_JOINTS,))

@@ -55,7 +55,10 @@ class SafetySupervisor(LeafSystem):
         q = x[:N_JOINTS]
         inertia = None
         if self._model is not None and np.all(np.isfinite(q)):
-            inertia = self._model.inertia(q)
+            model = self._model
+
+            def inertia():
+                return model.inertia(q)
         out = self._law.step(self._cmd.Eval(context), q, x[N_JOINTS:], self._presence.Eval(context),
                              float(self._estop.Eval(context)[0]), self._bias.Eval(context), inertia)
         discrete_state.get_mutable_vector(self._x).SetFromVector(self._law.get_state())
