@@ -18,7 +18,6 @@ same derivation gives, with ``Ix = sum(Ix_b + m_b d_b^2)`` over the bodies that 
 from __future__ import annotations
 
 import numpy as np
-import pytest
 
 G = 9.81
 # URDF numbers, documented in models/urdf/generate_urdf.py
@@ -27,18 +26,6 @@ ROLL_LINK = dict(m=0.05, d=0.0, ix=2e-5, iz=2e-5)
 INSTRUMENT_COM = 0.3613
 JAW_COM = 0.006
 YAW_IYY = 1.5e-3
-
-
-@pytest.fixture(scope="module")
-def model():
-    from pydrake.multibody.plant import MultibodyPlant
-
-    from iras_drake.systems.trainer_plant import joint_permutation, load_trainer_model
-
-    plant = MultibodyPlant(0.0)
-    load_trainer_model(plant)
-    plant.Finalize()
-    return plant, plant.CreateDefaultContext(), joint_permutation(plant)
 
 
 def bodies(q4):

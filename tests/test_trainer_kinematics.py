@@ -3,22 +3,9 @@
 from __future__ import annotations
 
 import numpy as np
-import pytest
 
 from iras_drake.conventions import JOINT_LOWER, JOINT_UPPER
 from iras_drake.trainer import kinematics as kin
-
-
-@pytest.fixture(scope="module")
-def model():
-    from pydrake.multibody.plant import MultibodyPlant
-
-    from iras_drake.systems.trainer_plant import joint_permutation, load_trainer_model
-
-    plant = MultibodyPlant(0.0)
-    load_trainer_model(plant)
-    plant.Finalize()
-    return plant, plant.CreateDefaultContext(), joint_permutation(plant)
 
 
 def random_q(rng, n):
