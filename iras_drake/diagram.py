@@ -248,12 +248,11 @@ def _wire_training(builder: DiagramBuilder, common: CommonParts, scenario: Scena
     from pydrake.trajectories import PiecewisePolynomial
 
     from iras_drake.control.force_control import axis_radii
-    from iras_drake.control.friction_compensation import make_compensator
     from iras_drake.control.intent_cue import IntentAwareCueLaw, subtask_paths
     from iras_drake.learning.pipeline import SkillModel
-    from iras_drake.systems.force_controller import ForceController, PlantModel
-    from iras_drake.systems.friction_compensator import FrictionCompensatorSystem
+    from iras_drake.systems.force_controller import PlantModel
     from iras_drake.systems.gmr_source import GmrTrajectorySource
+    from iras_drake.systems.haptics_wiring import add_force_chain
     from iras_drake.systems.intent_cue import IntentAwareCue
 
     cfg = scenario.training
@@ -318,21 +317,8 @@ def _wire_training(builder: DiagramBuilder, common: CommonParts, scenario: Scena
     fdes_sw, fdes_sel, fdes_idx = _switch(builder, "haptic_output_switch", N_JOINTS, {
         "cue": cue.GetOutputPort("haptic_force_desired"), "none": no_cue.get_output_port()})
     f_des = fdes_sw.get_output_port()
-    pm = PlantModel(trainer.plant, trainer.permutation)
-    fc_cfg = scenario.force_control
-    wrench = common.force_sensors.GetOutputPort("handle_wrench")
-    fc = builder.AddNamedSystem("force_controller", gated(ForceController)(pm, fc_cfg, radii,
-                                                                            scenario.hand.handle_offset_m))
-    comp = builder.AddNamedSystem("friction_compensator", gated(FrictionCompensatorSystem)(
-        make_compensator(scenario.compensation, fc_cfg.period_s), pm, fc_cfg.period_s,
-        scenario.hand.handle_offset_m))
-    builder.Connect(measured, fc.GetInputPort("measured_state"))
-    builder.Connect(wrench, fc.GetInputPort("handle_wrench"))
-    builder.Connect(f_des, fc.GetInputPort("haptic_force_desired"))
-    builder.Connect(comp.GetOutputPort("friction_compensation"), fc.GetInputPort("friction_compensation"))
-    builder.Connect(measured, comp.GetInputPort("measured_state"))
-    builder.Connect(f_des, comp.GetInputPort("haptic_force_desired"))
-    builder.Connect(wrench, comp.GetInputPort("handle_wrench"))
+    fc, comp = add_force_chain(builder, PlantModel(trainer.plant, trainer.permutation), scenario, measured,
+                               common.force_sensors.GetOutputPort("handle_wrench"), f_des, radii, gated)
 
     # one supervisor per controller, the phase switch picks which reaches the plant
     sup_a = _supervisor(builder, common, scenario, "active", ct.GetOutputPort("actuation"),

@@ -86,6 +86,32 @@ def trainee_trajectory(reference: JointTrajectory, deviation_m: float) -> JointT
     return JointTrajectory(t.copy(), q)
 
 
+def add_force_chain(builder: DiagramBuilder, model, scenario, measured, wrench, f_des, radii,
+                    gate=None):
+    """The passive-mode force controller (eq 3.10-3.12) with friction compensation, wired to the
+    measured state, the handle wrench and the desired haptic force ``f_des`` (per axis, N).
+
+    Returns ``(controller, compensator)``; the caller connects the controller's
+    ``actuation_command`` / ``gravity_hold`` to a supervisor and the actuation that reaches the
+    plant back into the compensator's ``actuation`` input. ``gate``: a class decorator (e.g.
+    :func:`iras_drake.systems.gating.gated`) applied to both systems.
+    """
+    fc = scenario.force_control
+    wrap = gate or (lambda cls: cls)
+    offset = scenario.hand.handle_offset_m
+    ctrl = builder.AddNamedSystem("force_controller", wrap(ForceController)(model, fc, radii, offset))
+    comp = builder.AddNamedSystem("friction_compensator", wrap(FrictionCompensatorSystem)(
+        make_compensator(scenario.compensation, fc.period_s), model, fc.period_s, offset))
+    builder.Connect(measured, ctrl.GetInputPort("measured_state"))
+    builder.Connect(wrench, ctrl.GetInputPort("handle_wrench"))
+    builder.Connect(f_des, ctrl.GetInputPort("haptic_force_desired"))
+    builder.Connect(comp.GetOutputPort("friction_compensation"), ctrl.GetInputPort("friction_compensation"))
+    builder.Connect(measured, comp.GetInputPort("measured_state"))
+    builder.Connect(f_des, comp.GetInputPort("haptic_force_desired"))
+    builder.Connect(wrench, comp.GetInputPort("handle_wrench"))
+    return ctrl, comp
+
+
 def wire_haptics(builder: DiagramBuilder, parts, scenario) -> dict:
     """Controllers of the haptic modes; see the module docstring. ``parts``: build_diagram's CommonParts."""
     trainer = _get(parts, "trainer")
@@ -153,11 +179,7 @@ def wire_haptics(builder: DiagramBuilder, parts, scenario) -> dict:
         builder.Connect(intent.get_output_port(), intent_port)
         systems.update(user_intent=intent, haptic_force_desired=src)
 
-    offset = scenario.hand.handle_offset_m
-    ctrl = builder.AddNamedSystem("force_controller", ForceController(model, fc, radii, offset))
-    compensator = make_compensator(comp_cfg, fc.period_s)
-    comp = builder.AddNamedSystem("friction_compensator", FrictionCompensatorSystem(
-        compensator, model, fc.period_s, scenario.hand.handle_offset_m))
+    ctrl, comp = add_force_chain(builder, model, scenario, measured, wrench, f_des, radii)
     sup = builder.AddNamedSystem("supervisor", SafetySupervisor(scenario.supervisor, "passive", model))
     estop = builder.AddNamedSystem("estop", ConstantVectorSource(np.zeros(1)))
     if hand is not None:
@@ -166,13 +188,6 @@ def wire_haptics(builder: DiagramBuilder, parts, scenario) -> dict:
         ones = builder.AddNamedSystem("presence_always", ConstantVectorSource(np.ones(2)))
         presence = ones.get_output_port()
 
-    builder.Connect(measured, ctrl.GetInputPort("measured_state"))
-    builder.Connect(wrench, ctrl.GetInputPort("handle_wrench"))
-    builder.Connect(f_des, ctrl.GetInputPort("haptic_force_desired"))
-    builder.Connect(comp.GetOutputPort("friction_compensation"), ctrl.GetInputPort("friction_compensation"))
-    builder.Connect(measured, comp.GetInputPort("measured_state"))
-    builder.Connect(f_des, comp.GetInputPort("haptic_force_desired"))
-    builder.Connect(wrench, comp.GetInputPort("handle_wrench"))
     builder.Connect(sup.GetOutputPort("actuation"), comp.GetInputPort("actuation"))
     builder.Connect(ctrl.GetOutputPort("actuation_command"), sup.GetInputPort("actuation_command"))
     builder.Connect(ctrl.GetOutputPort("gravity_hold"), sup.GetInputPort("gravity_hold"))
