@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from iras_drake.config import ConfigError, check, check_positive, load_yaml
+from iras_drake.config import ConfigError, check, load_yaml
 from iras_drake.conventions import N_JOINTS
 
 TASK = "cholecystectomy"
@@ -465,4 +465,4 @@ def load_session_config(path: str | Path) -> SessionConfig:
     return load_yaml(SessionConfig, path)
 
 
-__all__ = ["SessionConfig", "run_session", "run_trial", "deviation_from_model", "check_positive"]
+__all__ = ["SessionConfig", "run_session", "run_trial", "deviation_from_model"]

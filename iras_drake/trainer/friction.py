@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from iras_drake.config import ConfigError, check, check_nonneg, check_positive
-from iras_drake.conventions import ARC_RADIUS_M, JOINTS, N_ARM_JOINTS
+from iras_drake.conventions import ARC_RADIUS_M, N_ARM_JOINTS
 
 
 @dataclass(frozen=True)
@@ -170,5 +170,5 @@ def stable_band(breakaway_force_n, radius_m, inertia, dt, f_des_max=7.0, safety=
 
 __all__ = [
     "StribeckParams", "PITCH_THESIS", "YAW_THESIS", "default_axes", "stribeck_force", "stribeck_magnitude",
-    "stribeck_force_eq316", "JointFriction", "stable_band", "JOINTS",
+    "stribeck_force_eq316", "JointFriction", "stable_band",
 ]
