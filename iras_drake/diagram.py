@@ -59,8 +59,8 @@ class BuiltDiagram:
         """Start configuration (project order): the reference's first sample."""
         if self.trajectory is not None:
             return self.trajectory.q[0].copy()
-        src = self.systems.get("reference")
-        return np.asarray(src.initial_positions()) if hasattr(src, "initial_positions") else np.zeros(10)
+        src = self.systems.get("reference")  # a GMR source (skill model) knows its own start
+        return np.asarray(src.initial_state())[:N_JOINTS] if hasattr(src, "initial_state") else np.zeros(10)
 
     def create_context(self):
         """A fresh root context with the plant at rest at the reference's start."""
