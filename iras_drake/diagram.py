@@ -69,6 +69,8 @@ class BuiltDiagram:
         perm = self.extra["permutation"]
         self.plant.SetPositions(plant_ctx, perm.T @ self.initial_q())
         self.plant.SetVelocities(plant_ctx, np.zeros(N_JOINTS))
+        if "switches" in self.extra:  # a training Diagram starts in its scenario's phase
+            set_phase(self, ctx, self.scenario.training.phase)
         return ctx
 
     def simulate(self, duration_s: float | None = None, context=None) -> Simulator:
@@ -208,7 +210,8 @@ def _zoh_source(builder: DiagramBuilder, name: str, values: np.ndarray):
 
 
 def _switch(builder: DiagramBuilder, name: str, size: int, inputs: dict):
-    """A C++ PortSwitch over named ``inputs`` (name -> output port) and its selector."""
+    """A C++ PortSwitch over named ``inputs`` (name -> output port) and its selector, which
+    starts on the first of them (input 0 of a PortSwitch is the selector itself)."""
     from pydrake.systems.primitives import PortSwitch
 
     from iras_drake.systems.phase_selector import PhaseSelector
@@ -219,7 +222,7 @@ def _switch(builder: DiagramBuilder, name: str, size: int, inputs: dict):
         inp = sw.DeclareInputPort(k)
         builder.Connect(port, inp)
         index[k] = inp.get_index()
-    sel = builder.AddNamedSystem(f"{name}_selector", PhaseSelector(0))
+    sel = builder.AddNamedSystem(f"{name}_selector", PhaseSelector(int(next(iter(index.values())))))
     builder.Connect(sel.get_output_port(), sw.get_port_selector_input_port())
     return sw, sel, index
 

@@ -172,3 +172,18 @@ def test_session_refuses_models_of_another_task(models, tmp_path):
     with pytest.raises(ConfigError, match="tissue_division"):
         run_session(cfg, progress=lambda m: None)
     assert not list((tmp_path / "s" / "trials").glob("*.h5"))
+
+
+def test_fresh_context_starts_in_the_scenario_phase_and_runs(models):
+    from iras_drake.diagram import PHASE_ROUTES
+
+    built = training(models, force_subtask=0)
+    assert built.scenario.training.phase == "practice"
+    ctx = built.create_context()
+    for (sel, idx), choice in zip(built.extra["switches"].values(), PHASE_ROUTES["practice"], strict=True):
+        c = sel.GetMyContextFromRoot(ctx)
+        assert sel.GetOutputPort("selector").Eval(c) == idx[choice]
+    ct, fc = built.systems["controller"], built.systems["force_controller"]
+    assert not ct.is_enabled(ct.GetMyContextFromRoot(ctx))  # the idle branch holds
+    assert fc.is_enabled(fc.GetMyContextFromRoot(ctx))
+    built.simulate(0.1, context=ctx)  # and the default context simulates

@@ -27,6 +27,10 @@ def gated(cls):
             """Compute (True) or hold (False) in ``context`` (this system's own context)."""
             context.get_mutable_numeric_parameter(self._enabled_param).SetAtIndex(0, 1.0 if on else 0.0)
 
+        def is_enabled(self, context) -> bool:
+            """Whether this system computes in ``context`` (its own context)."""
+            return context.get_numeric_parameter(self._enabled_param).GetAtIndex(0) > 0.5
+
         def _update(self, context, discrete_state) -> None:
             if context.get_numeric_parameter(self._enabled_param).GetAtIndex(0) > 0.5:
                 super()._update(context, discrete_state)
