@@ -1,15 +1,22 @@
 """``build_diagram(scenario)``: the one place where the trainer's Diagram is wired.
 
+Common to every mode::
+
+    trainer plant --state--> encoders --measured_state--> (controllers, supervisors)
+    plant --state--> friction (eq 3.17) --friction_force-------+
+    plant --state--> hand --hand_force-------------------------+--> plant generalized force
+    plant --state--> patient (optional) --tissue_force --------+
+                     hand --hand_wrench--> force sensors --handle_wrench
+    recorder (optional), loggers at logging.rate_hz, Meshcat (optional)
+
 Complete guidance (the thesis' active mode, 3.2.5)::
 
-    reference (trajectory source) --desired_state, desired_acceleration--> controller
-    trainer plant --state--> encoders --measured_state--> controller --actuation--> plant
-    plant --state--> friction (eq 3.17) --friction_force--+
-    plant --state--> hand --hand_force--------------------+--> plant generalized force
-                     hand --hand_wrench--> force sensors --handle_wrench
-    loggers (state, desired_state, actuation, handle_wrench) at logging.rate_hz; Meshcat optional
+    reference --desired_state, desired_acceleration--> computed torque --> supervisor --> plant
 
-Every system and port is named; :class:`BuiltDiagram` holds the handles.
+The haptic modes (passive, haptic_cue, friction_id) are wired by
+:func:`iras_drake.systems.haptics_wiring.wire_haptics`; the training loop (issue 9) by
+:func:`_wire_training`: both controllers behind a phase switch (:func:`set_phase`). Every system
+and port is named; :class:`BuiltDiagram` holds the handles.
 """
 
 from __future__ import annotations
@@ -137,15 +144,22 @@ class CommonParts:
     patient: object | None = None  # PatientHandles (iras_drake.systems.patient_wiring), if any
 
 
+def _friction_estimate(scenario: Scenario, trainer) -> JointFriction:
+    """The computed-torque controller's friction model: eq 3.17 scaled by ``controller.friction_scale``
+    (a mis-identified model), with the plant's sign bands."""
+    scale = scenario.controller.friction_scale
+    est = JointFriction(tuple(p.scaled(scale) for p in scenario.plant.friction.per_arm()))
+    if trainer.friction is not None:
+        est.bands = trainer.friction.law.bands
+    return est
+
+
 def _wire_complete_guidance(builder: DiagramBuilder, common: CommonParts, scenario: Scenario) -> dict:
     traj = _reference(scenario)
     src, desired_state, desired_acc = add_trajectory_source(builder, traj)
-    ctrl_cfg = scenario.controller
     trainer = common.trainer
-    est = JointFriction(tuple(p.scaled(ctrl_cfg.friction_scale) for p in scenario.plant.friction.per_arm()))
-    if trainer.friction is not None:
-        est.bands = trainer.friction.law.bands
-    ctrl = builder.AddNamedSystem("controller", ComputedTorqueController(trainer.urdf, ctrl_cfg, est))
+    ctrl = builder.AddNamedSystem("controller", ComputedTorqueController(
+        trainer.urdf, scenario.controller, _friction_estimate(scenario, trainer)))
     builder.Connect(common.encoders.GetOutputPort("measured_state"), ctrl.GetInputPort("measured_state"))
     builder.Connect(desired_state, ctrl.GetInputPort("desired_state"))
     builder.Connect(desired_acc, ctrl.GetInputPort("desired_acceleration"))
@@ -280,13 +294,10 @@ def _wire_training(builder: DiagramBuilder, common: CommonParts, scenario: Scena
 
     # guided replay: GMR reference -> computed torque -> active supervisor
     ref = builder.AddNamedSystem("reference", GmrTrajectorySource(model, limit_policy="clip"))
-    ctrl_cfg = scenario.controller
-    est_f = JointFriction(tuple(p.scaled(ctrl_cfg.friction_scale) for p in scenario.plant.friction.per_arm()))
-    if trainer.friction is not None:
-        est_f.bands = trainer.friction.law.bands
     from iras_drake.systems.gating import gated
 
-    ct = builder.AddNamedSystem("controller", gated(ComputedTorqueController)(trainer.urdf, ctrl_cfg, est_f))
+    ct = builder.AddNamedSystem("controller", gated(ComputedTorqueController)(
+        trainer.urdf, scenario.controller, _friction_estimate(scenario, trainer)))
     builder.Connect(measured, ct.GetInputPort("measured_state"))
     builder.Connect(ref.GetOutputPort("desired_state"), ct.GetInputPort("desired_state"))
     builder.Connect(ref.GetOutputPort("desired_acceleration"), ct.GetInputPort("desired_acceleration"))
