@@ -100,7 +100,13 @@ def resolve_path(path: str | Path) -> Path:
     if p.exists() or p.is_absolute():
         return p
     q = repo_root() / p
-    return q if (q.exists() or q.with_name(q.name + ".json").exists()) else p
+    return q if model_exists(q) else p
+
+
+def model_exists(path: str | Path) -> bool:
+    """A saved model: a folder, or the ``PATH.json`` + ``PATH.npz`` pair of a stacked HMM."""
+    p = Path(path)
+    return p.exists() or p.with_name(p.name + ".json").is_file()
 
 
 def models_dir() -> Path:

@@ -279,7 +279,7 @@ def _wire_training(builder: DiagramBuilder, common: CommonParts, scenario: Scena
         raise ValueError(f"hand.mode = {scenario.hand.mode!r}: the training loop needs 'intent' "
                          "(the simulated trainee's hand)")
 
-    from iras_drake.conventions import resolve_path
+    from iras_drake.conventions import model_exists, resolve_path
 
     skill_path = resolve_path(cfg.skill_model)
     if not skill_path.exists():
@@ -309,7 +309,6 @@ def _wire_training(builder: DiagramBuilder, common: CommonParts, scenario: Scena
         posterior = builder.AddNamedSystem("forced_subtask", ConstantVectorSource(post)).get_output_port()
     else:
         from iras_drake.recognition.stacked import StackedHMM
-        from iras_drake.session import model_exists
         from iras_drake.systems.intention_estimator import IntentionEstimator
 
         rec_path = resolve_path(cfg.recognizer)

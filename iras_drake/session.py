@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from iras_drake.config import ConfigError, check, load_yaml
-from iras_drake.conventions import N_JOINTS
+from iras_drake.conventions import N_JOINTS, model_exists
 
 TASK = "cholecystectomy"
 SUBTASKS = ("dissection", "clearance_check", "clipping", "division")
@@ -183,12 +183,6 @@ def learn_models(cfg: SessionConfig, experts, out: Path) -> tuple[str, str]:
             train_default_recognizer(rec_path, experts)
     check_recognizer(StackedHMM.load(rec_path), f"recognizer {rec_path}")
     return skill_path, rec_path
-
-
-def model_exists(path: str | Path) -> bool:
-    """A saved model: a folder, or the ``PATH.json`` + ``PATH.npz`` pair of a stacked HMM."""
-    p = Path(path)
-    return p.exists() or p.with_name(p.name + ".json").is_file()
 
 
 def default_recognizer_path() -> Path:
@@ -395,6 +389,7 @@ def run_session(cfg: SessionConfig, stop_after: int | None = None, progress=_pro
     state["models"] = {"skill_model": skill_path, "recognizer": rec_path}
     _write_json_atomic(state_path, state)
     phases = cfg.curriculum()
+    scenario = training_scenario(cfg, skill_path, rec_path)
     done = len(state["completed"])
     result = SessionResult(out, list(state["completed"]))
     if done < len(phases):
@@ -404,7 +399,7 @@ def run_session(cfg: SessionConfig, stop_after: int | None = None, progress=_pro
 
             meshcat = Meshcat()
             progress(f"Meshcat: {meshcat.web_url()}")
-        built = build_diagram(training_scenario(cfg, skill_path, rec_path), meshcat=meshcat)
+        built = build_diagram(scenario, meshcat=meshcat)
         ref_trial = max(experts, key=lambda t: t.n_frames)
         ran = 0
         for i in range(done, len(phases)):
@@ -450,7 +445,7 @@ def run_session(cfg: SessionConfig, stop_after: int | None = None, progress=_pro
     result.figures = {
         **result.figures,
         "trials": len(result.trials),
-        "cue_bound_n": training_scenario(cfg, skill_path, rec_path).haptic_cue.max_force_n,
+        "cue_bound_n": scenario.haptic_cue.max_force_n,
         "deviation_mm": dev,
         "max_cue_force_n": max((c["max_cue_force_n"] for c in result.trials), default=0.0),
         "rtf": {c["phase"]: c["rtf"] for c in result.trials},

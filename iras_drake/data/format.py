@@ -668,15 +668,20 @@ def _open_read(path: Path) -> h5py.File:
         return h5py.File(path, "r")
 
 
-def read_header(path: str | Path) -> dict:
-    """Schema version, metadata, frame count and completeness of a trial file, without the frames."""
-    path = Path(path)
+def _open_trial(path: Path) -> h5py.File:
+    """Open a trial file for reading; a missing or unreadable file is a clear error."""
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no such trial file")
     try:
-        f = _open_read(path)
+        return _open_read(path)
     except OSError as exc:
         raise TrialFormatError(f"{path}: not a readable HDF5 trial file ({exc})") from None
+
+
+def read_header(path: str | Path) -> dict:
+    """Schema version, metadata, frame count and completeness of a trial file, without the frames."""
+    path = Path(path)
+    f = _open_trial(path)
     with f:
         return _header(f, path)
 
@@ -719,12 +724,7 @@ def load_trial(path: str | Path, allow_incomplete: bool = True) -> Trial:
     """Read and validate a trial file. An unfinished recording (killed or still running) loads its
     flushed frames with ``meta.extra["complete"] = False`` unless ``allow_incomplete`` is False."""
     path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: no such trial file")
-    try:
-        f = _open_read(path)
-    except OSError as exc:
-        raise TrialFormatError(f"{path}: not a readable HDF5 trial file ({exc})") from None
+    f = _open_trial(path)
     with f:
         h = _header(f, path)
         meta: TrialMeta = h["meta"]

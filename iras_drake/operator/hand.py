@@ -24,7 +24,6 @@ from typing import Literal
 import numpy as np
 
 from iras_drake.config import check, check_nonneg, check_positive
-from iras_drake.trainer.kinematics import jacobian_eq32, rotation
 
 #: Distance from the tip to the point where the hand holds the instrument, m (URDF handle).
 HANDLE_OFFSET_M = 0.43
@@ -64,19 +63,6 @@ class HandConfig:
         if self.leave_at_s is not None and self.return_at_s is not None:
             check(self.return_at_s > self.leave_at_s, "hand.return_at_s", self.return_at_s,
                   "must be after hand.leave_at_s")
-
-
-def handle_position(q5, offset=HANDLE_OFFSET_M) -> np.ndarray:
-    """Handle point in the trocar frame, m, for one arm's joints ``q5``."""
-    q5 = np.asarray(q5, float)
-    return (q5[..., 3] - offset)[..., None] * rotation(q5)[..., :, 2]
-
-
-def handle_jacobian(q5, offset=HANDLE_OFFSET_M) -> np.ndarray:
-    """d(handle point)/dq in the trocar frame, ``[..., 3, 4]`` (eq 3.2 with q4 -> q4 - offset)."""
-    q = np.array(q5, dtype=float)[..., :4]
-    q[..., 3] -= offset
-    return jacobian_eq32(q)[..., :3, :]
 
 
 def present(cfg: HandConfig, t: float) -> bool:
