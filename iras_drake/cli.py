@@ -9,6 +9,7 @@ import sys
 
 import iras_drake.commands as _commands
 from iras_drake import __version__
+from iras_drake.errors import IrasError
 
 
 def _command_modules():
@@ -45,7 +46,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         return int(args._run(args) or 0)
-    except (ValueError, FileNotFoundError, KeyError) as exc:
+    except (IrasError, ValueError, FileNotFoundError, KeyError) as exc:
         print(f"iras {args.command}: error: {exc}", file=sys.stderr)
         return 2
 

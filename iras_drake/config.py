@@ -16,11 +16,11 @@ from typing import Any, Literal, TypeVar, Union, get_args, get_origin, get_type_
 
 import yaml
 
+from iras_drake.errors import ConfigError  # re-exported: the error family lives in errors
+
 T = TypeVar("T")
 
 
-class ConfigError(ValueError):
-    """A scenario or configuration value that cannot be used; the message names field and value."""
 
 
 def check(ok: bool, field: str, value: Any, why: str) -> None:

@@ -42,6 +42,7 @@ import numpy as np
 from h5py import h5s
 
 from iras_drake.data.trial import TOOLS, Event, Trial, TrialMeta
+from iras_drake.errors import FileFormatError, IrasError
 from iras_drake.trainer.kinematics import tip_pose_world
 
 SCHEMA_VERSION = 1
@@ -74,11 +75,11 @@ _GROWTH_ROWS = 8192  # the frames dataset grows by this many rows at a time
 _BROKEN: list = []  # h5py files whose write failed (closing them can crash HDF5)
 
 
-class TrialFormatError(ValueError):
+class TrialFormatError(FileFormatError):
     """A trial file (or in-memory trial) that cannot be used; the message names file and field."""
 
 
-class RecordingError(OSError):
+class RecordingError(IrasError, OSError):
     """Writing a recording failed (disk full, folder removed, I/O error); names what was kept."""
 
 

@@ -23,6 +23,7 @@ import numpy as np
 
 from iras_drake.config import check, check_positive
 from iras_drake.conventions import ARMS, JOINTS, N_ARM_JOINTS, PRISMATIC, ROTATIONAL, arm_slice
+from iras_drake.errors import DatasetError
 from iras_drake.learning.bandwidth import initial_bandwidth
 from iras_drake.learning.dtw import align_segments
 from iras_drake.learning.gmm import GaussianMixture, fit_gmm, project_back
@@ -37,7 +38,7 @@ SCHEMA_VERSION = 1
 DISPLAY = np.array([1e3 if j in PRISMATIC else 180.0 / np.pi for j in range(N_ARM_JOINTS)])
 
 
-class LearningError(ValueError):
+class LearningError(DatasetError):
     """Demonstrations or a clustering that the pipeline cannot use; the message says why."""
 
 
