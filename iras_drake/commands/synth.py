@@ -26,8 +26,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Register the options."""
     from iras_drake.data.synthetic import COHORTS
 
-    parser.add_argument("--cohort", default="all", choices=[*COHORTS, "all"],
-                        help="cohort to write (default all)")
+    parser.add_argument("--cohort", default="all", choices=[*COHORTS, "skill_decoupled", "all"],
+                        help="cohort to write (default all; skill_decoupled: JIGSAWS layout, "
+                             "iras_drake.data.cohorts.skill_decoupled)")
     parser.add_argument("--out", required=True,
                         help="dataset folder (created; 'all' adds one subfolder per cohort)")
     parser.add_argument("--rate", type=float, default=None,
@@ -58,6 +59,15 @@ def run(args: argparse.Namespace) -> int:
     names = list(COHORTS) if args.cohort == "all" else [args.cohort]
     out = Path(args.out)
     summary = {}
+    if args.cohort == "skill_decoupled":
+        from iras_drake.data.cohorts import skill_decoupled
+
+        trials = skill_decoupled.generate()
+        root = skill_decoupled.write(out, trials=trials)
+        summary[args.cohort] = {"folder": str(root), "trials": len(trials), "version": skill_decoupled.VERSION,
+                                "frames": sum(t.n_frames for t in trials),
+                                "duration_s": sum(t.duration_s for t in trials)}
+        names = []
     for name in names:
         root = out / name if args.cohort == "all" else out
         ds = Dataset(root, create=True)
