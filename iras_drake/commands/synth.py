@@ -64,7 +64,8 @@ def run(args: argparse.Namespace) -> int:
 
         trials = skill_decoupled.generate()
         root = skill_decoupled.write(out, trials=trials)
-        summary[args.cohort] = {"folder": str(root), "trials": len(trials), "version": skill_decoupled.VERSION,
+        summary[args.cohort] = {"folder": str(root), "trials": len(trials),
+                                "version": skill_decoupled.VERSION,
                                 "frames": sum(t.n_frames for t in trials),
                                 "duration_s": sum(t.duration_s for t in trials)}
         names = []
