@@ -18,17 +18,24 @@ DESCRIPTION = (
     "the surgeon's planned motion (kinematics only, seconds for all cohorts). With --acquire each "
     "trial is acquired in simulation: the synthetic hand drives the passive trainer plant (its "
     "dynamics and friction) and the recorder records the plant -- about real time per trial, so "
-    "use --limit for a quick run. Printed figures: trials, frames, total duration (s)."
+    "use --limit for a quick run. Printed figures: trials, frames, total duration (s). "
+    "--cohort jigsaws_like writes source recordings instead of a dataset: da Vinci-like Suturing "
+    "in the JIGSAWS text layout under OUT/Suturing (30 Hz, 76 columns, 8 subjects x 5 trials, about "
+    "120k frames, with the release's gaps: an empty file, a trial missing from the meta file, one "
+    "without transcription; iras_drake.data.cohorts.jigsaws_like, frozen, version printed); "
+    "--scale and --trials-per-subject make a smaller copy for tests; read it with iras import."
 )
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Register the options."""
+    from iras_drake.data.cohorts import LAYOUT_COHORTS
     from iras_drake.data.synthetic import COHORTS
 
-    parser.add_argument("--cohort", default="all", choices=[*COHORTS, "skill_decoupled", "all"],
-                        help="cohort to write (default all; skill_decoupled: JIGSAWS layout, "
-                             "iras_drake.data.cohorts.skill_decoupled)")
+    parser.add_argument("--cohort", default="all",
+                        choices=[*COHORTS, *LAYOUT_COHORTS, "skill_decoupled", "all"],
+                        help="cohort to write (default all; jigsaws_like and skill_decoupled: JIGSAWS "
+                             "layout, iras_drake.data.cohorts)")
     parser.add_argument("--out", required=True,
                         help="dataset folder (created; 'all' adds one subfolder per cohort)")
     parser.add_argument("--rate", type=float, default=None,
@@ -40,6 +47,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="with --acquire: 'fast' (plant, hand, recorder; gravity held perfectly) or "
                              "'diagram' (the project's Diagram in its passive mode; slower)")
     parser.add_argument("--limit", type=int, default=None, help="at most this many trials per cohort")
+    parser.add_argument("--scale", type=float, default=1.0,
+                        help="layout cohorts: fraction of every trial's target duration (default 1)")
+    parser.add_argument("--trials-per-subject", type=int, default=None,
+                        help="layout cohorts: first N trials of every subject (default all)")
+    parser.add_argument("--seed", type=int, default=0, help="layout cohorts: generator seed (default 0)")
     parser.add_argument("--overwrite", action="store_true", help="replace existing trial files")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
 
@@ -56,6 +68,10 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--rate = {args.rate!r}: must be > 0 Hz")
     if args.limit is not None and args.limit < 1:
         raise ValueError(f"--limit = {args.limit!r}: must be >= 1")
+    from iras_drake.data.cohorts import LAYOUT_COHORTS
+
+    if args.cohort in LAYOUT_COHORTS:
+        return _write_layout(args)
     names = list(COHORTS) if args.cohort == "all" else [args.cohort]
     out = Path(args.out)
     summary = {}
@@ -98,6 +114,41 @@ def run(args: argparse.Namespace) -> int:
         for name, s in summary.items():
             print(f"{name}: {s['trials']} trials, {s['frames']} frames, {s['duration_s']:.1f} s "
                   f"-> {s['folder']}")
+    return 0
+
+
+def _write_layout(args: argparse.Namespace) -> int:
+    """Write a source-layout cohort (JIGSAWS text files) and print its summary."""
+    import shutil
+    from pathlib import Path
+
+    from iras_drake.data.cohorts import LAYOUT_COHORTS
+    from iras_drake.errors import ConfigError
+
+    if not 0 < args.scale <= 1:
+        raise ConfigError("must be in (0, 1]", field="--scale", value=args.scale)
+    if args.acquire or args.limit or args.rate:
+        raise ConfigError("--acquire, --limit and --rate apply to dataset cohorts only",
+                          field="--cohort", value=args.cohort)
+    out = Path(args.out)
+    kw = {"scale": args.scale, "seed": args.seed}
+    if args.trials_per_subject is not None:
+        kw["trials_per_subject"] = args.trials_per_subject
+    task_dirs = [d.parent for d in out.glob("*/kinematics")] if out.is_dir() else []
+    if task_dirs and not args.overwrite:
+        raise ConfigError("already holds a recording layout; pass --overwrite to replace it",
+                          field="--out", value=str(out))
+    for d in task_dirs:  # --overwrite: no stale trial of an earlier, larger run stays behind
+        shutil.rmtree(d)
+    try:
+        summary = LAYOUT_COHORTS[args.cohort](out, **kw)
+    except ValueError as exc:
+        raise ConfigError(str(exc), field="--cohort", value=args.cohort) from None
+    if args.json:
+        print(json.dumps({"cohorts": {args.cohort: summary}}))
+    else:
+        print(f"{args.cohort} ({summary['version']}): {summary['trials']} trials, {summary['frames']} "
+              f"frames, {summary['duration_s']:.1f} s -> {summary['folder']}")
     return 0
 
 
