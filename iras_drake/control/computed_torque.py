@@ -67,3 +67,24 @@ class ComputedTorqueConfig:
 def pid_acceleration(q, v, q_d, v_d, a_d, integral, kp, kd, ki) -> np.ndarray:
     """The commanded acceleration u of eq 3.9 (rad/s^2, m/s^2): reference + PID on the error."""
     return a_d + kd * (v_d - v) + kp * (q_d - q) + ki * integral
+
+
+def pid_acceleration_into(err: np.ndarray, integral: np.ndarray, a_d: np.ndarray, kpd: np.ndarray,
+                          ki: np.ndarray, out: np.ndarray, scratch: np.ndarray) -> np.ndarray:
+    """:func:`pid_acceleration` for a per-step callback, written into ``out`` (n,) with no
+    allocation: ``err`` = x_d - x (2n: position then velocity error), ``kpd`` = [Kp, Kd] (2n),
+    ``scratch`` (2n) is overwritten. Returns ``out``."""
+    n = out.shape[0]
+    np.multiply(err, kpd, out=scratch)
+    np.add(scratch[:n], scratch[n:], out=out)
+    np.add(out, a_d, out=out)
+    np.multiply(integral, ki, out=scratch[:n])
+    np.add(out, scratch[:n], out=out)
+    return out
+
+
+def computed_torque(mass_matrix, bias, u, friction=0.0) -> np.ndarray:
+    """Eq 3.9: ``tau = alpha u + beta`` with alpha = D(q) (n x n) and beta = ``bias`` (n: Coriolis
+    and centrifugal, gravity and joint damping as the generalized force they need,
+    ``C(q, v) v + g(q) + b v``) + ``friction`` (n: the friction to overcome, f_dis). N*m, N."""
+    return np.asarray(mass_matrix) @ np.asarray(u) + np.asarray(bias) + friction

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import BodyIndex, MultibodyForces, SpatialInertia
 from pydrake.systems.framework import LeafSystem
 
-from iras_drake.control.computed_torque import ComputedTorqueConfig
+from iras_drake.control.computed_torque import ComputedTorqueConfig, pid_acceleration_into
 from iras_drake.conventions import N_JOINTS
 from iras_drake.trainer.friction import JointFriction
 
@@ -37,7 +39,9 @@ def make_model_plant(urdf, inertia_scale: float = 1.0):
 
 class ComputedTorqueController(LeafSystem):
     """Eq 3.9: ``tau = D(q) u + C(q, v) v + g(q) + damping + f_dis``, u = reference + PID
-    (:func:`iras_drake.control.computed_torque.pid_acceleration`, inlined here for speed).
+    (:func:`iras_drake.control.computed_torque.pid_acceleration_into`); ``D u + C v + g +
+    damping`` is one call of Drake's C++ inverse dynamics on the controller's own model
+    (``CalcInverseDynamics`` with the model's force elements).
 
     Inputs ``measured_state`` (20), ``desired_state`` (20), ``desired_acceleration`` (10); outputs
     ``actuation`` (10, N*m / N) and ``gravity_hold`` (10: the model's gravity torques, for the
@@ -45,30 +49,38 @@ class ComputedTorqueController(LeafSystem):
     computation delay, as on the real controller). The dynamics come from the controller's own
     model (``inertia_scale``) and friction estimate (``friction``, eq 3.17, possibly
     mis-identified), so model mismatch is a parameter. A non-finite input holds the last output.
+
+    Per step: three port evaluations, four C++ model calls and a dozen in-place ufuncs on
+    preallocated vectors (permutations precomputed); the scratch vectors hold no run state.
     """
 
     def __init__(self, urdf, cfg: ComputedTorqueConfig, friction: JointFriction | None = None) -> None:
         super().__init__()
+        n = N_JOINTS
         self._cfg = cfg
         self._dt = 1.0 / cfg.rate_hz
         self._plant, self._ctx, self._perm, self._limits = make_model_plant(urdf, cfg.inertia_scale)
+        self._neg_limits = -self._limits
         self._forces = MultibodyForces(self._plant)
         self._to_plant = np.argmax(self._perm, axis=0)  # x_plant = x_project[_to_plant]
         self._to_project = np.argmax(self._perm, axis=1)
-        self._to_plant_x = np.concatenate([self._to_plant, self._to_plant + N_JOINTS])
-        self._kp, self._kd, self._ki = cfg.gains()
+        self._to_plant_x = np.concatenate([self._to_plant, self._to_plant + n])
+        kp, kd, self._ki = cfg.gains()
+        self._kpd = np.concatenate([kp, kd])
         self._friction = friction if cfg.friction_scale > 0 else None
         self._use_desired_v = cfg.friction_velocity == "desired"
-        self._meas = self.DeclareVectorInputPort("measured_state", 2 * N_JOINTS)
-        self._des = self.DeclareVectorInputPort("desired_state", 2 * N_JOINTS)
-        self._acc = self.DeclareVectorInputPort("desired_acceleration", N_JOINTS)
-        self._x = self.DeclareDiscreteState(3 * N_JOINTS)  # [actuation | error integral | gravity]
+        self._err, self._scratch = np.empty(2 * n), np.empty(2 * n)
+        self._u, self._integral, self._fric = np.empty(n), np.empty(n), np.empty(n)
+        self._meas = self.DeclareVectorInputPort("measured_state", 2 * n)
+        self._des = self.DeclareVectorInputPort("desired_state", 2 * n)
+        self._acc = self.DeclareVectorInputPort("desired_acceleration", n)
+        self._x = self.DeclareDiscreteState(3 * n)  # [actuation | error integral | gravity]
         self.DeclarePeriodicDiscreteUpdateEvent(self._dt, 0.0, self._update)
-        self.DeclareVectorOutputPort("actuation", N_JOINTS, self._output,
+        self.DeclareVectorOutputPort("actuation", n, self._output,
                                      prerequisites_of_calc={self.xd_ticket()})
         self.DeclareVectorOutputPort(
-            "gravity_hold", N_JOINTS,
-            lambda c, o: o.SetFromVector(c.get_discrete_state(self._x).get_value()[2 * N_JOINTS:]),
+            "gravity_hold", n,
+            lambda c, o: o.SetFromVector(c.get_discrete_state(self._x).get_value()[2 * n:]),
             prerequisites_of_calc={self.xd_ticket()})
 
     @property
@@ -80,25 +92,35 @@ class ComputedTorqueController(LeafSystem):
         output.SetFromVector(context.get_discrete_state(self._x).get_value()[:N_JOINTS])
 
     def _update(self, context, discrete_state) -> None:
+        n = N_JOINTS
         xm = self._meas.Eval(context)
         xd = self._des.Eval(context)
         ad = self._acc.Eval(context)
-        if not np.isfinite(xm.sum() + xd.sum() + ad.sum()):
-            return  # a bad sample: hold the last actuation and integral
-        n = N_JOINTS
-        x = context.get_discrete_state(self._x).get_value()
-        e = xd[:n] - xm[:n]
+        old = context.get_discrete_state(self._x).get_value()
+        err, integral = self._err, self._integral
+        np.subtract(xd, xm, out=err)
+        np.multiply(err[:n], self._dt, out=integral)
+        np.add(integral, old[n : 2 * n], out=integral)
         lim = self._cfg.integral_limit
-        integral = np.clip(x[n : 2 * n] + e * self._dt, -lim, lim)
-        u = ad + self._kd * (xd[n:] - xm[n:]) + self._kp * e + self._ki * integral  # eq 3.9's u
+        np.minimum(integral, lim, out=integral)
+        np.maximum(integral, -lim, out=integral)
+        u = pid_acceleration_into(err, integral, ad, self._kpd, self._ki, self._u, self._scratch)
+        if not math.isfinite(u.sum()):  # a bad sample (NaN or inf anywhere reaches u): hold
+            return
         plant, ctx = self._plant, self._ctx
         plant.SetPositionsAndVelocities(ctx, xm[self._to_plant_x])
         plant.CalcForceElementsContribution(ctx, self._forces)
-        tau = plant.CalcInverseDynamics(ctx, u[self._to_plant], self._forces)[self._to_project]
-        gravity = -plant.CalcGravityGeneralizedForces(ctx)[self._to_project]
-        if self._friction is not None:
-            tau -= self._friction.torque(xd[n:] if self._use_desired_v else xm[n:])
+        tau = plant.CalcInverseDynamics(ctx, u[self._to_plant], self._forces)
+        gravity = plant.CalcGravityGeneralizedForces(ctx)
         out = discrete_state.get_mutable_value(self._x)
-        out[:n] = np.clip(tau, -self._limits, self._limits)
+        act = out[:n]
+        np.take(tau, self._to_project, out=act)
+        if self._friction is not None:
+            v = xd[n:] if self._use_desired_v else xm[n:]
+            np.subtract(act, self._friction.torque_into(v, None, self._fric), out=act)
+        np.minimum(act, self._limits, out=act)
+        np.maximum(act, self._neg_limits, out=act)
         out[n : 2 * n] = integral
-        out[2 * n :] = gravity
+        g = out[2 * n :]
+        np.take(gravity, self._to_project, out=g)
+        np.negative(g, out=g)

@@ -2,21 +2,25 @@
 
 from __future__ import annotations
 
+import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from iras_drake.conventions import ENCODER_RESOLUTION, N_JOINTS
-from iras_drake.trainer.sensors import quantise
 
 
 class Encoders(LeafSystem):
     """Input ``state`` (20, true); output ``measured_state`` (20): positions rounded to the
     actuator resolution of Table 3-1 (rad; m through the pinion), velocities as the drives'
     velocity estimate (modelled as the true joint velocity). ``quantisation=False`` passes
-    positions through."""
+    positions through.
+
+    The same rounding as :func:`iras_drake.trainer.sensors.quantise`, written into the output
+    in place (three ufuncs, no allocation): it runs at every plant step.
+    """
 
     def __init__(self, quantisation: bool = True) -> None:
         super().__init__()
-        self._res = ENCODER_RESOLUTION.copy() if quantisation else None
+        self._res = np.array(ENCODER_RESOLUTION) if quantisation else None
         self._in = self.DeclareVectorInputPort("state", 2 * N_JOINTS)
         self.DeclareVectorOutputPort("measured_state", 2 * N_JOINTS, self._calc)
 
@@ -24,5 +28,9 @@ class Encoders(LeafSystem):
         x = self._in.Eval(context)
         out = output.get_mutable_value()
         out[:] = x
-        if self._res is not None:
-            out[:N_JOINTS] = quantise(x[:N_JOINTS], self._res)
+        res = self._res
+        if res is not None:
+            q = out[:N_JOINTS]
+            np.divide(q, res, out=q)
+            np.rint(q, out=q)
+            np.multiply(q, res, out=q)

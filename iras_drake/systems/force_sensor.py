@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from iras_drake.trainer.sensors import force_sensor_reading
+from iras_drake.trainer.sensors import WRENCH_RESOLUTION
 
 #: Length of the pre-drawn noise table (samples); at 1 kHz it repeats after 131 s.
 NOISE_TABLE_LEN = 1 << 17
@@ -18,7 +18,8 @@ class ForceSensors(LeafSystem):
 
     The noise is drawn once from ``seed`` into a table indexed by the sample number, so the
     reading is a pure function of time and input: repeatable, and computed only when someone
-    reads it (no per-step cost when nothing does).
+    reads it (no per-step cost when nothing does). The reading is
+    :func:`iras_drake.trainer.sensors.force_sensor_reading` written into the output in place.
     """
 
     def __init__(self, rate_hz: float, noise_std: np.ndarray, seed: int = 0) -> None:
@@ -26,12 +27,17 @@ class ForceSensors(LeafSystem):
         rng = np.random.default_rng(seed)
         self._noise = rng.normal(0.0, 1.0, (NOISE_TABLE_LEN, 12)) * np.asarray(noise_std, float)
         self._rate = float(rate_hz)
+        self._res = WRENCH_RESOLUTION.copy()
         self._in = self.DeclareVectorInputPort("wrench", 12)
         self.DeclareVectorOutputPort("handle_wrench", 12, self._calc)
 
     def _calc(self, context, output: BasicVector) -> None:
         k = int(context.get_time() * self._rate + 1e-9) % NOISE_TABLE_LEN
-        output.SetFromVector(force_sensor_reading(self._in.Eval(context), self._noise[k]))
+        out = output.get_mutable_value()
+        np.add(self._in.Eval(context), self._noise[k], out=out)
+        np.divide(out, self._res, out=out)
+        np.rint(out, out=out)
+        np.multiply(out, self._res, out=out)
 
 
 def noise_vector(force_std_n: float, torque_std_nm: float) -> np.ndarray:

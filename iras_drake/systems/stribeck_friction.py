@@ -1,9 +1,9 @@
 """LeafSystem of the trainer's friction (eq 3.17), fed back into the plant as a generalized force.
 
-Evaluated at every step of the discrete plant, so it is kept to a handful of vector operations
-(:meth:`iras_drake.trainer.friction.JointFriction.torque`). A compiled SymbolicVectorSystem was
-tried and measured no faster here; it also aborts any diagram that has a continuous state
-(Drake 1.51: a stateless SymbolicVectorSystem asserts in DoCalcTimeDerivatives).
+Evaluated at every step of the discrete plant, so it writes eq 3.17 straight into its output with
+no allocation (:meth:`iras_drake.trainer.friction.JointFriction.torque_into`). A compiled
+SymbolicVectorSystem was tried and measured no faster here; it also aborts any diagram that has a
+continuous state (Drake 1.51: a stateless SymbolicVectorSystem asserts in DoCalcTimeDerivatives).
 """
 
 from __future__ import annotations
@@ -33,5 +33,5 @@ class StribeckFriction(LeafSystem):
         return self._law
 
     def _calc(self, context, output: BasicVector) -> None:
-        v = self._state.Eval(context)[N_JOINTS:]
-        output.SetFromVector(self._law.torque(v, self._fdes.Eval(context)))
+        self._law.torque_into(self._state.Eval(context)[N_JOINTS:], self._fdes.Eval(context),
+                              output.get_mutable_value())

@@ -124,22 +124,50 @@ class JointFriction:
         self.mu_e, self.a2, self.a1, self.a0, self.v_s = p.T
         self.radius = np.array([a.radius_m for a in axes])
         self._inv_vs = 1.0 / self.v_s
+        self._neg_r = -self.radius
+        self._neg_r2_over_vs2 = -np.square(self.radius * self._inv_vs)
+        self._neg_a0_r = -self.a0 * self.radius
+        self._a1_minus_mu = self.a1 - self.mu_e
+        self._vr, self._tmp, self._f = np.empty(10), np.empty(10), np.empty(10)  # scratch, not state
         self.bands = np.full(10, 1e-3) if bands is None else bands
 
     def torque(self, v_joint, f_des=None) -> np.ndarray:
         """Friction generalized force opposing the motion (N*m or N), joint order, shape (10,).
 
         ``v_joint``: joint velocities (rad/s, m/s); ``f_des``: haptic output per axis (N), None
-        for none. Written for a per-step callback: a handful of vector operations.
+        for none. A new array; :meth:`torque_into` is the allocation-free form.
         """
-        vr = np.asarray(v_joint, dtype=float) * self.radius
-        sign = np.minimum(np.maximum(vr * self._inv_band, -1.0), 1.0)
-        decay = np.exp(-np.square(vr * self._inv_vs))
-        if f_des is None:
-            mag = self.a0 * decay
-        else:
-            mag = stribeck_magnitude(vr, np.abs(f_des), self.mu_e, self.a2, self.a1, self.a0, self.v_s)
-        return -(mag * sign) * self.radius
+        out = np.empty(10)
+        f = None if f_des is None else np.broadcast_to(np.asarray(f_des, dtype=float), (10,))
+        self.torque_into(np.asarray(v_joint, dtype=float), f, out)
+        return out
+
+    def torque_into(self, v_joint: np.ndarray, f_des: np.ndarray | None, out: np.ndarray) -> np.ndarray:
+        """:meth:`torque` written into ``out`` (10,) with no allocation (a per-step callback's form:
+        eight in-place ufuncs on preallocated scratch vectors when ``f_des`` is None or all zero,
+        which takes the short form ``a0 exp(-(v/v_s)^2)`` of eq 3.17). Returns ``out``."""
+        decay, tmp = self._vr, self._tmp
+        np.multiply(v_joint, self._r_over_band, out=out)  # regularised sign of the contact velocity
+        np.minimum(out, 1.0, out=out)
+        np.maximum(out, -1.0, out=out)
+        np.multiply(v_joint, v_joint, out=decay)
+        np.multiply(decay, self._neg_r2_over_vs2, out=decay)
+        np.exp(decay, out=decay)  # Stribeck decay exp(-(v r / v_s)^2)
+        if f_des is None or not f_des.any():
+            np.multiply(decay, self._neg_a0_r, out=decay)
+        else:  # mu_e f + (a2 f^2 + a1 f + a0 - mu_e f) decay, then x (-radius)
+            f = self._f
+            np.abs(f_des, out=f)
+            np.multiply(f, self.a2, out=tmp)
+            np.add(tmp, self._a1_minus_mu, out=tmp)
+            np.multiply(tmp, f, out=tmp)
+            np.add(tmp, self.a0, out=tmp)  # fs - mu_e f
+            np.multiply(decay, tmp, out=decay)
+            np.multiply(f, self.mu_e, out=tmp)
+            np.add(decay, tmp, out=decay)
+            np.multiply(decay, self._neg_r, out=decay)
+        np.multiply(out, decay, out=out)
+        return out
 
     @property
     def bands(self) -> np.ndarray:
@@ -150,6 +178,7 @@ class JointFriction:
     def bands(self, value) -> None:
         self._bands = np.broadcast_to(np.asarray(value, float), (10,)).copy()
         self._inv_band = 1.0 / self._bands
+        self._r_over_band = self.radius * self._inv_band
 
     def breakaway_torque(self, f_des=0.0) -> np.ndarray:
         """Largest friction each joint can produce, N*m or N (the Stribeck force x radius)."""
