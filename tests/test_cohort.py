@@ -1,0 +1,88 @@
+"""The Dask cohort (``iras cohort``): a real LocalCluster equals the in-process run, and a worker
+killed mid-run loses no session and records nothing twice."""
+
+from __future__ import annotations
+
+import os
+import signal
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from iras_drake.data.dataset import Dataset
+from iras_drake.experiments.cohort import CohortConfig, run_cohort
+
+ARRAYS = ("time", "measured_js", "measured_jv", "measured_cp", "measured_cf", "footswitch", "tool_id",
+          "setpoint_js", "subtask", "primitive")
+
+
+def _cfg(out, n) -> CohortConfig:
+    return CohortConfig(out=str(out), trainees=n, seed=3, max_trial_s=0.3, report=False)
+
+
+def _trials(root) -> dict:
+    ds = Dataset(root)
+    files = [e["file"] for e in ds.entries]
+    assert len(files) == len(set(files))
+    return {e["file"]: ds.load(e) for e in ds.entries}
+
+
+def _assert_same(a: dict, b: dict) -> None:
+    assert sorted(a) == sorted(b)
+    for k in a:
+        for name in ARRAYS:
+            x, y = getattr(a[k], name), getattr(b[k], name)
+            if x is None or y is None:
+                assert x is None and y is None, (k, name)
+            else:
+                np.testing.assert_array_equal(x, y, err_msg=f"{k} {name}")
+        assert a[k].meta.subject == b[k].meta.subject and a[k].meta.extra == b[k].meta.extra
+
+
+@pytest.fixture(scope="module")
+def in_process(tmp_path_factory):
+    out = tmp_path_factory.mktemp("cohort_in_process")
+    res = run_cohort(_cfg(out, 3), workers=0)
+    return res, _trials(res.dataset)
+
+
+def test_local_cluster_with_two_workers_equals_in_process(in_process, tmp_path):
+    ref, ref_trials = in_process
+    res = run_cohort(_cfg(tmp_path, 2), workers=2)
+    got = _trials(res.dataset)
+    assert len(got) == 2 * 3  # two sessions of guided, practice, test
+    _assert_same(got, {k: v for k, v in ref_trials.items() if "trainee-002" not in k})
+    assert {s["trainee"] for s in res.sessions} == {"trainee_000", "trainee_001"}
+    assert all(s["worker_pid"] != os.getpid() for s in res.sessions)  # ran on the workers
+    assert [s["skill"] for s in res.sessions] == [s["skill"] for s in ref.sessions[:2]]
+
+
+def test_worker_killed_mid_run_loses_no_session(in_process, tmp_path):
+    _, ref_trials = in_process
+    killed: dict = {}
+
+    def killer(client) -> None:
+        def watch() -> None:
+            pids = client.run(os.getpid)
+            deadline = time.monotonic() + 120
+            while time.monotonic() < deadline:
+                busy = {w: ks for w, ks in client.processing().items() if ks}
+                if busy:
+                    worker, keys = next(iter(busy.items()))
+                    time.sleep(1.0)  # let the session get under way
+                    killed.update(pid=pids[worker], keys=list(keys))
+                    os.kill(pids[worker], signal.SIGKILL)
+                    return
+                time.sleep(0.05)
+
+        threading.Thread(target=watch, daemon=True).start()
+
+    res = run_cohort(_cfg(tmp_path, 3), workers=2, on_started=killer)
+    assert killed, "no worker was killed"
+    got = _trials(res.dataset)
+    assert len(got) == 3 * 3
+    assert sorted(s["trainee"] for s in res.sessions) == ["trainee_000", "trainee_001", "trainee_002"]
+    assert killed["pid"] not in {s["worker_pid"] for s in res.sessions}  # its session ran again elsewhere
+    _assert_same(got, ref_trials)
