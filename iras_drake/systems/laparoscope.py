@@ -1,0 +1,359 @@
+"""The laparoscope in the Diagram: the patient's anatomy in SceneGraph, Drake's RgbdSensor with the
+VTK render engine (headless, CPU) on the scope's frame, the trial video, and Meshcat's camera.
+
+- :func:`register_anatomy` puts the procedural anatomy (:mod:`iras_drake.patient.anatomy`) into
+  SceneGraph with the *perception* role only (Meshcat draws the patient through
+  :class:`~iras_drake.systems.patient_scene.PatientScene` and :func:`draw_anatomy`): the static
+  organs and the cavity anchored to the world, the gallbladder group on a frame that follows the
+  grasp's displacement, and a ``laparoscope`` frame the camera rides on.
+- :class:`AnatomyPoses` outputs those two frames' poses: the gallbladder moved by
+  ``patient_state.displacement`` (input optional), the scope at the config's pose at time t
+  (the camera assistant's schedule).
+- :func:`add_laparoscope` adds all of it and the ``laparoscope`` RgbdSensor (colour and label
+  images at the config's size); :class:`VideoRecorder` samples its colour image at the video
+  rate into :class:`iras_drake.view.video.VideoWriter` (``start(path)``/``stop(end_s)``, like the
+  trial recorder), the encoding on a worker thread.
+- :func:`draw_anatomy` draws the smooth meshes into Meshcat over the primitive organs, the
+  cavity around them, no grid; :class:`MeshcatScopeCamera` makes Meshcat's camera the
+  laparoscope's (following the schedule, stamped into a recording) with an ``Outside view``
+  button on the live page; :func:`set_outside_view` frames the whole scene.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.common import MemoryFile
+from pydrake.common.value import AbstractValue
+from pydrake.geometry import (
+    ClippingRange,
+    ColorRenderCamera,
+    DepthRange,
+    DepthRenderCamera,
+    FramePoseVector,
+    GeometryFrame,
+    GeometryInstance,
+    InMemoryMesh,
+    MakeRenderEngineVtk,
+    Mesh,
+    Meshcat,
+    PerceptionProperties,
+    RenderCameraCore,
+    RenderEngineVtkParams,
+    RenderLabel,
+    Rgba,
+)
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.systems.framework import LeafSystem
+from pydrake.systems.sensors import CameraInfo, RgbdSensor
+
+from iras_drake.patient.anatomy import CAVITY, Anatomy, TriMesh
+from iras_drake.patient.interaction import DUCT_ATTACHED_GROUP, InteractionState
+from iras_drake.view.scope import LaparoscopeConfig
+
+RENDERER = "iras_vtk"
+#: Render labels of the anatomy (the plant labels its bodies by body index, from 0): the cavity 300,
+#: the organs from 301 in the anatomy's order.
+CAVITY_LABEL = 300
+ORGAN_LABEL0 = 301
+
+
+def drake_mesh(mesh: TriMesh) -> Mesh:
+    """A Drake ``Mesh`` shape holding ``mesh`` in memory (OBJ with normals)."""
+    return Mesh(InMemoryMesh(mesh_file=MemoryFile(mesh.to_obj(), ".obj", f"{mesh.name}.obj")), 1.0)
+
+
+def _perception(rgba, label: int) -> PerceptionProperties:
+    props = PerceptionProperties()
+    props.AddProperty("phong", "diffuse", Rgba(*rgba))
+    props.AddProperty("label", "id", RenderLabel(label))
+    return props
+
+
+@dataclass
+class AnatomyGeometry:
+    """What :func:`register_anatomy` registered: the source, the moving frames, the labels."""
+
+    source_id: object
+    gallbladder_frame: object
+    scope_frame: object
+    labels: dict[str, int]
+
+
+def register_anatomy(scene_graph, anatomy: Anatomy, name: str = "patient_anatomy") -> AnatomyGeometry:
+    """Register ``anatomy`` in ``scene_graph`` (perception role) and the scope's frame."""
+    src = scene_graph.RegisterSource(name)
+    gb = scene_graph.RegisterFrame(src, GeometryFrame("gallbladder_group"))
+    scope = scene_graph.RegisterFrame(src, GeometryFrame("laparoscope"))
+    labels = {}
+    for k, (organ, mesh) in enumerate(anatomy.organs.items(), start=ORGAN_LABEL0):
+        inst = GeometryInstance(RigidTransform(), drake_mesh(mesh), organ)
+        if mesh.group == DUCT_ATTACHED_GROUP:
+            gid = scene_graph.RegisterGeometry(src, gb, inst)
+        else:
+            gid = scene_graph.RegisterAnchoredGeometry(src, inst)
+        scene_graph.AssignRole(src, gid, _perception(mesh.color, k))
+        labels[organ] = k
+    if anatomy.cavity is not None:
+        gid = scene_graph.RegisterAnchoredGeometry(
+            src, GeometryInstance(RigidTransform(), drake_mesh(anatomy.cavity), CAVITY))
+        scene_graph.AssignRole(src, gid, _perception(anatomy.cavity.color, CAVITY_LABEL))
+        labels[CAVITY] = CAVITY_LABEL
+    return AnatomyGeometry(src, gb, scope, labels)
+
+
+class AnatomyPoses(LeafSystem):
+    """Poses of the gallbladder group (moved by the grasp) and of the laparoscope (at its pose
+    at time t) for SceneGraph. Input ``patient_state`` (abstract, optional: unconnected, the
+    gallbladder stays put); output ``frame_poses`` (FramePoseVector)."""
+
+    def __init__(self, geometry: AnatomyGeometry, config: LaparoscopeConfig) -> None:
+        super().__init__()
+        self._geom = geometry
+        self._cfg = config
+        self._fixed = None if config.schedule else RigidTransform(config.camera_pose(0.0))
+        self._state = self.DeclareAbstractInputPort("patient_state", AbstractValue.Make(InteractionState()))
+        self.DeclareAbstractOutputPort("frame_poses", lambda: AbstractValue.Make(FramePoseVector()),
+                                       self._calc)
+
+    def _calc(self, context, output) -> None:
+        poses = output.get_mutable_value()
+        poses.clear()
+        disp = np.zeros(3)
+        if self._state.HasValue(context):
+            disp = np.asarray(self._state.Eval(context).displacement, float)
+        poses.set_value(self._geom.gallbladder_frame, RigidTransform(disp))
+        scope = self._fixed or RigidTransform(self._cfg.camera_pose(context.get_time()))
+        poses.set_value(self._geom.scope_frame, scope)
+
+
+def _cameras(config: LaparoscopeConfig, width: int, height: int):
+    core = RenderCameraCore(RENDERER, CameraInfo(width, height, config.fov_y_rad),
+                            ClippingRange(config.near_m, config.far_m), RigidTransform())
+    depth_core = RenderCameraCore(RENDERER, CameraInfo(width, height, config.fov_y_rad),
+                                  ClippingRange(config.near_m, config.far_m), RigidTransform())
+    return ColorRenderCamera(core, False), DepthRenderCamera(depth_core, DepthRange(config.near_m * 1.01,
+                                                                                    config.far_m * 0.99))
+
+
+def add_renderer(scene_graph) -> None:
+    """Add the VTK render engine (headless, CPU) once."""
+    if not scene_graph.HasRenderer(RENDERER):
+        params = RenderEngineVtkParams()
+        params.default_clear_color = [0.08, 0.04, 0.03]
+        scene_graph.AddRenderer(RENDERER, MakeRenderEngineVtk(params))
+
+
+@dataclass
+class LaparoscopeHandles:
+    """The laparoscope's systems and ports."""
+
+    config: LaparoscopeConfig
+    anatomy: Anatomy
+    geometry: AnatomyGeometry
+    poses: AnatomyPoses
+    sensor: RgbdSensor
+    color_image: object  # output port: ImageRgba8U
+    label_image: object  # output port: ImageLabel16I
+    video: VideoRecorder | None = None
+
+
+def add_laparoscope(builder, scene_graph, config: LaparoscopeConfig, anatomy: Anatomy,
+                    patient_state=None, name: str = "laparoscope") -> LaparoscopeHandles:
+    """Add the anatomy, its poses, the RgbdSensor and (``config.video.enabled``) the video
+    recorder to ``builder``; ``patient_state`` (optional output port) moves the gallbladder."""
+    add_renderer(scene_graph)
+    geom = register_anatomy(scene_graph, anatomy)
+    poses = builder.AddNamedSystem(f"{name}_poses", AnatomyPoses(geom, config))
+    builder.Connect(poses.GetOutputPort("frame_poses"), scene_graph.get_source_pose_port(geom.source_id))
+    if patient_state is not None:
+        builder.Connect(patient_state, poses.GetInputPort("patient_state"))
+    vc = config.video
+    width, height = (vc.width, vc.height) if vc.enabled else (config.width, config.height)
+    color, depth = _cameras(config, width, height)
+    sensor = builder.AddNamedSystem(name, RgbdSensor(geom.scope_frame, RigidTransform(), color, depth))
+    builder.Connect(scene_graph.get_query_output_port(), sensor.query_object_input_port())
+    handles = LaparoscopeHandles(config, anatomy, geom, poses, sensor, sensor.color_image_output_port(),
+                                 sensor.label_image_output_port())
+    if vc.enabled:
+        rec = builder.AddNamedSystem(f"{name}_video", VideoRecorder(vc.rate_hz, vc))
+        builder.Connect(sensor.color_image_output_port(), rec.GetInputPort("color_image"))
+        handles.video = rec
+    return handles
+
+
+def image_array(image) -> np.ndarray:
+    """An RgbdSensor colour image as an (H, W, 3) uint8 array (a copy)."""
+    return np.array(image.data, copy=True)[..., :3]
+
+
+class VideoRecorder(LeafSystem):
+    """Samples ``color_image`` every 1 / ``rate_hz`` s of simulated time into a video file.
+
+    ``start(path, t0)`` opens :class:`iras_drake.view.video.VideoWriter` (frame k at time
+    ``t0 + k / rate_hz``); ``stop(end_s)`` drops frames at or after ``end_s`` and closes it (a
+    trial of duration D gives D x rate frames). Between trials (not started) it renders nothing:
+    the image is evaluated only while a file is open. The open file is a resource outside the
+    Context, like the trial recorder's.
+    """
+
+    def __init__(self, rate_hz: float, config) -> None:
+        super().__init__()
+        self._rate = float(rate_hz)
+        self._cfg = config
+        self._in = self.DeclareAbstractInputPort("color_image", AbstractValue.Make(_empty_image()))
+        self.DeclarePeriodicPublishEvent(1.0 / self._rate, 0.0, self._publish)
+        self._writer = None
+        self._t0 = 0.0
+        self.frame_cost_s: list[float] = []
+
+    @property
+    def recording(self) -> bool:
+        """Whether a file is open."""
+        return self._writer is not None
+
+    def start(self, path, t0: float = 0.0) -> None:
+        """Open a video at ``path`` (frames from simulated time ``t0``)."""
+        from iras_drake.view.video import VideoWriter
+
+        self.abort()
+        self._t0 = float(t0)
+        self._writer = VideoWriter(path, self._rate, self._cfg.width, self._cfg.height, self._cfg.codec,
+                                   self._cfg.crf, threaded=True)
+        self.frame_cost_s = []
+
+    def _publish(self, context) -> None:
+        if self._writer is None:
+            return
+        import time
+
+        t = context.get_time()
+        k = int(round((t - self._t0) * self._rate))
+        if k < 0:
+            return
+        w0 = time.perf_counter()
+        frame = image_array(self._in.Eval(context))
+        self.frame_cost_s.append(time.perf_counter() - w0)
+        self._writer.add(k, frame)
+
+    def stop(self, end_s: float | None = None):
+        """Close the video, keeping frames before ``end_s`` (s; None: all); returns its path."""
+        if self._writer is None:
+            return None
+        w, self._writer = self._writer, None
+        last = None if end_s is None else int(np.ceil((end_s - self._t0) * self._rate - 1e-9))
+        return w.close(last)
+
+    def abort(self) -> None:
+        """Close and delete an open video (a failed trial)."""
+        if self._writer is not None:
+            w, self._writer = self._writer, None
+            w.abort()
+
+
+def _empty_image():
+    from pydrake.systems.sensors import ImageRgba8U
+
+    return ImageRgba8U(2, 2)
+
+
+# -- Meshcat -------------------------------------------------------------------------------------
+
+
+def draw_anatomy(meshcat: Meshcat, anatomy: Anatomy, prefix: str = "patient") -> None:
+    """Draw the smooth organ meshes over the patient drawing's primitives (same paths, so the
+    gallbladder group still moves with the grasp; the duct stays the drawing's, which stretches
+    and divides), the cavity at ``/<prefix>/cavity``, and hide the ground grid and axes."""
+    from iras_drake.patient.scene import DUCT
+
+    root = f"/{prefix}"
+    for organ, mesh in anatomy.organs.items():
+        if organ == DUCT:
+            continue
+        parent = f"{root}/gallbladder" if mesh.group == DUCT_ATTACHED_GROUP else f"{root}/organs"
+        path = f"{parent}/{organ}"
+        meshcat.SetObject(path, drake_mesh(mesh), Rgba(*mesh.color))
+        meshcat.SetTransform(path, RigidTransform())
+    if anatomy.cavity is not None:
+        meshcat.SetObject(f"{root}/cavity", drake_mesh(anatomy.cavity), Rgba(*anatomy.cavity.color))
+    meshcat.SetProperty("/Grid", "visible", False)
+    meshcat.SetProperty("/Axes", "visible", False)
+    meshcat.SetProperty("/Background", "top_color", [0.10, 0.06, 0.05])
+    meshcat.SetProperty("/Background", "bottom_color", [0.02, 0.01, 0.01])
+
+
+def scope_eye_target(config: LaparoscopeConfig, t: float, distance_m: float = 0.1):
+    """The laparoscope's eye and a point ``distance_m`` along its view (world, m) at ``t``."""
+    x = config.camera_pose(t)
+    return x[:3, 3], x[:3, 3] + distance_m * x[:3, 2]
+
+
+def set_scope_view(meshcat: Meshcat, config: LaparoscopeConfig, t: float = 0.0) -> None:
+    """Meshcat's camera = the laparoscope's (vertical field of view, clipping, pose; level horizon)."""
+    meshcat.SetCamera(Meshcat.PerspectiveCamera(fov=float(np.degrees(config.fov_y_rad)),
+                                                aspect=config.width / config.height,
+                                                near=config.near_m, far=config.far_m))
+    eye, target = scope_eye_target(config, t)
+    meshcat.SetCameraPose(eye, target)
+
+
+def set_outside_view(meshcat: Meshcat, anatomy: Anatomy, fov_deg: float = 45.0) -> None:
+    """A camera outside the cavity (above and to the patient's right foot side) framing the whole
+    scene: the cavity, the organs, the ports and the instruments' handles above them."""
+    pts = np.concatenate([m.vertices for m in anatomy.meshes()])
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    hi = np.maximum(hi, [0.0, 0.0, 0.45])  # the instruments' handles stand above the ports
+    centre = 0.5 * (lo + hi)
+    radius = 0.5 * float(np.linalg.norm(hi - lo))
+    direction = np.array([0.55, -0.75, 0.45])
+    direction /= np.linalg.norm(direction)
+    dist = 1.15 * radius / np.sin(np.radians(fov_deg) / 2.0)
+    meshcat.SetCamera(Meshcat.PerspectiveCamera(fov=fov_deg, aspect=1.6, near=0.01, far=10.0))
+    meshcat.SetCameraPose(centre + dist * direction, centre)
+
+
+class MeshcatScopeCamera(LeafSystem):
+    """Meshcat's camera follows the laparoscope (publishes at ``period_s``; a scheduled scope is
+    stamped into a running Meshcat recording, so a replay moves with it). The live page gets an
+    ``Outside view`` button that switches between the laparoscope and the outside view."""
+
+    BUTTON = "Outside view / laparoscope"
+
+    def __init__(self, meshcat: Meshcat, config: LaparoscopeConfig, anatomy: Anatomy,
+                 period_s: float = 1.0 / 30.0) -> None:
+        super().__init__()
+        self._mc = meshcat
+        self._cfg = config
+        self._anatomy = anatomy
+        self._clicks = 0
+        self.outside = False
+        meshcat.AddButton(self.BUTTON)
+        set_scope_view(meshcat, config)
+        self.DeclarePeriodicPublishEvent(period_s, 0.0, self._publish)
+        self.DeclareInitializationPublishEvent(self._publish)
+
+    def _publish(self, context) -> None:
+        clicks = self._mc.GetButtonClicks(self.BUTTON)
+        if clicks != self._clicks:
+            self._clicks = clicks
+            self.outside = not self.outside
+            if self.outside:
+                set_outside_view(self._mc, self._anatomy)
+            else:
+                set_scope_view(self._mc, self._cfg, context.get_time())
+        if self.outside or not self._cfg.schedule:
+            return
+        t = context.get_time()
+        eye, target = scope_eye_target(self._cfg, t)
+        self._mc.SetCameraPose(eye, target)
+        # a recording replays the camera assistant's moves: the camera's path is keyed by time
+        x = RigidTransform(RotationMatrix(), target)
+        self._mc.SetTransform("/Cameras/default", x, t)
+        self._mc.SetProperty("/Cameras/default/rotated/<object>", "position",
+                             list(_three_js(eye - target)), t)
+
+
+def _three_js(p: np.ndarray) -> np.ndarray:
+    """Drake's z-up vector in three.js' y-up frame under ``/Cameras/default/rotated``."""
+    return np.array([p[0], p[2], -p[1]])
