@@ -70,5 +70,5 @@ def test_written_in_jigsaws_layout_and_imported_back(written):
     assert len(trials) == 60
     t = next(t for t in trials if t.meta.subject == "C")
     assert t.meta.skill_level == "expert" and t.meta.extra["skill"] == 0.85
-    assert t.primitive is not None and t.subtask is None  # gestures only, as in JIGSAWS
+    assert t.primitive_frame is not None and t.subtask is None  # gestures only, as in JIGSAWS
     assert 6 <= t.meta.extra["grs_total"] <= 30

@@ -160,7 +160,7 @@ def test_load_refuses_missing_meta_field(good_file):
 def test_load_refuses_newer_schema(good_file):
     with h5py.File(good_file, "r+") as f:
         f.attrs["schema_version"] = SCHEMA_VERSION + 1
-    with pytest.raises(TrialFormatError, match=r"schema_version 2 is newer"):
+    with pytest.raises(TrialFormatError, match=rf"schema_version {SCHEMA_VERSION + 1} is newer"):
         load_trial(good_file)
 
 

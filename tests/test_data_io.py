@@ -115,20 +115,21 @@ def test_jigsaws_import_maps_positions_rotation_gripper_and_gestures(tmp_path, j
     n = len(jig_q)
     kin = np.zeros((n, 76))
     kin[:, 38:57] = _psm_block(jig_q, 0, 0.4)
-    kin[:, 57:76] = _psm_block(jig_q, 1, 1.5)  # beyond the 60 deg handle range: clipped
+    kin[:, 57:76] = _psm_block(jig_q, 1, 1.5)  # beyond the 60 deg handle range: kept as recorded
     kin[:, 0:38] = 7.0  # master columns: kept raw, not used for the joints
     task = _write_task(tmp_path, kin)
     (t,) = J.import_jigsaws(task, recentre=False)
     assert t.n_frames == n and np.allclose(t.time, np.arange(n) / 30.0)
     assert np.allclose(t.measured_js[:, [0, 1, 2, 3]], jig_q[:, [0, 1, 2, 3]], atol=1e-8)
     assert np.allclose(t.measured_js[:, [5, 6, 7, 8]], jig_q[:, [5, 6, 7, 8]], atol=1e-8)
-    assert np.allclose(t.measured_js[:, 4], 0.4) and np.allclose(t.measured_js[:, 9], np.pi / 3)
-    assert t.primitive[:, 0].tolist() == [0, 0, 2, 2, 2, -1]
+    assert np.allclose(t.measured_js[:, 4], 0.4) and np.allclose(t.measured_js[:, 9], 1.5)
+    assert t.primitive is None and t.primitive_frame.tolist() == [0, 0, 2, 2, 2, -1]
     assert t.meta.primitive_names[2] == "G3"
     assert t.meta.subject == "B" and t.meta.trial_number == 1 and t.meta.skill_level == "expert"
     assert t.meta.extra["grs_total"] == 20 and t.meta.extra["grs"] == [3, 3, 4, 3, 4, 3]
     assert t.meta.rate_hz == 30.0 and t.meta.task == "jigsaws_suturing"
-    assert np.all(t.extra_arrays["jigsaws_mtm"] == 7.0)
+    assert np.all(t.master_side == 7.0)
+    assert np.allclose(t.patient_side[:, 0], kin[:, 38:57], rtol=1e-8, atol=0)
 
 
 def test_jigsaws_recentring_keeps_the_motion(tmp_path, jig_q):
@@ -153,7 +154,9 @@ def test_jigsaws_wrong_column_count_names_file_and_line(tmp_path, jig_q):
     lines[2] = lines[2].rsplit(maxsplit=1)[0]
     f.write_text("\n".join(lines) + "\n")
     with pytest.raises(TrialFormatError, match=r"Suturing_B001\.txt: line 3: 75 columns, expected 76"):
-        J.import_jigsaws(task)
+        J.import_jigsaws(task, strict=True)
+    rep = J.import_jigsaws_report(task)  # without --strict: reported and skipped
+    assert rep.trials == [] and rep.skipped == [(str(f), "line 3: 75 columns, expected 76")]
 
 
 def test_jigsaws_bad_transcription_and_meta_name_the_line(tmp_path):
@@ -182,8 +185,8 @@ def test_jigsaws_export_then_import_round_trip(trial, tmp_path):
     for j in range(10):
         want = np.interp(tn, trial.time, trial.measured_js[:, j])
         assert np.allclose(back.measured_js[:, j], want, atol=1e-7)
-    # the transcription carries the right arm's primitive labels by name
-    names_back = [back.meta.primitive_names[i] for i in back.primitive[:, 1]]
+    # the transcription carries the right arm's primitive labels by name, one label per frame
+    names_back = [back.meta.primitive_names[i] for i in back.primitive_frame]
     idx = np.clip(np.searchsorted(trial.time, tn), 0, trial.n_frames - 1)
     assert names_back == [trial.meta.primitive_names[i] for i in trial.primitive[idx, 1]]
     assert "\tI\tNA" in (root / "meta_file_Cholecystectomy.txt").read_text()

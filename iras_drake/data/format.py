@@ -1,6 +1,8 @@
 """The durable on-disk trial format: one HDF5 file per trial, appended in chunks, validated on load.
 
-Layout of a trial file (schema version :data:`SCHEMA_VERSION`)::
+Layout of a trial file (schema version :data:`SCHEMA_VERSION`; version 2 adds the optional
+source blocks ``patient_side``/``master_side`` and the one-label-per-frame ``primitive_frame``,
+:data:`V2_FIELDS`; files of version 1 load unchanged)::
 
     /                 attrs: format = "iras-trial", schema_version, meta (JSON of TrialMeta),
                              fields (JSON: name -> per-frame shape), flush_interval_s, created_utc
@@ -45,7 +47,7 @@ from iras_drake.data.trial import TOOLS, Event, Trial, TrialMeta
 from iras_drake.errors import FileFormatError, IrasError
 from iras_drake.trainer.kinematics import tip_pose_world
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 FORMAT_NAME = "iras-trial"
 SUFFIX = ".h5"
 DEFAULT_FLUSH_INTERVAL_S = 1.0
@@ -66,6 +68,18 @@ OPTIONAL_FIELDS: dict[str, tuple[tuple[int, ...], str]] = {
     "subtask": ((), "i4"),
     "primitive": ((2,), "i4"),
 }
+#: Fields added by schema version 2 (all optional): the recorded source kinematics per arm
+#: (``(2, 19)``: left, right; column names in ``meta.extra["source_columns"][field]``) and one
+#: primitive label per frame for both arms (``meta.primitive_names``; e.g. a bimanual gesture).
+V2_FIELDS: dict[str, tuple[tuple[int, ...], str]] = {
+    "patient_side": ((2, 19), "f8"),
+    "master_side": ((2, 19), "f8"),
+    "primitive_frame": ((), "i4"),
+}
+OPTIONAL_FIELDS.update(V2_FIELDS)
+#: Label fields and the meta attribute naming their labels.
+LABEL_FIELDS: dict[str, str] = {"subtask": "subtask_names", "primitive": "primitive_names",
+                                "primitive_frame": "primitive_names"}
 EXTRA_PREFIX = "extra:"
 _EVENT_DTYPE = np.dtype([("time", "f8"), ("kind", "S32"), ("arm", "S16"), ("position", "f8", (3,)),
                          ("info", "S1024")])
@@ -186,7 +200,7 @@ def validate_arrays(arrays: dict[str, np.ndarray], meta: TrialMeta | None, where
         raise TrialFormatError(f"{where}: field 'tool_id' = {tool[i].tolist()} at frame {start_frame + i} "
                                f"is not an index into TOOLS ({len(TOOLS)} tools)")
     if meta is not None:
-        for name, names in (("subtask", meta.subtask_names), ("primitive", meta.primitive_names)):
+        for name, names in ((k, getattr(meta, attr)) for k, attr in LABEL_FIELDS.items()):
             a = arrays.get(name)
             if a is None or not n:
                 continue
@@ -270,10 +284,9 @@ class TrialWriter:
         cols = lambda k: np.arange(self.columns[k]["start"], self.columns[k]["stop"])  # noqa: E731
         self._int_cols = np.concatenate([cols(k) for k, c in self.columns.items() if c["dtype"] != "f8"])
         self._int_limits = [(cols("tool_id"), 0, len(TOOLS))]
-        if "subtask" in fields:
-            self._int_limits.append((cols("subtask"), -1, len(meta.subtask_names) or None))
-        if "primitive" in fields:
-            self._int_limits.append((cols("primitive"), -1, len(meta.primitive_names) or None))
+        for name, attr in LABEL_FIELDS.items():
+            if name in fields:
+                self._int_limits.append((cols(name), -1, len(getattr(meta, attr)) or None))
         self._cap = 0
         self._table = np.zeros((0, self.width))
         self._bufs: dict[str, np.ndarray] = {}
@@ -655,7 +668,7 @@ def _trial_from_arrays(arrays: dict[str, np.ndarray], meta: TrialMeta, events: l
     for k in OPTIONAL_FIELDS:
         if k in arrays:
             kw[k] = np.ascontiguousarray(arrays[k])
-            if k in ("subtask", "primitive"):
+            if k in LABEL_FIELDS:
                 kw[k] = kw[k].astype(np.int64)
     extra = {k[len(EXTRA_PREFIX):]: np.ascontiguousarray(v) for k, v in arrays.items()
              if k.startswith(EXTRA_PREFIX)}

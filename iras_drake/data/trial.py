@@ -16,6 +16,10 @@ field               shape           meaning
 ``tool_id``         (N, 2)          int, index into :data:`TOOLS` per arm
 ``subtask``         (N,) / None     int label per frame (index into ``meta.subtask_names``), -1 unknown
 ``primitive``       (N, 2) / None   int label per frame and arm, -1 unknown
+``primitive_frame`` (N,) / None     int label per frame for both arms (a bimanual gesture), -1 unknown
+``patient_side``    (N, 2, 19)/None recorded patient-side kinematics per arm, source columns named in
+                                    ``meta.extra["source_columns"]["patient_side"]`` (e.g. JIGSAWS)
+``master_side``     (N, 2, 19)/None the same for the master side
 ``events``          list[Event]     surgical events, timestamped
 ``extra_arrays``    dict            optional further per-frame arrays ``(N, ...)`` (e.g. the raw
                                     JIGSAWS poses of an imported trial), float, SI
@@ -94,6 +98,9 @@ class Trial:
     setpoint_js: np.ndarray | None = None
     subtask: np.ndarray | None = None
     primitive: np.ndarray | None = None
+    primitive_frame: np.ndarray | None = None
+    patient_side: np.ndarray | None = None
+    master_side: np.ndarray | None = None
     events: list[Event] = field(default_factory=list)
     extra_arrays: dict[str, np.ndarray] = field(default_factory=dict)
 
@@ -106,6 +113,20 @@ class Trial:
     def duration_s(self) -> float:
         """Duration, s."""
         return float(self.time[-1] - self.time[0]) if len(self.time) else 0.0
+
+    def frame_labels(self, layer: str) -> tuple[np.ndarray, bool] | None:
+        """Labels of ``layer`` (``"primitive"`` or ``"subtask"``) and whether they are per frame.
+
+        ``(labels (N,), True)`` for one label per frame (``subtask``, ``primitive_frame``),
+        ``(labels (N, 2), False)`` for per-arm primitives, None when the trial has no such labels.
+        """
+        if layer == "subtask":
+            return None if self.subtask is None else (self.subtask, True)
+        if layer != "primitive":
+            raise ValueError(f"layer = {layer!r}: expected 'primitive' or 'subtask'")
+        if self.primitive_frame is not None:
+            return self.primitive_frame, True
+        return None if self.primitive is None else (self.primitive, False)
 
     def tip_positions(self) -> np.ndarray:
         """Tool-tip positions per arm, ``(N, 2, 3)`` m."""
