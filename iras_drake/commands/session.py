@@ -22,14 +22,25 @@ progress is saved after each trial in OUT/session.json, so a stopped session (Ct
 With no files, the expert is the built-in synthetic expert and the trainee a synthetic surgeon of
 --trainee-skill (0 novice .. 1 expert); the models are learned from the expert first. Replace any
 default with your own: --expert-dataset, --trainee-dataset, --skill-model, --recognizer,
---scenario. The thesis used 5 cycles and 10 tests; the defaults are shorter."""
+--scenario. The thesis used 5 cycles and 10 tests; the defaults are shorter.
+
+With --trainee NAME the session is part of that trainee's record (--db URL, $IRAS_DB, or
+OUT/records.sqlite with OUT = --out or iras_out): a new name is added, the recorded trial files
+are checked against their checksums, the proficiency rules (--rules YAML; docs/architecture.md,
+"Trainee records") choose the exercise and guidance level -- and with it the phases -- and the
+trials, metrics and scores are recorded; an unfinished session of the trainee is resumed."""
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.formatter_class = argparse.RawDescriptionHelpFormatter
-    p.add_argument("--out", default="iras_out/session", help="session folder (default: %(default)s)")
+    p.add_argument("--out", default=None, help="session folder (default: iras_out/session; with --trainee "
+                   "the output root, default iras_out)")
     p.add_argument("--config", type=Path, help="a session YAML (SessionConfig fields); flags override it")
-    p.add_argument("--trainee", help="trainee's subject name (default: trainee)")
+    p.add_argument("--trainee", help="trainee's pseudonym: continue their record (default: a standalone "
+                   "session of 'trainee')")
+    p.add_argument("--db", help="records database URL for --trainee (default: $IRAS_DB or "
+                   "OUT/records.sqlite)")
+    p.add_argument("--rules", help="proficiency rules YAML for --trainee (default: the documented rules)")
     p.add_argument("--trainee-skill", type=float, help="simulated trainee's skill, 0..1 (default: 0.5)")
     p.add_argument("--seed", type=int, help="seed of the simulated trainee (default: 7)")
     p.add_argument("--familiarisation", type=int, help="familiarisation trials (default: 1)")
@@ -55,8 +66,11 @@ def run(args: argparse.Namespace) -> int:
     base = load_session_config(args.config) if args.config else SessionConfig()
     over = {f.name: getattr(args, f.name) for f in dataclasses.fields(SessionConfig)
             if getattr(args, f.name, None) not in (None, False)}
-    over["out"] = args.out
+    over["out"] = args.out or "iras_out/session"
+    over.pop("trainee", None)
     cfg = from_dict(SessionConfig, {**to_dict(base), **over})
+    if args.trainee:
+        return _run_trainee(args, cfg)
     result = run_session(cfg, stop_after=args.stop_after)
     if args.stop_after is not None and len(result.trials) < len(cfg.curriculum()):
         print(f"stopped after {len(result.trials)} of {len(cfg.curriculum())} trials; run the same "
@@ -73,4 +87,49 @@ def run(args: argparse.Namespace) -> int:
     print(f"  largest cue force: {figs['max_cue_force_n']:.2f} N")
     print(f"report: {figs['report']}")
     print(f"trials: {Path(cfg.out) / 'trials'}", file=sys.stderr)
+    return 0
+
+
+def _say(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+def _run_trainee(args: argparse.Namespace, cfg) -> int:
+    """``--trainee NAME``: the session the trainee's record calls for (iras_drake.records.training)."""
+    from iras_drake.records import load_rules, open_store
+    from iras_drake.records.training import run_for_trainee
+    from iras_drake.session import expert_trials, run_session
+
+    fixed = [f"--{n.replace('_', '-')}" for n in ("familiarisation", "cycles", "tests")
+             if getattr(args, n, None) is not None]
+    if fixed:
+        from iras_drake.errors import ConfigError
+
+        raise ConfigError("with --trainee the proficiency rules choose the phases; set them in --rules",
+                          field=fixed[0], value=getattr(args, fixed[0][2:].replace("-", "_")))
+    rules = load_rules(args.rules)
+    root = args.out or "iras_out"
+    store = open_store(args.db, root=root)
+    try:
+        ts, cfg, result, st = run_for_trainee(cfg, args.trainee, store, rules,
+                                              lambda c, n: run_session(c, stop_after=n), expert_trials, root,
+                                              stop_after=args.stop_after, log=_say)
+    finally:
+        store.close()
+    if st is None:
+        print(f"stopped after {len(result.trials)} of {len(cfg.curriculum())} trials; run the same command "
+              f"again to resume ({cfg.out})")
+        return 0
+    figs = dict(result.figures, trainee=args.trainee, exercise=ts.plan.exercise, level=ts.plan.level,
+                proficiency={s.exercise: s.status for s in st})
+    if args.json:
+        print(json.dumps(figs, default=str))
+        return 0
+    print(f"session of {args.trainee}: {ts.plan.level.replace('_', ' ')} on {ts.plan.exercise}, "
+          f"{figs.get('trials', 0)} trials")
+    for s in st:
+        print(f"  {s.exercise:<16} {s.status:<12} next level {s.level.replace('_', ' ')} "
+              f"({s.consecutive_passes} consecutive passed tests of {s.tests})")
+    if figs.get("report"):
+        print(f"report: {figs['report']}")
     return 0
