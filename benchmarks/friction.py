@@ -30,29 +30,31 @@ import numpy as np
 
 def presence_stop_ms() -> dict:
     """Complete guidance with the supervisor; the hand leaves at the reference's fastest moment."""
+    from iras_drake.diagram import build_diagram, reference_trajectory
+    from iras_drake.experiments.safety import presence_stop_time
     from iras_drake.scenario import load_scenario, scenarios_dir
-    from iras_drake.systems.haptics_wiring import build_supervised_guidance, presence_stop_time
     from iras_drake.trainer.kinematics import tip_position_world
 
     sc = load_scenario(scenarios_dir() / "complete_guidance.yaml")
     sc.trajectory = dataclasses.replace(sc.trajectory, duration_s=8.0)
-    from iras_drake.diagram import _reference
-
-    traj = _reference(sc)
+    traj = reference_trajectory(sc.trajectory)
     tips = tip_position_world(traj.q)
     speed = np.linalg.norm(np.gradient(tips, traj.t, axis=0), axis=-1).max(axis=1)
     k = int(np.argmax(speed))
     leave = float(np.round(traj.t[k], 3))
     sc.hand = dataclasses.replace(sc.hand, leave_at_s=leave)
-    built = build_supervised_guidance(sc)
-    stop = presence_stop_time(built, leave, leave + 0.3)
+    sc.logging = dataclasses.replace(sc.logging, rate_hz=1000.0)
+    built = build_diagram(sc)
+    ctx = built.create_context()
+    built.simulate(leave + 0.3, ctx)
+    stop = presence_stop_time(built, ctx, leave)
     return {"presence_stop_ms": 1e3 * stop, "leave_at_s": leave, "tip_speed_at_leave_mps": float(speed[k])}
 
 
 def worn_plant(sc, fits: dict, scale: float, reps: int) -> dict:
     """The same experiment after the friction changed (wear: every eq 3.17 force coefficient of the
     plant times ``scale``) while both compensators keep the parameters identified before."""
-    from iras_drake.systems.haptics_wiring import run_friction_experiment
+    from iras_drake.experiments.friction import run_friction_experiment
     from iras_drake.trainer.config import FrictionAxis
 
     axes = dict(sc.plant.friction.axes)
@@ -75,8 +77,8 @@ def main(argv=None) -> int:
     ap.add_argument("--wear-reps", type=int, default=10, help="repetitions per level of the wear study")
     args = ap.parse_args(argv)
 
+    from iras_drake.experiments.friction import run_friction_experiment
     from iras_drake.scenario import load_scenario, scenarios_dir
-    from iras_drake.systems.haptics_wiring import run_friction_experiment
 
     t0 = time.time()
     sc = load_scenario(scenarios_dir() / "friction_identification.yaml")

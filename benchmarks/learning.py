@@ -32,8 +32,8 @@ def main() -> None:
     from threadpoolctl import threadpool_limits
 
     from iras_drake.data.synthetic import cohort
+    from iras_drake.experiments.learning import table_4_1, table_4_2
     from iras_drake.learning.bandwidth import normal_reference_bandwidth, sheather_jones_bandwidth
-    from iras_drake.learning.experiments import table_4_1, table_4_2
     from iras_drake.learning.gmr import gmr
     from iras_drake.learning.meanshift import adaptive_mean_shift
     from iras_drake.learning.pca import fit_pca

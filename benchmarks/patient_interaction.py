@@ -22,8 +22,8 @@ def build(with_patient: bool, period: float):
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import ConstantVectorSource
 
+    from iras_drake.diagram.patient import add_patient
     from iras_drake.patient.config import PatientConfig
-    from iras_drake.systems.patient_wiring import add_patient
     from iras_drake.systems.trainer_plant import add_trainer_plant
     from iras_drake.trainer.config import PlantConfig
     from iras_drake.trainer.kinematics import joints_from_tip_world
@@ -32,7 +32,7 @@ def build(with_patient: bool, period: float):
     parts = add_trainer_plant(builder, PlantConfig(gravity=False), n_force_inputs=1)
     builder.Connect(builder.AddSystem(ConstantVectorSource(np.zeros(10))).get_output_port(), parts.actuation)
     if with_patient:
-        h = add_patient(builder, parts, None, PatientConfig(update_period_s=period))
+        h = add_patient(builder, PatientConfig(update_period_s=period), parts.state)
         builder.Connect(h.tissue_force, parts.generalized_force_inputs[0])
     else:
         zero = builder.AddSystem(ConstantVectorSource(np.zeros(10)))

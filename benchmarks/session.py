@@ -33,8 +33,7 @@ def main() -> None:
     from iras_drake.data.format import load_trial
     from iras_drake.data.trial import TrialMeta
     from iras_drake.diagram import build_diagram
-    from iras_drake.learning.pipeline import SkillModel
-    from iras_drake.session import (
+    from iras_drake.experiments.session import (
         SUBTASKS,
         TASK,
         SessionConfig,
@@ -45,6 +44,7 @@ def main() -> None:
         trainee_plan,
         training_scenario,
     )
+    from iras_drake.learning.pipeline import SkillModel
 
     tmp = Path(tempfile.mkdtemp(prefix="iras-session-bench-"))
     cfg = SessionConfig(out=str(tmp / "s"), trainee_skill=args.trainee_skill)

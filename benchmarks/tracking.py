@@ -59,7 +59,7 @@ def cpp_rtf(duration: float) -> float:
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import ConstantVectorSource, MatrixGain
 
-    from iras_drake.diagram import add_trajectory_source
+    from iras_drake.diagram import add_reference
     from iras_drake.systems.trainer_plant import add_trainer_plant, load_trainer_model
     from iras_drake.trainer.trajectory import builtin_trajectory
 
@@ -75,7 +75,8 @@ def cpp_rtf(duration: float) -> float:
     p = trainer.permutation
     idc = builder.AddSystem(InverseDynamicsController(model, p.T @ kp, p.T @ ki, p.T @ kd, True))
     traj = builtin_trajectory(sc.trajectory.duration_s, sc.trajectory.rate_hz)
-    _, desired_state, desired_acc = add_trajectory_source(builder, traj)
+    ref = add_reference(builder, traj)
+    desired_state, desired_acc = ref.desired_state, ref.desired_acceleration
     big = np.zeros((20, 20))
     big[:10, :10] = big[10:, 10:] = p.T
     to_plant_x = builder.AddSystem(MatrixGain(big))
@@ -99,7 +100,7 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3, help="speed measurements to take the best of")
     args = ap.parse_args()
 
-    from iras_drake.guidance import guidance_experiment
+    from iras_drake.experiments.guidance import guidance_experiment
     from iras_drake.trainer.tracking import below_table_3_2
 
     print("tracking experiment (no user, with user) ...", file=sys.stderr, flush=True)

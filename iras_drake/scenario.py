@@ -84,7 +84,18 @@ class RecorderConfig:
         check_positive("recorder.rate_hz", self.rate_hz)
 
 
-Mode = Literal["complete_guidance", "passive", "haptic_cue", "friction_id", "training"]
+Mode = Literal["complete_guidance", "passive", "haptic_cue", "friction_id", "training", "acquisition"]
+
+
+@dataclass
+class AcquisitionConfig:
+    """Acquisition (mode ``acquisition``): the operator's hand drives the trainer while the recorder
+    records. ``hold``: how the unpowered trainer holds its instruments against gravity --
+    ``gravity_off`` (perfect gravity compensation: the plant without gravity and no actuation;
+    fast) or ``passive_mode`` (the passive mode of 3.2.5: force control of eq 3.10-3.12 with zero
+    desired haptic force, friction compensation and the safety supervisor)."""
+
+    hold: Literal["gravity_off", "passive_mode"] = "gravity_off"
 
 #: The phases of a training session (6.1.2) the training Diagram switches between.
 PHASES = ("familiarisation", "guided", "practice", "test")
@@ -150,6 +161,7 @@ class Scenario:
     patient: PatientConfig | None = None
     recorder: RecorderConfig | None = None
     training: TrainingConfig | None = None
+    acquisition: AcquisitionConfig = field(default_factory=AcquisitionConfig)
 
 
 def load_scenario(path: str | Path) -> Scenario:

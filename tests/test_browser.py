@@ -130,17 +130,11 @@ def _build_scene():
     if hasattr(scenario, "patient"):
         scenario.patient = cfg  # build_diagram adds the patient and draws it into the Meshcat
     built = build_diagram(scenario, meshcat=meshcat)
-    if not _diagram_has(built, "patient_scene"):
-        # A Scenario without a patient section: draw the built-in patient into the same Meshcat.
-        from iras_drake.systems.patient_scene import PatientScene
-
-        built.extra["browser_test_patient_drawing"] = PatientScene(meshcat, scene_for(cfg), cfg)
     sim = built.simulate(SIM_S)
     ctx = sim.get_context()
     q_plant = built.plant.GetPositions(built.plant.GetMyContextFromRoot(ctx))
-    q = built.extra["permutation"] @ q_plant
-    built.extra["simulator"] = sim
-    return meshcat, q, scene_for(cfg), built
+    q = built.permutation @ q_plant
+    return meshcat, q, scene_for(cfg), built, sim
 
 
 def _diagram_has(built, name: str) -> bool:
@@ -152,8 +146,8 @@ def shots(tmp_path_factory):
     from pydrake.geometry import Meshcat, MeshcatParams
 
     tmp = tmp_path_factory.mktemp("browser")
-    meshcat, q, scene, built = _build_scene()
-    assert _diagram_has(built, "patient_scene") or "browser_test_patient_drawing" in built.extra
+    meshcat, q, scene, built, sim = _build_scene()
+    assert _diagram_has(built, "patient_scene")
     frame_camera(meshcat)
     img = screenshot(meshcat.web_url(), tmp / "scene.png")
     if colour_mask(img, LEFT_RGB).sum() == 0:  # the websocket scene may arrive late on a busy machine
@@ -161,7 +155,7 @@ def shots(tmp_path_factory):
     empty = Meshcat(MeshcatParams(host="localhost", port=None))
     frame_camera(empty)
     blank = screenshot(empty.web_url(), tmp / "empty.png")
-    return {"img": img, "blank": blank, "q": q, "scene": scene, "built": built, "dir": tmp}
+    return {"img": img, "blank": blank, "q": q, "scene": scene, "built": built, "dir": tmp, "sim": sim}
 
 
 def _shaft_points(q: np.ndarray, arm: int) -> np.ndarray:

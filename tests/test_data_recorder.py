@@ -12,7 +12,9 @@ from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 from iras_drake.data import synthetic as S
 from iras_drake.data.format import load_trial
 from iras_drake.data.trial import Event
-from iras_drake.systems.recorder import Recorder, acquire, build_acquisition, build_acquisition_diagram
+from iras_drake.diagram import build_diagram
+from iras_drake.experiments.acquisition import acquire, acquisition_scenario
+from iras_drake.systems.recorder import Recorder
 from iras_drake.systems.trainer_plant import add_trainer_plant
 from iras_drake.trainer.config import PlantConfig
 from iras_drake.trainer.kinematics import tip_position_world
@@ -86,13 +88,12 @@ def test_recorder_rates_match_drakes_logger(free_plant, tmp_path):
 @pytest.fixture(scope="module")
 def acquisition():
     plan = S.generate_trial("tissue_division", S.make_profile("S1", 0.85, 101), 0, rate_hz=100.0)
-    return build_acquisition(plan, rate_hz=100.0)
+    return build_diagram(acquisition_scenario(100.0)), plan
 
 
 def test_acquisition_records_the_plant_driven_by_the_synthetic_hand(acquisition, tmp_path):
-    acq = acquisition
-    plan = acq.plan
-    p = acquire(acq, tmp_path / "acq.h5", duration_s=4.0)
+    acq, plan = acquisition
+    p = acquire(acq, plan, tmp_path / "acq.h5", duration_s=4.0)
     t = load_trial(p)
     assert t.meta.extra["complete"] and t.meta.extra["acquired"]
     n = t.n_frames
@@ -110,14 +111,9 @@ def test_acquisition_records_the_plant_driven_by_the_synthetic_hand(acquisition,
 
 
 def test_one_acquisition_diagram_records_several_plans(acquisition, tmp_path):
-    acq = acquisition
+    acq, _ = acquisition
     other = S.generate_trial("tissue_division", S.make_profile("S1", 0.85, 101), 5, rate_hz=100.0)
-    first = acq.plan
-    try:
-        acq.set_plan(other)
-        t = load_trial(acquire(acq, tmp_path / "other.h5", duration_s=1.0))
-    finally:
-        acq.set_plan(first)
+    t = load_trial(acquire(acq, other, tmp_path / "other.h5", duration_s=1.0))
     n = t.n_frames
     assert t.meta.trial_number == 5 and n == 101
     assert np.array_equal(t.primitive, other.primitive[:n])
@@ -126,11 +122,11 @@ def test_one_acquisition_diagram_records_several_plans(acquisition, tmp_path):
 
 
 def test_acquisition_through_the_project_diagram(tmp_path):
-    """The same acquisition through build_diagram's passive mode (force control, compensation,
-    supervisor) and its recorder; the plan's labels are attached to the recorded frames."""
+    """The same acquisition with the trainer held in its passive mode (force control,
+    compensation, supervisor); the plan's labels are recorded with the frames."""
     plan = S.generate_trial("clip_deployment", S.make_profile("S3", 0.8, 103), 0, rate_hz=100.0)
-    acq = build_acquisition_diagram(plan, rate_hz=14.0, work_dir=tmp_path)
-    t = load_trial(acquire(acq, tmp_path / "d.h5", duration_s=1.0))
+    acq = build_diagram(acquisition_scenario(14.0, "passive_mode"))
+    t = load_trial(acquire(acq, plan, tmp_path / "d.h5", duration_s=1.0))
     assert t.meta.extra["complete"] and t.meta.rate_hz == 14.0 and t.n_frames == 15
     idx = np.searchsorted(plan.time, t.time + 1e-9, side="right") - 1
     assert np.array_equal(t.primitive, plan.primitive[idx]) and np.array_equal(t.tool_id, plan.tool_id[idx])

@@ -1,4 +1,5 @@
-"""Haptic systems on the real Drake plant: force tracking, NaN guard, presence stop, e-stop, haptic cue."""
+"""Haptic systems on the real Drake plant, all on ``build_diagram``: force tracking, NaN hold, force
+bound, presence stop, e-stop (the Diagram's exported ``estop`` input), haptic cue."""
 
 from __future__ import annotations
 
@@ -11,11 +12,11 @@ from pydrake.systems.analysis import Simulator
 from iras_drake.config import from_dict
 from iras_drake.control.supervisor import FLAG_NAMES
 from iras_drake.conventions import ARC_RADIUS_M, N_JOINTS
-from iras_drake.diagram import build_diagram
+from iras_drake.diagram import EXPERIMENT_START, build_diagram
+from iras_drake.experiments.safety import presence_stop_time
 from iras_drake.operator.hand import HandConfig, hand_forces
 from iras_drake.scenario import Scenario, load_scenario, scenarios_dir
 from iras_drake.systems.force_controller import wrench_to_joint
-from iras_drake.systems.haptics_wiring import EXPERIMENT_START, build_supervised_guidance, presence_stop_time
 from iras_drake.trainer.friction import PITCH_THESIS, stribeck_force
 from iras_drake.trainer.trajectory import save_trajectory_csv, validate_trajectory
 
@@ -71,7 +72,7 @@ def test_force_controller_tracks_the_desired_force_with_the_loops_steady_state_e
 
 def test_nan_sample_never_reaches_the_actuators_and_raises_the_flag(passive):
     ctx = passive.create_context()
-    src = passive.systems["haptic_force_desired"]
+    src = passive.parts.haptic_source
     bad = np.zeros(N_JOINTS)
     bad[0] = np.nan
     src.get_mutable_source_value(src.GetMyMutableContextFromRoot(ctx)).set_value(bad)
@@ -90,7 +91,7 @@ def test_nan_force_sensor_sample_is_held_off_the_actuators(passive):
     sim = Simulator(passive.diagram, ctx)
     sim.Initialize()
     sim.AdvanceTo(0.3)
-    hand = passive.systems["hand"]  # its held wrench is what the force sensors read
+    hand = passive.parts.hand.system  # its held wrench is what the force sensors read
     xd = hand.GetMyMutableContextFromRoot(ctx).get_mutable_discrete_state_vector()
     x = xd.CopyToVector()
     x[10:22] = np.nan  # one lost sample of both handle sensors (the plant still gets the true force)
@@ -103,14 +104,19 @@ def test_nan_force_sensor_sample_is_held_off_the_actuators(passive):
     assert flags[FLAG_NAMES.index("fault"), -1] == 0.0  # and cleared once the samples are good again
 
 
-@pytest.mark.parametrize("name", ["passive_haptics", "haptic_cue_practice", "friction_identification"])
-def test_each_haptic_scenario_builds_and_runs(name):
-    built = build_diagram(load_scenario(scenarios_dir() / f"{name}.yaml"))
-    assert {"force_controller", "friction_compensator", "supervisor"} <= set(built.systems)
-    sim = built.simulate(0.02)
-    act = built.diagram.GetSubsystemByName("supervisor").GetOutputPort("actuation").Eval(
-        built.diagram.GetSubsystemByName("supervisor").GetMyContextFromRoot(sim.get_context()))
-    assert np.all(np.isfinite(act))
+def test_a_huge_haptic_request_is_bounded_by_the_supervisors_effort_limit(passive):
+    ctx = passive.create_context()
+    src = passive.parts.haptic_source
+    big = np.zeros(N_JOINTS)
+    big[[0, 3, 6]] = [-500.0, 300.0, 400.0]  # N per axis, far beyond any safe output
+    src.get_mutable_source_value(src.GetMyMutableContextFromRoot(ctx)).set_value(big)
+    sim = passive.simulate(0.2, context=ctx)
+    act = passive.diagram.GetOutputPort("actuation").Eval(sim.get_context())
+    logged = passive.loggers["actuation"].FindLog(sim.get_context()).data()
+    limit = np.tile(passive.scenario.supervisor.max_effort, 2)
+    assert np.all(np.abs(logged) <= limit[:, None] + 1e-9)
+    assert np.all(np.abs(act) <= limit + 1e-9)
+    assert np.abs(logged[[0, 3, 6]]).max(axis=1).min() > 0.5 * limit[[0, 3, 6]].min()  # it does push
 
 
 @pytest.fixture(scope="module")
@@ -118,43 +124,38 @@ def guidance():
     sc = load_scenario(scenarios_dir() / "complete_guidance.yaml")
     sc.trajectory = dataclasses.replace(sc.trajectory, duration_s=6.0)
     sc.hand = dataclasses.replace(sc.hand, leave_at_s=3.0)
-    return build_supervised_guidance(sc)
+    sc.logging = dataclasses.replace(sc.logging, rate_hz=1000.0)
+    return build_diagram(sc)
 
 
 def test_presence_loss_in_active_mode_stops_the_robot_within_50_ms_and_holds(guidance):
-    ctx = guidance["diagram"].CreateDefaultContext()
-    plant = guidance["plant"]
-    q0 = guidance["permutation"].T @ guidance["trajectory"].q[0]
-    plant.SetPositions(plant.GetMyMutableContextFromRoot(ctx), q0)
-    sim = Simulator(guidance["diagram"], ctx)
+    ctx = guidance.create_context()
+    sim = Simulator(guidance.diagram, ctx)
     sim.Initialize()
     sim.AdvanceTo(2.9)
-    moving = np.abs(guidance["log_state"].FindLog(ctx).data()[N_JOINTS:, -1]).max()
+    moving = np.abs(guidance.loggers["state"].FindLog(ctx).data()[N_JOINTS:, -1]).max()
     sim.AdvanceTo(3.15)
     assert moving > 0.05  # it was moving before the hand left
-    stop = presence_stop_time(guidance, 3.0, 3.15, context=ctx)
+    assert guidance.diagram.GetOutputPort("presence").Eval(ctx).max() == 0.0
+    stop = presence_stop_time(guidance, ctx, 3.0)
     assert stop <= 0.05
-    f = guidance["log_flags"].FindLog(ctx).data()
+    f = guidance.loggers["supervisor_flags"].FindLog(ctx).data()
     assert f[FLAG_NAMES.index("holding_left"), -1] == 1.0 and f[FLAG_NAMES.index("holding_right"), -1] == 1.0
     assert f[FLAG_NAMES.index("stop_left"), -1] == 1.0
 
 
 def test_estop_stops_both_arms(guidance):
-    ctx = guidance["diagram"].CreateDefaultContext()
-    plant = guidance["plant"]
-    q0 = guidance["permutation"].T @ guidance["trajectory"].q[0]
-    plant.SetPositions(plant.GetMyMutableContextFromRoot(ctx), q0)
-    sim = Simulator(guidance["diagram"], ctx)
+    ctx = guidance.create_context()
+    sim = Simulator(guidance.diagram, ctx)
     sim.Initialize()
     sim.AdvanceTo(2.5)
-    v_before = np.abs(guidance["log_state"].FindLog(ctx).data()[N_JOINTS:, -1])
-    estop = guidance["estop"]
-    estop.get_mutable_source_value(estop.GetMyMutableContextFromRoot(ctx)).set_value([1.0])
+    v_before = np.abs(guidance.loggers["state"].FindLog(ctx).data()[N_JOINTS:, -1])
+    guidance.diagram.GetInputPort("estop").FixValue(ctx, [1.0])
     sim.AdvanceTo(2.56)
-    v = np.abs(guidance["log_state"].FindLog(ctx).data()[N_JOINTS:, -1])
+    v = np.abs(guidance.loggers["state"].FindLog(ctx).data()[N_JOINTS:, -1])
     # the user still holds the handles (and pulls): braked, then held against the hand
     assert v.max() < 0.05 * v_before.max()
-    f = guidance["log_flags"].FindLog(ctx).data()[:, -1]
+    f = guidance.loggers["supervisor_flags"].FindLog(ctx).data()[:, -1]
     assert f[FLAG_NAMES.index("estop")] == 1.0
     assert f[FLAG_NAMES.index("holding_left")] == 1.0 and f[FLAG_NAMES.index("holding_right")] == 1.0
 

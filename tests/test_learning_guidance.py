@@ -108,7 +108,7 @@ def test_guidance_from_the_gmr_source_tracks_within_one_millimetre(tmp_path, mod
     """Max tip error <= 1 mm (the foundation's bound with a user's hand; here without a hand),
     through :func:`iras_drake.diagram.build_diagram` with ``trajectory.source = skill_model``."""
     from iras_drake.diagram import build_diagram
-    from iras_drake.guidance import run_guidance
+    from iras_drake.experiments.guidance import run_guidance
     from iras_drake.scenario import Scenario, TrajectoryConfig
     from iras_drake.trainer.tracking import tracking_errors
 

@@ -13,10 +13,10 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
+from iras_drake.diagram.patient import add_patient
 from iras_drake.patient.config import PatientConfig
 from iras_drake.patient.landmarks import default_landmarks
 from iras_drake.patient.scene import load_scene
-from iras_drake.systems.patient_wiring import add_patient
 from iras_drake.trainer.kinematics import arm_jacobian_world, joints_from_tip_world, tip_position_world
 
 LM = default_landmarks()
@@ -65,7 +65,7 @@ def run(tmp_path_factory):
         [0.0, 0.6, 0.9, 2.0], np.array([[0, 0, 0, 0], [1, 3, 1, 1.0]]))))
     meshcat = Meshcat(MeshcatParams(host="localhost", port=0))
     cfg = PatientConfig(update_period_s=0.002)
-    h = add_patient(builder, src.get_output_port(), meshcat, cfg)
+    h = add_patient(builder, cfg, src.get_output_port(), meshcat)
     builder.Connect(foot.get_output_port(), h.footswitch)
     builder.Connect(tools.get_output_port(), h.tool_id)
     rec = builder.AddSystem(Recorder(100.0))
@@ -148,7 +148,7 @@ def test_tissue_force_pushes_the_trainer_out_of_the_liver():
     parts = add_trainer_plant(builder, PlantConfig(gravity=False, friction=FrictionConfig(enabled=False)),
                               n_force_inputs=1)
     builder.Connect(builder.AddSystem(ConstantVectorSource(np.zeros(10))).get_output_port(), parts.actuation)
-    h = add_patient(builder, parts, None, PatientConfig(update_period_s=0.001), scene=load_scene())
+    h = add_patient(builder, PatientConfig(update_period_s=0.001), parts.state, scene=load_scene())
     builder.Connect(h.tissue_force, parts.generalized_force_inputs[0])
     diagram = builder.Build()
     sim = Simulator(diagram)

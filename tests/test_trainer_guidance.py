@@ -12,7 +12,7 @@ from iras_drake.trainer.tracking import below_table_3_2
 
 @pytest.fixture(scope="module")
 def runs():
-    from iras_drake.guidance import guidance_experiment
+    from iras_drake.experiments.guidance import guidance_experiment
 
     sc = Scenario()
     sc.controller.inertia_scale = 1.1  # robot inertias +10% in the controller's model

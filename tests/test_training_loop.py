@@ -1,4 +1,4 @@
-"""The whole training loop (issue 9) as system tests on the one training Diagram."""
+"""The whole training loop (thesis 6.1.2) as system tests on the one training Diagram."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from iras_drake.session import SUBTASKS
+from iras_drake.experiments.session import SUBTASKS
 
 CLIPPING = SUBTASKS.index("clipping")
 
@@ -15,8 +15,8 @@ CLIPPING = SUBTASKS.index("clipping")
 @pytest.fixture(scope="module")
 def models(tmp_path_factory):
     from iras_drake.data.synthetic import cohort
+    from iras_drake.experiments.session import default_recognizer_path
     from iras_drake.learning.pipeline import fit_skill
-    from iras_drake.session import default_recognizer_path
 
     root = tmp_path_factory.mktemp("models")
     experts = cohort("cholecystectomy_expert")
@@ -27,7 +27,7 @@ def models(tmp_path_factory):
 
 def training(models, force_subtask=-1, **kw):
     from iras_drake.diagram import build_diagram
-    from iras_drake.session import SessionConfig, training_scenario
+    from iras_drake.experiments.session import SessionConfig, training_scenario
 
     _, skill, rec = models
     cfg = SessionConfig(**kw)
@@ -37,23 +37,13 @@ def training(models, force_subtask=-1, **kw):
 def simulate(built, phase, plan, t0, t1):
     """Run ``phase`` with the trainee's hand on ``plan`` from plan time t0 to t1 (s)."""
     from pydrake.systems.analysis import Simulator
-    from pydrake.trajectories import PiecewisePolynomial
 
-    from iras_drake.diagram import set_phase
+    from iras_drake.diagram import TrialPlan
 
-    s = built.systems
     k = plan.time >= t0 - 1e-9
     t = plan.time[k] - t0
     q = plan.measured_js[k]
-    s["trainee_plan"].UpdateTrajectory(PiecewisePolynomial.CubicWithContinuousSecondDerivatives(
-        t, q.T, np.zeros(10), np.zeros(10)))
-    s["intent_cue"].reset()
-    if "intention_estimator" in s and hasattr(s["intention_estimator"], "reset"):
-        s["intention_estimator"].reset()
-    ctx = built.diagram.CreateDefaultContext()
-    set_phase(built, ctx, phase)
-    plant_ctx = built.plant.GetMyMutableContextFromRoot(ctx)
-    built.plant.SetPositions(plant_ctx, built.extra["permutation"].T @ q[0])
+    ctx = built.create_context(TrialPlan.of(t, q), phase)
     sim = Simulator(built.diagram, ctx)
     sim.Initialize()
     sim.AdvanceTo(t1 - t0)
@@ -140,7 +130,7 @@ def test_wrong_subtask_forced_keeps_the_cue_within_the_bound(models):
 
 def test_session_stop_and_resume_keeps_every_trial(models, tmp_path):
     from iras_drake.data.format import load_trial
-    from iras_drake.session import SessionConfig, run_session
+    from iras_drake.experiments.session import SessionConfig, run_session
 
     _, skill, rec = models
     cfg = SessionConfig(out=str(tmp_path / "s"), familiarisation=1, cycles=1, tests=1,
@@ -163,8 +153,8 @@ def test_session_stop_and_resume_keeps_every_trial(models, tmp_path):
 def test_session_refuses_models_of_another_task(models, tmp_path):
     from iras_drake.config import ConfigError
     from iras_drake.data.synthetic import cohort
+    from iras_drake.experiments.session import SessionConfig, run_session
     from iras_drake.learning.pipeline import fit_skill
-    from iras_drake.session import SessionConfig, run_session
 
     other = fit_skill(cohort("tissue_division")).save(tmp_path / "tissue")
     _, _, rec = models
@@ -180,10 +170,10 @@ def test_fresh_context_starts_in_the_scenario_phase_and_runs(models):
     built = training(models, force_subtask=0)
     assert built.scenario.training.phase == "practice"
     ctx = built.create_context()
-    for (sel, idx), choice in zip(built.extra["switches"].values(), PHASE_ROUTES["practice"], strict=True):
-        c = sel.GetMyContextFromRoot(ctx)
-        assert sel.GetOutputPort("selector").Eval(c) == idx[choice]
-    ct, fc = built.systems["controller"], built.systems["force_controller"]
+    for sw, choice in zip(built.parts.phases.switches, PHASE_ROUTES["practice"], strict=True):
+        c = sw.selector.GetMyContextFromRoot(ctx)
+        assert sw.selector.GetOutputPort("selector").Eval(c) == sw.index[choice]
+    ct, fc = built.parts.position.system, built.parts.force.controller
     assert not ct.is_enabled(ct.GetMyContextFromRoot(ctx))  # the idle branch holds
     assert fc.is_enabled(fc.GetMyContextFromRoot(ctx))
     built.simulate(0.1, context=ctx)  # and the default context simulates

@@ -111,7 +111,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _tracking(args, scenario, meshcat) -> dict:
-    from iras_drake.guidance import guidance_experiment
+    from iras_drake.experiments.guidance import guidance_experiment
     from iras_drake.plots import guidance_figure
 
     print(f"[1/2] complete guidance of the built-in trajectory, {args.duration:.0f} s, without and with "
@@ -136,7 +136,7 @@ def _tracking(args, scenario, meshcat) -> dict:
 
 
 def _session(args, meshcat) -> dict:
-    from iras_drake.session import SessionConfig, run_session
+    from iras_drake.experiments.session import SessionConfig, run_session
 
     print("[2/2] short training session: learn the expert, one guided replay, one practice run with "
           "intention-aware cues ...", file=sys.stderr, flush=True)

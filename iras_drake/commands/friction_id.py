@@ -70,7 +70,7 @@ def _config(args):
 def run(args) -> int:
     """Run the experiment, print Table 3-3 and the compensation figures, write plots and JSON."""
     scenario = _config(args)
-    from iras_drake.systems.haptics_wiring import run_friction_experiment
+    from iras_drake.experiments.friction import run_friction_experiment
     from iras_drake.trainer.friction_id import plot_fit_surface, plot_mean_friction, save_fit_params
 
     out = Path(args.out)

@@ -51,7 +51,7 @@ def run(args: argparse.Namespace) -> int:
     import json
 
     from iras_drake.commands.learn import load_demonstrations
-    from iras_drake.learning import experiments as ex
+    from iras_drake.experiments import learning as ex
     from iras_drake.learning.pipeline import LearningConfig
     from iras_drake.learning.progress import Progress
 

@@ -38,13 +38,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--skill", type=float, default=0.8, help="synthetic: skill 0 (novice) .. 1 (expert)")
     g.add_argument("--seed", type=int, default=0, help="synthetic: subject seed")
     g.add_argument("--scenario", default=None,
-                   help="synthetic, --via diagram: a scenario YAML to start from (e.g. with a patient); its "
-                        "mode, hand intent, trajectory and recorder are set for acquisition")
+                   help="synthetic: an acquisition scenario YAML (mode: acquisition, e.g. with a patient; "
+                        "default diagrams/acquisition.yaml); --via and --rate override its hold and recorder")
     g.add_argument("--duration", type=float, default=None, help="synthetic: record at most this long, s")
     g.add_argument("--via", choices=["diagram", "fast"], default="diagram",
-                   help="synthetic: 'diagram' = the project's Diagram in its passive mode (force control, "
+                   help="synthetic: 'diagram' = the trainer held in its passive mode (force control, "
                         "friction compensation, supervisor; about 5x slower than real time on 2 busy "
-                        "cores), 'fast' = the plant, hand and recorder only, gravity held perfectly")
+                        "cores), 'fast' = unpowered, gravity held perfectly (acquisition.hold)")
     b = parser.add_argument_group("browser operator")
     b.add_argument("--port", type=int, default=7000, help="browser: Meshcat port (default 7000)")
     b.add_argument("--trial-seconds", type=float, default=None, help="browser: end each trial after s")
@@ -80,7 +80,8 @@ def run(args: argparse.Namespace) -> int:
 
 def _synthetic(args, ds) -> list:
     from iras_drake.data.synthetic import TASKS, generate_trial, make_profile
-    from iras_drake.systems.recorder import acquire, build_acquisition, build_acquisition_diagram
+    from iras_drake.diagram import build_diagram
+    from iras_drake.experiments.acquisition import acquire, acquisition_scenario
 
     args.task = args.task or "tissue_division"
     if args.task not in TASKS:
@@ -88,26 +89,24 @@ def _synthetic(args, ds) -> list:
     if not 0.0 <= args.skill <= 1.0:
         raise ValueError(f"--skill = {args.skill!r}: must be in [0, 1]")
     prof = make_profile(args.subject or "S", args.skill, args.seed)
-    scenario = None
+    base = None
     if args.scenario:
         from iras_drake.scenario import load_scenario
 
-        scenario = load_scenario(args.scenario)
+        base = load_scenario(args.scenario)
+    hold = "passive_mode" if args.via == "diagram" else "gravity_off"
+    built = build_diagram(acquisition_scenario(args.rate, hold, base))
     written = []
     args.trials = args.trials or 1
     for i in range(args.trials):
         plan = generate_trial(args.task, prof, i, 100.0)
-        if args.via == "diagram":
-            acq = build_acquisition_diagram(plan, rate_hz=args.rate, scenario=scenario)
-        else:
-            acq = build_acquisition(plan, rate_hz=args.rate)
         path = ds.path_for(plan.meta)
         path.parent.mkdir(parents=True, exist_ok=True)
 
         def progress(t, total, i=i):
             print(f"trial {i + 1}/{args.trials}: {t:.0f}/{total:.0f} s simulated", end="\r", file=sys.stderr)
 
-        p = acquire(acq, path, duration_s=args.duration, progress=progress)
+        p = acquire(built, plan, path, duration_s=args.duration, progress=progress)
         print(file=sys.stderr)
         ds.register(p)
         written.append(p)

@@ -61,7 +61,7 @@ def run(args: argparse.Namespace) -> int:
     import dataclasses
 
     from iras_drake.config import from_dict, to_dict
-    from iras_drake.session import SessionConfig, load_session_config, run_session
+    from iras_drake.experiments.session import SessionConfig, load_session_config, run_session
 
     base = load_session_config(args.config) if args.config else SessionConfig()
     over = {f.name: getattr(args, f.name) for f in dataclasses.fields(SessionConfig)

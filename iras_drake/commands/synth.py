@@ -94,7 +94,7 @@ def run(args: argparse.Namespace) -> int:
         bar = Counter(f"synth {name}", len(jobs))
         frames = 0
         dur = 0.0
-        acqs: dict = {}  # one acquisition diagram per task (fast path), re-planned per trial
+        acqs: dict = {}  # one acquisition Diagram per task and hold, a fresh context per trial
         for prof, i, task in jobs:
             if args.acquire:
                 path = _acquire_one(ds, task, prof, i, args.rate, args.overwrite, args.via, acqs)
@@ -155,19 +155,18 @@ def _write_layout(args: argparse.Namespace) -> int:
 def _acquire_one(ds, task, prof, i, rate, overwrite, via="fast", acqs=None):
     """One trial acquired through the plant; the plan is sampled at 100 Hz for a smooth intent."""
     from iras_drake.data.synthetic import TASKS, generate_trial
-    from iras_drake.systems.recorder import acquire, build_acquisition, build_acquisition_diagram
+    from iras_drake.diagram import build_diagram
+    from iras_drake.experiments.acquisition import acquire, acquisition_scenario
 
     plan = generate_trial(task, prof, i, 100.0)
     rate = rate or TASKS[task].rate_hz
-    if via == "diagram":
-        acq = build_acquisition_diagram(plan, rate)
-    elif acqs is not None and task in acqs:
-        acq = acqs[task]
-        acq.set_plan(plan)
-    else:
-        acq = build_acquisition(plan, rate)
+    key = (task, via)
+    built = None if acqs is None else acqs.get(key)
+    if built is None:
+        hold = "passive_mode" if via == "diagram" else "gravity_off"
+        built = build_diagram(acquisition_scenario(rate, hold))
         if acqs is not None:
-            acqs[task] = acq
+            acqs[key] = built
     path = ds.path_for(plan.meta)
     path.parent.mkdir(parents=True, exist_ok=True)
     if path.exists() and overwrite:
@@ -175,6 +174,6 @@ def _acquire_one(ds, task, prof, i, rate, overwrite, via="fast", acqs=None):
     def progress(t, total):
         print(f"  {plan.meta.subject} #{i}: {t:.0f}/{total:.0f} s simulated", end="\r", file=sys.stderr)
 
-    p = acquire(acq, path, progress=progress)
+    p = acquire(built, plan, path, progress=progress)
     print(file=sys.stderr)
     return p

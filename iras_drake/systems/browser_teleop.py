@@ -104,11 +104,12 @@ def run_browser_session(meshcat, dataset, subject: str, task: str = "free", skil
     from pydrake.systems.analysis import Simulator
 
     from iras_drake.data.trial import TrialMeta
-    from iras_drake.systems.recorder import build_acquisition
+    from iras_drake.diagram import build_diagram
+    from iras_drake.experiments.acquisition import acquisition_scenario
 
     teleop = BrowserTeleop(meshcat)
-    acq = build_acquisition(None, rate_hz=rate_hz, operator=teleop, meshcat=meshcat)
-    ctx = acq.create_context()
+    acq = build_diagram(acquisition_scenario(rate_hz), meshcat=meshcat, operator=teleop)
+    ctx = acq.create_context(q0=np.asarray(teleop.start_q, float))
     sim = Simulator(acq.diagram, ctx)
     if realtime:
         sim.set_target_realtime_rate(1.0)

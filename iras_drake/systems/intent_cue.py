@@ -27,6 +27,7 @@ class IntentAwareCue(LeafSystem):
         self._post = self.DeclareVectorInputPort("subtask_posterior", law.n_subtasks)
         self._x = self.DeclareDiscreteState(N_JOINTS + 6 + 1 + 2)
         self.DeclarePeriodicDiscreteUpdateEvent(law.config.period_s, 0.0, self._update)
+        self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
         dep = {self.xd_ticket()}
 
         def out(lo, hi):
@@ -45,6 +46,9 @@ class IntentAwareCue(LeafSystem):
 
     def reset(self) -> None:
         """Start a new trial: every subtask's progress back to its start."""
+        self._law.reset()
+
+    def _initialize(self, context, discrete_state) -> None:
         self._law.reset()
 
     def _update(self, context, discrete_state) -> None:

@@ -1,4 +1,4 @@
-"""A training session (thesis 6.1.2) for one trainee on the training Diagram of issue 9.
+"""A training session (thesis 6.1.2) for one trainee on the training Diagram.
 
 The curriculum: familiarisation (the trainee operates freely), then ``cycles`` times a guided
 replay of the expert's learned model (complete guidance: the robot moves the trainee's hands) and
@@ -235,14 +235,6 @@ def training_scenario(cfg: SessionConfig, skill_path: str, rec_path: str, force_
     return sc
 
 
-def _zoh(t, values):
-    from pydrake.trajectories import PiecewisePolynomial
-
-    v = np.asarray(values, float).reshape(len(t), -1)
-    tt = np.append(np.asarray(t, float), t[-1] + 1.0)
-    return PiecewisePolynomial.ZeroOrderHold(tt, np.vstack([v, v[-1:]]).T)
-
-
 def guided_schedule(model, reference=None):
     """Tools, footswitch and labels over the guided replay (s): from the expert's reference trial
     when given (time-scaled to the model), else from the model's subtask bounds."""
@@ -265,39 +257,23 @@ def run_trial(built, phase: str, plan, path: Path, meta, reference=None, progres
     """Simulate one trial of ``phase`` (at most ``max_s`` s if > 0) and record it to ``path``;
     returns its figures."""
     from pydrake.systems.analysis import Simulator
-    from pydrake.trajectories import PiecewisePolynomial
 
-    from iras_drake.diagram import set_phase
+    from iras_drake.diagram import TrialPlan
 
-    s = built.systems
-    model = built.extra["skill_model"]
+    model = built.skill_model
     if phase == "guided":
         duration = model.duration_s
         t, tools, foot, sub = guided_schedule(model, reference)
-        q0 = s["reference"].trajectory.evaluate(0.0)[0]
-        prim = -np.ones((t.size, 2))
+        q0 = built.parts.reference.system.trajectory.evaluate(0.0)[0]
+        trial_plan = TrialPlan.of(t, np.tile(q0, (t.size, 1)), tools, foot, sub)
     else:
         duration = plan.duration_s
-        t = plan.time - plan.time[0]
-        tools, foot = plan.tool_id, plan.footswitch
-        sub = plan.subtask if plan.subtask is not None else -np.ones(t.size)
-        prim = plan.primitive if plan.primitive is not None else -np.ones((t.size, 2))
-        s["trainee_plan"].UpdateTrajectory(PiecewisePolynomial.CubicWithContinuousSecondDerivatives(
-            t, plan.measured_js.T, np.zeros(N_JOINTS), np.zeros(N_JOINTS)))
+        trial_plan = TrialPlan.of_trial(plan)
         q0 = plan.measured_js[0]
     if max_s > 0:
         duration = min(duration, max_s)
-    for name, values in (("tool_id", tools), ("footswitch", foot), ("subtask_label", sub),
-                         ("primitive_label", prim)):
-        s[name].UpdateTrajectory(_zoh(t, values))
-    s["intent_cue"].reset()
-    if "intention_estimator" in s and hasattr(s["intention_estimator"], "reset"):
-        s["intention_estimator"].reset()
-    ctx = built.diagram.CreateDefaultContext()
-    set_phase(built, ctx, phase)
-    plant_ctx = built.plant.GetMyMutableContextFromRoot(ctx)
-    built.plant.SetPositions(plant_ctx, built.extra["permutation"].T @ q0)
-    rec = s["recorder"]
+    ctx = built.create_context(trial_plan, phase, q0)
+    rec = built.recorder
     rec.start(path, meta, labels=True)
     record_view = built.visualizer is not None and phase == "guided"
     if record_view:
@@ -395,9 +371,9 @@ def run_session(cfg: SessionConfig, stop_after: int | None = None, progress=_pro
     if done < len(phases):
         progress(f"building the training Diagram ({len(phases) - done} of {len(phases)} trials to run)")
         if cfg.meshcat and meshcat is None:
-            from pydrake.geometry import Meshcat
+            from iras_drake.diagram.visualizer import local_meshcat
 
-            meshcat = Meshcat()
+            meshcat = local_meshcat()
             progress(f"Meshcat: {meshcat.web_url()}")
         built = build_diagram(scenario, meshcat=meshcat)
         ref_trial = max(experts, key=lambda t: t.n_frames)

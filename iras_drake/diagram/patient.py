@@ -1,4 +1,4 @@
-"""``add_patient``: put the virtual patient (interaction + optional Meshcat scene) in a builder."""
+"""The patient part: the virtual patient's interaction (tissue force, events) and its drawing."""
 
 from __future__ import annotations
 
@@ -6,7 +6,9 @@ from dataclasses import dataclass
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder, InputPort, OutputPort
+from pydrake.systems.primitives import MatrixGain
 
+from iras_drake.control.force_control import axis_radii
 from iras_drake.patient.config import PatientConfig
 from iras_drake.patient.scene import Scene, scene_for
 from iras_drake.systems.patient_interaction import PatientInteraction
@@ -30,28 +32,20 @@ class PatientHandles:
     haptic_force_desired: OutputPort  # 10: tissue_force per axis (N; joint torque / contact radius)
 
 
-def add_patient(builder: DiagramBuilder, plant_parts, meshcat=None,
-                config: PatientConfig | None = None, scene: Scene | None = None) -> PatientHandles:
-    """Add the patient to ``builder``; its ``state`` input is connected to the trainer's state.
+def add_patient(builder: DiagramBuilder, config: PatientConfig | None, state: OutputPort,
+                meshcat=None, scene: Scene | None = None) -> PatientHandles:
+    """Add the patient, its ``state`` input connected to ``state`` (20: the trainer's q, v).
 
-    ``plant_parts`` is the trainer's handle object with a ``state`` output port (20: q, v in
-    project order; e.g. :class:`~iras_drake.systems.trainer_plant.TrainerParts`) or that port
-    itself. ``meshcat`` (optional) gets the scene drawing. ``scene`` overrides the one the
-    config names. The caller connects, per ``config.rendering``, ``tissue_force`` to one of the
-    plant's generalized-force inputs (``direct``) or ``haptic_force_desired`` (per-axis N, the
-    force at each axis' contact radius of :func:`iras_drake.control.force_control.axis_radii`) to
-    the force controller (``force_control``); and, if it has them, the footswitch and tool-id
-    sources and the recorder's ``events`` input.
+    ``meshcat`` (optional) gets the scene drawing; ``scene`` overrides the one the config names.
+    The caller connects, per ``config.rendering``, ``tissue_force`` to the station's
+    ``tissue_force`` (``direct``) or ``haptic_force_desired`` (per-axis N at each axis' contact
+    radius, :func:`iras_drake.control.force_control.axis_radii`) to the force chain
+    (``force_control``); and the footswitch and tool-id signals and the recorder's ``events``.
     """
     config = config or PatientConfig()
     scene = scene or scene_for(config)
-    state = plant_parts if isinstance(plant_parts, OutputPort) else plant_parts.state
     inter = builder.AddNamedSystem("patient_interaction", PatientInteraction(scene, config))
     builder.Connect(state, inter.GetInputPort("state"))
-    from pydrake.systems.primitives import MatrixGain
-
-    from iras_drake.control.force_control import axis_radii
-
     per_axis = builder.AddNamedSystem("patient_haptic_force", MatrixGain(np.diag(1.0 / axis_radii())))
     builder.Connect(inter.GetOutputPort("tissue_force"), per_axis.get_input_port())
     drawing = None

@@ -1,0 +1,480 @@
+"""``build_diagram(scenario)``: compose the parts of :mod:`iras_drake.diagram` into one Diagram.
+
+Common to every mode::
+
+    station (plant, friction eq 3.17, encoders, force sensors) --state, measured_state, handle_wrench-->
+    hand --hand_force, hand_wrench--> station;  patient (optional) --tissue_force--> station
+    estop (exported input) --> every supervisor;  recorder, loggers, visualizer (optional)
+
+Per mode (see :func:`compose_mode`): complete guidance (reference -> computed torque -> active
+supervisor), the haptic modes passive / haptic_cue / friction_id (haptic source -> force chain ->
+passive supervisor), acquisition (a plan drives the hand; the unpowered trainer or the passive
+mode holds the instruments) and training (both controllers behind the phase switch, the intention
+estimator and the intention-aware cue). Where the operator's hand follows a plan, the plan is the
+:class:`~iras_drake.systems.trial_player.TrialPlayer`'s, held in the Context
+(:meth:`BuiltDiagram.set_plan`). See docs/architecture.md for the folder map and data flow.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import Diagram, DiagramBuilder, OutputPort
+from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, PassThrough
+
+from iras_drake.control.force_control import axis_radii
+from iras_drake.conventions import N_JOINTS
+from iras_drake.diagram.control import (
+    ControllerHandles,
+    ForceChainHandles,
+    SupervisorHandles,
+    add_force_chain,
+    add_position_controller,
+    add_supervisor,
+    friction_estimate,
+)
+from iras_drake.diagram.hand import HandHandles, add_hand
+from iras_drake.diagram.intention import IntentionHandles, add_estimator_and_cue
+from iras_drake.diagram.patient import PatientHandles, add_patient
+from iras_drake.diagram.phase import PhaseHandles, add_switch, set_phase
+from iras_drake.diagram.recorder import RecorderHandles, add_recorder
+from iras_drake.diagram.sources import (
+    PlanHandles,
+    ReferenceHandles,
+    add_gmr_reference,
+    add_reference,
+    add_trial_plan,
+    reference_trajectory,
+)
+from iras_drake.diagram.station import SimulatedStation, StationHandles, add_station
+from iras_drake.diagram.visualizer import VisualizerHandles, add_visualizer, local_meshcat
+from iras_drake.scenario import Scenario
+from iras_drake.systems.trial_player import TrialPlan
+from iras_drake.trainer.trajectory import JointTrajectory
+
+#: Start pose of the friction experiment (project order): each pushed axis starts near its lower end.
+EXPERIMENT_START = np.array([-0.75, 0.0, 0.0, 0.10, 0.3, 0.0, -0.75, 0.0, 0.10, 0.3])
+
+
+@dataclass
+class Parts:
+    """The typed handles of every part in a built Diagram (None: not in this mode)."""
+
+    station: StationHandles
+    hand: HandHandles
+    patient: PatientHandles | None = None
+    plan: PlanHandles | None = None
+    reference: ReferenceHandles | None = None
+    position: ControllerHandles | None = None
+    force: ForceChainHandles | None = None
+    supervisors: dict[str, SupervisorHandles] = field(default_factory=dict)
+    phases: PhaseHandles | None = None
+    intention: IntentionHandles | None = None
+    recorder: RecorderHandles | None = None
+    visualizer: VisualizerHandles | None = None
+    haptic_source: object | None = None  # the passive modes' constant f_des source (N per axis)
+    operator: object | None = None
+
+
+@dataclass
+class _Wired:
+    """What a mode's composition hands back to :func:`build_diagram`."""
+
+    actuation: OutputPort | None  # what reaches the plant (None: unpowered)
+    haptic_force_desired: OutputPort | None  # f_des that loads the plant's friction
+    log: dict[str, OutputPort] = field(default_factory=dict)
+    trajectory: JointTrajectory | None = None
+    skill_model: object | None = None
+    subtask_names: tuple[str, ...] = ()
+
+
+@dataclass
+class BuiltDiagram:
+    """The built Diagram, its scenario and the typed handles of its parts.
+
+    The Diagram's exported ports are its interface: input ``estop`` (1, > 0.5 stops both arms;
+    0 in a context from :meth:`create_context`); outputs named in ``diagram`` (``state``,
+    ``measured_state``, ``handle_wrench``, ``actuation``, ...; see :func:`build_diagram`).
+    """
+
+    diagram: Diagram
+    scenario: Scenario
+    parts: Parts
+    loggers: dict[str, object]
+    trajectory: JointTrajectory | None = None
+    skill_model: object | None = None
+    subtask_names: tuple[str, ...] = ()
+
+    @property
+    def plant(self):
+        """The station's MultibodyPlant."""
+        return self.parts.station.plant
+
+    @property
+    def scene_graph(self):
+        """The station's SceneGraph."""
+        return self.parts.station.scene_graph
+
+    @property
+    def permutation(self) -> np.ndarray:
+        """P with ``q_project = P @ q_plant``."""
+        return self.parts.station.permutation
+
+    @property
+    def meshcat(self):
+        """The Meshcat drawn into, or None."""
+        return self.parts.visualizer.meshcat if self.parts.visualizer else None
+
+    @property
+    def visualizer(self):
+        """The MeshcatVisualizer, or None."""
+        return self.parts.visualizer.visualizer if self.parts.visualizer else None
+
+    @property
+    def recorder(self):
+        """The Recorder system, or None."""
+        return self.parts.recorder.system if self.parts.recorder else None
+
+    @property
+    def duration_s(self) -> float:
+        """How long a run lasts by default (the reference's duration), s."""
+        if self.trajectory is not None:
+            return self.trajectory.duration_s
+        return self.scenario.trajectory.duration_s
+
+    def initial_q(self, context=None) -> np.ndarray:
+        """Start configuration (project order): the plan's start (in ``context``, else the default
+        plan), the reference's first sample, or the skill model's start."""
+        p = self.parts
+        if p.plan is not None:
+            player = p.plan.system
+            plan = (player.plan(player.GetMyContextFromRoot(context)) if context is not None
+                    else player.plan(player.CreateDefaultContext()))
+            return np.asarray(plan.intent.value(0.0))[:, 0].copy()
+        if self.trajectory is not None:
+            return self.trajectory.q[0].copy()
+        if p.reference is not None and hasattr(p.reference.system, "initial_state"):
+            return np.asarray(p.reference.system.initial_state())[:N_JOINTS]
+        return np.zeros(N_JOINTS)
+
+    def set_q0(self, context, q0) -> None:
+        """Put the plant at rest at ``q0`` (10, project order) in ``context`` (the root context)."""
+        plant_ctx = self.plant.GetMyMutableContextFromRoot(context)
+        self.plant.SetPositions(plant_ctx, self.permutation.T @ np.asarray(q0, float))
+        self.plant.SetVelocities(plant_ctx, np.zeros(N_JOINTS))
+
+    def set_plan(self, context, plan: TrialPlan) -> None:
+        """Play ``plan`` (the operator's intent, tools, footswitch, labels) in ``context``."""
+        if self.parts.plan is None:
+            raise ValueError(f"mode = {self.scenario.mode!r}: this Diagram plays no plan")
+        player = self.parts.plan.system
+        player.set_plan(player.GetMyMutableContextFromRoot(context), plan)
+
+    def set_phase(self, context, phase: str) -> None:
+        """Route a training Diagram's ``context`` to ``phase`` (see ``phase.PHASE_ROUTES``)."""
+        if self.parts.phases is None:
+            raise ValueError(f"mode = {self.scenario.mode!r}: only a training Diagram has phases")
+        set_phase(self.parts.phases, context, phase)
+
+    def create_context(self, plan: TrialPlan | None = None, phase: str | None = None, q0=None):
+        """A fresh root context: ``estop`` released, ``plan`` played (if given), the training
+        ``phase`` (default: the scenario's) and the plant at rest at ``q0`` (default
+        :meth:`initial_q` of that context)."""
+        ctx = self.diagram.CreateDefaultContext()
+        self.diagram.GetInputPort("estop").FixValue(ctx, np.zeros(1))
+        if plan is not None:
+            self.set_plan(ctx, plan)
+        if self.parts.phases is not None:
+            self.set_phase(ctx, phase or self.scenario.training.phase)
+        self.set_q0(ctx, self.initial_q(ctx) if q0 is None else q0)
+        return ctx
+
+    def simulate(self, duration_s: float | None = None, context=None) -> Simulator:
+        """Run from a fresh context (or ``context``) for ``duration_s`` (default: the reference)."""
+        ctx = context if context is not None else self.create_context()
+        sim = Simulator(self.diagram, ctx)
+        sim.Initialize()
+        sim.AdvanceTo(self.duration_s if duration_s is None else duration_s)
+        return sim
+
+
+# --- the modes ----------------------------------------------------------------------------------
+
+
+def _complete_guidance(builder, sc: Scenario, p: Parts, estop) -> _Wired:
+    traj = reference_trajectory(sc.trajectory)
+    p.reference = add_reference(builder, traj)
+    p.position = add_position_controller(builder, sc.controller, p.station, p.reference,
+                                         friction_estimate(sc.plant, sc.controller.friction_scale, p.station))
+    if p.hand.intended_state is not None:
+        builder.Connect(p.reference.desired_state, p.hand.intended_state)
+    sup = add_supervisor(builder, sc.supervisor, "active", p.station, p.position, p.hand.presence, estop)
+    p.supervisors["supervisor"] = sup
+    return _Wired(sup.actuation, None, {"desired_state": p.reference.desired_state,
+                                        "actuation": sup.actuation, "supervisor_flags": sup.flags}, traj)
+
+
+def trainee_trajectory(reference: JointTrajectory, deviation_m: float) -> JointTrajectory:
+    """The simulated trainee of the cue practice: the reference tips shifted sideways (world x,
+    outwards for each arm) by ``deviation_m`` times a smooth bump over the middle third."""
+    from iras_drake.conventions import ARMS, JOINT_LOWER, JOINT_UPPER, N_ARM_JOINTS
+    from iras_drake.trainer.kinematics import joints_from_tip_world, tip_position_world
+
+    t = reference.t
+    u = (t - t[0]) / max(reference.duration_s, 1e-9)
+    bump = np.where((u > 1 / 3) & (u < 2 / 3), np.sin(3 * np.pi * (u - 1 / 3)) ** 2, 0.0)
+    tips = tip_position_world(reference.q)
+    q = reference.q.copy()
+    for a, arm in enumerate(ARMS):
+        pos = tips[:, a].copy()
+        pos[:, 0] += (-1.0 if a == 0 else 1.0) * deviation_m * bump
+        sl = slice(a * N_ARM_JOINTS, (a + 1) * N_ARM_JOINTS)
+        ref = reference.q[:, sl]
+        q[:, sl] = joints_from_tip_world(pos, arm, roll=ref[:, 2], grasp=ref[:, 4])
+    q = np.clip(q, JOINT_LOWER, JOINT_UPPER)
+    return JointTrajectory(t.copy(), q)
+
+
+def _intent_from_plan(builder, p: Parts, default: TrialPlan, operator=None) -> None:
+    """The operator's intent: a played plan (or an ``operator`` system) to the hand, the patient
+    and (later) the recorder."""
+    if operator is not None:
+        builder.AddNamedSystem("operator", operator)
+        p.operator = operator
+        if p.hand.intended_state is not None:
+            builder.Connect(operator.GetOutputPort("intended_state"), p.hand.intended_state)
+        if p.patient is not None:
+            builder.Connect(operator.GetOutputPort("tool_id"), p.patient.tool_id)
+            builder.Connect(operator.GetOutputPort("footswitch"), p.patient.footswitch)
+        return
+    p.plan = add_trial_plan(builder, default)
+    if p.hand.intended_state is not None:
+        builder.Connect(p.plan.intended_state, p.hand.intended_state)
+    if p.patient is not None:
+        builder.Connect(p.plan.tool_id, p.patient.tool_id)
+        builder.Connect(p.plan.footswitch, p.patient.footswitch)
+
+
+def _passive_chain(builder, sc: Scenario, p: Parts, estop, f_des: OutputPort) -> _Wired:
+    radii = axis_radii(sc.compensation.axes())
+    p.force = add_force_chain(builder, sc.force_control, sc.compensation, sc.hand.handle_offset_m,
+                              p.station, f_des, radii)
+    sup = add_supervisor(builder, sc.supervisor, "passive", p.station, p.force, p.hand.presence, estop)
+    builder.Connect(sup.actuation, p.force.applied_actuation)
+    p.supervisors["supervisor"] = sup
+    log = {"actuation": sup.actuation, "haptic_force_desired": f_des, "supervisor_flags": sup.flags,
+           "friction_compensation": p.force.compensation, "haptic_force_measured": p.force.measured}
+    return _Wired(sup.actuation, p.force.rendered, log)
+
+
+def _haptic(builder, sc: Scenario, p: Parts, estop, operator=None) -> _Wired:
+    mode = sc.mode
+    if p.hand.intended_state is None and mode == "friction_id":
+        raise ValueError(f"hand.mode = {sc.hand.mode!r}: the friction_id mode needs 'intent' "
+                         "(the simulated user pushes the handle)")
+    log: dict[str, OutputPort] = {}
+    if mode == "passive":
+        traj = reference_trajectory(sc.trajectory)
+        src = builder.AddNamedSystem("haptic_force_desired",
+                                     ConstantVectorSource(np.array(sc.force_control.desired_force_n)))
+        f_des, default = src.get_output_port(), TrialPlan.of(traj.t, traj.q)
+        p.haptic_source = src
+    elif mode == "haptic_cue":
+        from iras_drake.control.haptic_cue import ReferencePath, load_reference
+        from iras_drake.systems.haptic_cue import HapticCue
+        from iras_drake.trainer.kinematics import tip_position_world
+
+        traj = reference_trajectory(sc.trajectory)
+        cfg = sc.haptic_cue
+        path = (load_reference(cfg.reference_file) if cfg.reference_file is not None
+                else ReferencePath(traj.t, tip_position_world(traj.q)))
+        cue = builder.AddNamedSystem("haptic_cue", HapticCue(cfg, path, axis_radii(sc.compensation.axes())))
+        builder.Connect(p.station.measured_state, cue.GetInputPort("measured_state"))
+        f_des = cue.GetOutputPort("haptic_force_desired")
+        trainee = trainee_trajectory(traj, cfg.trainee_deviation_m)
+        default = TrialPlan.of(trainee.t, trainee.q)
+        log.update(cue_force=cue.GetOutputPort("cue_force"), deviation=cue.GetOutputPort("deviation"))
+    else:  # friction_id: the experiment runner plays one stroke per run
+        src = builder.AddNamedSystem("haptic_force_desired", ConstantVectorSource(np.zeros(N_JOINTS)))
+        f_des, default = src.get_output_port(), TrialPlan.still(EXPERIMENT_START)
+        traj = JointTrajectory(np.array([0.0, 1.0]), np.vstack([EXPERIMENT_START, EXPERIMENT_START]))
+        p.haptic_source = src
+    _intent_from_plan(builder, p, default, operator)
+    wired = _passive_chain(builder, sc, p, estop, f_des)
+    wired.trajectory = traj
+    if mode == "friction_id":  # the experiment reads state and sensors at 1 kHz; keep the rest out
+        wired.log = {}
+    wired.log.update(log)
+    return wired
+
+
+def _acquisition(builder, sc: Scenario, p: Parts, estop, operator=None) -> _Wired:
+    if p.hand.intended_state is None:
+        raise ValueError(f"hand.mode = {sc.hand.mode!r}: acquisition needs the 'intent' mode")
+    _intent_from_plan(builder, p, TrialPlan.still(np.zeros(N_JOINTS)), operator)
+    if sc.acquisition.hold == "gravity_off":  # the unpowered trainer, gravity perfectly compensated
+        return _Wired(None, None)
+    zero = builder.AddNamedSystem("no_haptic_force", ConstantVectorSource(np.zeros(N_JOINTS)))
+    wired = _passive_chain(builder, sc, p, estop, zero.get_output_port())
+    return wired
+
+
+def _training(builder, sc: Scenario, p: Parts, estop, operator=None) -> _Wired:
+    from iras_drake.conventions import resolve_path
+    from iras_drake.learning.pipeline import SkillModel
+
+    cfg = sc.training
+    if cfg is None:
+        raise ValueError("mode = 'training' needs a training: section (skill_model, recognizer)")
+    if p.hand.intended_state is None:
+        raise ValueError(f"hand.mode = {sc.hand.mode!r}: the training loop needs 'intent' "
+                         "(the simulated trainee's hand)")
+    skill_path = resolve_path(cfg.skill_model)
+    if not skill_path.exists():
+        raise FileNotFoundError(f"training.skill_model = {cfg.skill_model!r}: no model folder there")
+    model = SkillModel.load(skill_path)
+    names = tuple(model.meta.get("subtask_names") or model.subtasks.keys())
+    if not model.subtasks:
+        raise ValueError(f"training.skill_model = {cfg.skill_model!r}: the model has no subtasks "
+                         f"(task {model.task!r}); the training loop needs one model per subtask")
+    st = p.station
+    # guided replay: GMR reference -> computed torque -> active supervisor
+    p.reference = add_gmr_reference(builder, model)
+    p.position = add_position_controller(builder, sc.controller, st, p.reference,
+                                         friction_estimate(sc.plant, sc.controller.friction_scale, st),
+                                         gate=True)
+    # practice: estimator -> intention-aware cue -> force control -> passive supervisor
+    radii = axis_radii(sc.compensation.axes())
+    p.intention = add_estimator_and_cue(builder, cfg, sc.haptic_cue, model, names, st, radii)
+    no_cue = builder.AddNamedSystem("no_haptic_cue", ConstantVectorSource(np.zeros(N_JOINTS)))
+    haptic = add_switch(builder, "haptic_output_switch", N_JOINTS, {
+        "cue": p.intention.haptic_force_desired, "none": no_cue.get_output_port()})
+    p.force = add_force_chain(builder, sc.force_control, sc.compensation, sc.hand.handle_offset_m, st,
+                              haptic.output, radii, gate=True)
+    # one supervisor per controller, the phase switch picks which reaches the plant
+    sup_a = add_supervisor(builder, sc.supervisor, "active", st, p.position, p.hand.presence, estop,
+                           "supervisor_active", gate=True)
+    sup_p = add_supervisor(builder, sc.supervisor, "passive", st, p.force, p.hand.presence, estop,
+                           "supervisor_passive", gate=True)
+    p.supervisors.update(active=sup_a, passive=sup_p)
+    control = add_switch(builder, "controller_switch", N_JOINTS, {"active": sup_a.actuation,
+                                                                  "passive": sup_p.actuation})
+    builder.Connect(control.output, p.force.applied_actuation)
+    # the trainee's hand: their own plan, or going along with the guided reference
+    _intent_from_plan(builder, p, TrialPlan.still(p.reference.system.initial_state()[:N_JOINTS]), operator)
+    intent_src = p.plan.intended_state if p.plan is not None else operator.GetOutputPort("intended_state")
+    intent = add_switch(builder, "intent_switch", 2 * N_JOINTS, {
+        "plan": intent_src, "reference": p.reference.desired_state})
+    # the hand follows the switch, not the plan directly
+    builder.Disconnect(intent_src, p.hand.intended_state)
+    builder.Connect(intent.output, p.hand.intended_state)
+    gates = {"active": (p.position.system, sup_a.system),
+             "passive": (p.force.controller, p.force.compensator, sup_p.system), "cue": (p.intention.cue,)}
+    p.phases = PhaseHandles((control, haptic, intent), gates)
+    log = {"desired_state": p.reference.desired_state, "actuation": control.output,
+           "cue_force": p.intention.cue_force, "active_subtask": p.intention.active_subtask,
+           "cue_deviation": p.intention.deviation, "subtask_posterior": p.intention.subtask_posterior}
+    return _Wired(control.output, p.force.rendered, log, None, model, names)
+
+
+#: mode -> its composition.
+COMPOSERS = {"complete_guidance": _complete_guidance, "passive": _haptic, "haptic_cue": _haptic,
+             "friction_id": _haptic, "acquisition": _acquisition, "training": _training}
+
+
+def build_diagram(scenario: Scenario, meshcat=None, operator=None) -> BuiltDiagram:
+    """Wire the scenario's Diagram. ``meshcat``: draw into this Meshcat (implies the visualizer);
+    ``operator``: a system with outputs ``intended_state`` (20), ``tool_id`` (2), ``footswitch``
+    (1) that drives the hand instead of a played plan (e.g. browser teleoperation).
+
+    Exported ports: input ``estop``; outputs ``state``, ``measured_state``, ``handle_wrench``,
+    ``presence``, and where the mode has them ``actuation``, ``supervisor_flags``,
+    ``haptic_force_rendered``, ``desired_state``, ``subtask_posterior``, ``cue_force``,
+    ``tissue_force``. Bad input (a trajectory outside the joint limits, a missing URDF or model
+    folder, ...) raises before anything is simulated.
+    """
+    sc = scenario
+    if sc.mode not in COMPOSERS:
+        raise ValueError(f"scenario.mode = {sc.mode!r}: must be one of {sorted(COMPOSERS)}")
+    if sc.mode == "friction_id" and sc.friction_id is None:
+        from iras_drake.control.config import FrictionIdConfig
+
+        sc = dataclasses.replace(sc, friction_id=FrictionIdConfig())
+    builder = DiagramBuilder()
+    plant_cfg = sc.plant
+    if sc.mode == "acquisition" and sc.acquisition.hold == "gravity_off":
+        plant_cfg = dataclasses.replace(plant_cfg, gravity=False)
+    station = add_station(builder, SimulatedStation(plant_cfg, sc.sensors, sc.controller.rate_hz))
+    hand = add_hand(builder, sc.hand, station)
+    p = Parts(station, hand)
+    if meshcat is None and sc.visualizer.enabled:
+        meshcat = local_meshcat()
+    if sc.patient is not None:
+        p.patient = add_patient(builder, sc.patient, station.state, meshcat)
+        if sc.patient.rendering == "direct":
+            builder.Connect(p.patient.tissue_force, station.tissue_force)
+    estop = builder.AddNamedSystem("estop", PassThrough(1))
+    builder.ExportInput(estop.get_input_port(), "estop")
+    compose = COMPOSERS[sc.mode]
+    wired = (compose(builder, sc, p, estop.get_output_port()) if sc.mode == "complete_guidance"
+             else compose(builder, sc, p, estop.get_output_port(), operator))
+    zeros = {}
+
+    def zero(size: int):
+        if size not in zeros:
+            zeros[size] = builder.AddNamedSystem(f"zero_{size}", ConstantVectorSource(np.zeros(size)))
+        return zeros[size].get_output_port()
+
+    builder.Connect(wired.actuation if wired.actuation is not None else zero(N_JOINTS), station.actuation)
+    if station.haptic_force_desired is not None:
+        builder.Connect(wired.haptic_force_desired if wired.haptic_force_desired is not None
+                        else zero(N_JOINTS), station.haptic_force_desired)
+    for port in (station.hand_force, station.tissue_force, station.hand_wrench):
+        if port is not None and not builder.IsConnectedOrExported(port):
+            builder.Connect(zero(port.size()), port)
+
+    period = 1.0 / sc.logging.rate_hz
+    log_ports = {"state": station.state, "handle_wrench": station.handle_wrench, **wired.log}
+    loggers = {}
+    for name, port in log_ports.items():
+        loggers[name] = LogVectorOutput(port, builder, period)
+        loggers[name].set_name(f"log_{name}")
+    if sc.recorder is not None:
+        p.recorder = add_recorder(builder, sc.recorder, station, p.plan,
+                                  p.patient.events if p.patient is not None else None)
+        if p.operator is not None:
+            rec = p.recorder.system
+            builder.Connect(p.operator.GetOutputPort("tool_id"), rec.GetInputPort("tool_id"))
+            builder.Connect(p.operator.GetOutputPort("footswitch"), rec.GetInputPort("footswitch"))
+    if meshcat is not None:
+        p.visualizer = add_visualizer(builder, sc.visualizer, station, meshcat)
+
+    exports = {"state": station.state, "measured_state": station.measured_state,
+               "handle_wrench": station.handle_wrench, "presence": hand.presence}
+    if wired.actuation is not None:
+        exports["actuation"] = wired.actuation
+    if "supervisor" in p.supervisors:
+        exports["supervisor_flags"] = p.supervisors["supervisor"].flags
+    for k, s in p.supervisors.items():
+        if k != "supervisor":
+            exports[f"supervisor_{k}_flags"] = s.flags
+    if p.force is not None:
+        exports["haptic_force_rendered"] = p.force.rendered
+    if p.reference is not None:
+        exports["desired_state"] = p.reference.desired_state
+    if p.intention is not None:
+        exports["subtask_posterior"] = p.intention.subtask_posterior
+        exports["cue_force"] = p.intention.cue_force
+        if p.intention.estimator_fault is not None:
+            exports["estimator_fault"] = p.intention.estimator_fault
+    if p.patient is not None:
+        exports["tissue_force"] = p.patient.tissue_force
+        exports["patient_events"] = p.patient.events
+    for name, port in exports.items():
+        builder.ExportOutput(port, name)
+    diagram = builder.Build()
+    diagram.set_name(sc.name)
+    return BuiltDiagram(diagram, sc, p, loggers, wired.trajectory, wired.skill_model, wired.subtask_names)

@@ -1,0 +1,33 @@
+"""The recorder part: the trial file written while the Diagram runs (acquisition, 1.2 / 3.2.5)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from pydrake.systems.framework import DiagramBuilder, OutputPort
+
+from iras_drake.diagram.sources import PlanHandles
+from iras_drake.diagram.station import StationHandles
+from iras_drake.systems.recorder import Recorder
+
+
+@dataclass
+class RecorderHandles:
+    """The ``system`` (start / stop a trial on it)."""
+
+    system: Recorder
+
+
+def add_recorder(builder: DiagramBuilder, config, station: StationHandles, plan: PlanHandles | None = None,
+                 events: OutputPort | None = None) -> RecorderHandles:
+    """A recorder at ``config.rate_hz`` of the station's state and handle wrench, with the plan's
+    tools, footswitch and labels (if a plan plays) and the patient's ``events`` (if any)."""
+    rec = builder.AddNamedSystem("recorder", Recorder(config.rate_hz))
+    builder.Connect(station.state, rec.GetInputPort("state"))
+    builder.Connect(station.handle_wrench, rec.GetInputPort("handle_wrench"))
+    if plan is not None:
+        for name in ("tool_id", "footswitch", "subtask", "primitive"):
+            builder.Connect(getattr(plan, name), rec.GetInputPort(name))
+    if events is not None:
+        builder.Connect(events, rec.GetInputPort("events"))
+    return RecorderHandles(rec)

@@ -1,0 +1,127 @@
+"""LeafSystem that plays one trial's plan: what the operator intends and the trial's signals.
+
+The plan of a trial (the trainee's intended joint path, the tools, the footswitch and the
+ground-truth labels) changes from trial to trial while the Diagram stays built. It lives in the
+Context (an abstract parameter), not in the system: a fresh context plays the default plan, and
+two contexts of one Diagram can play two plans side by side.
+
+Outputs (functions of time and the plan only): ``intended_state`` (20: q then v, project order;
+rad, m, rad/s, m/s) and ``signals`` (6: subtask, primitive left / right, tool_id left / right,
+footswitch; held between the plan's frames; -1 for an unknown label).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.trajectories import PiecewisePolynomial
+
+from iras_drake.conventions import N_JOINTS
+
+#: Rows of the ``signals`` output.
+SIGNALS = ("subtask", "primitive_left", "primitive_right", "tool_left", "tool_right", "footswitch")
+
+
+def joint_spline(t, q) -> PiecewisePolynomial:
+    """The one joint-path spline of the project: a C2 cubic through the samples ``q`` (N, k) at
+    ``t`` (N, s) with zero end velocities; with fewer than three samples, a straight line."""
+    t = np.asarray(t, float)
+    q = np.asarray(q, float).reshape(t.size, -1)
+    if t.size < 3:
+        return PiecewisePolynomial.FirstOrderHold(t, q.T)
+    z = np.zeros(q.shape[1])
+    return PiecewisePolynomial.CubicWithContinuousSecondDerivatives(t, q.T, z, z)
+
+
+def held(t, values) -> PiecewisePolynomial:
+    """Zero-order hold of ``values`` (N, k) from each time ``t`` (N, s) on; the last is held on."""
+    t = np.asarray(t, float).ravel()
+    v = np.asarray(values, float).reshape(t.size, -1)
+    tt = np.append(t, t[-1] + 1.0)
+    return PiecewisePolynomial.ZeroOrderHold(tt, np.vstack([v, v[-1:]]).T)
+
+
+@dataclass(frozen=True)
+class TrialPlan:
+    """One trial's plan: ``intent`` (a joint path, 10 rows; evaluated with its derivative) and
+    ``signals`` (a held 6-row trajectory, see :data:`SIGNALS`)."""
+
+    intent: PiecewisePolynomial
+    signals: PiecewisePolynomial
+
+    @staticmethod
+    def of(t, q, tools=None, footswitch=None, subtask=None, primitive=None,
+           path: PiecewisePolynomial | None = None) -> TrialPlan:
+        """A plan from samples: joints ``q`` (N, 10) at ``t`` (N, s) through :func:`joint_spline`
+        (or the given ``path``), and per-sample signals (defaults: tools (0, 1), released, no labels)."""
+        t = np.asarray(t, float)
+        n = t.size
+        tools = np.tile([0.0, 1.0], (n, 1)) if tools is None else np.asarray(tools, float).reshape(n, 2)
+        foot = np.zeros(n) if footswitch is None else np.asarray(footswitch, float).reshape(n)
+        sub = -np.ones(n) if subtask is None else np.asarray(subtask, float).reshape(n)
+        prim = -np.ones((n, 2)) if primitive is None else np.asarray(primitive, float).reshape(n, 2)
+        values = np.column_stack([sub, prim, tools, foot])
+        return TrialPlan(path if path is not None else joint_spline(t, q), held(t, values))
+
+    @staticmethod
+    def of_trial(trial) -> TrialPlan:
+        """The plan of a recorded or synthetic trial (its joints, tools, footswitch, labels),
+        with its time shifted to start at 0."""
+        t = trial.time - trial.time[0]
+        return TrialPlan.of(t, trial.measured_js, trial.tool_id, trial.footswitch.astype(float),
+                            trial.subtask, trial.primitive)
+
+    @staticmethod
+    def still(q0) -> TrialPlan:
+        """Holding ``q0`` (10) for ever."""
+        q = np.vstack([q0, q0])
+        return TrialPlan.of(np.array([0.0, 1.0]), q)
+
+
+class TrialPlayer(LeafSystem):
+    """Plays the :class:`TrialPlan` held in the context; see the module docstring."""
+
+    def __init__(self, default: TrialPlan) -> None:
+        super().__init__()
+        self._plan = self.DeclareAbstractParameter(AbstractValue.Make(_Compiled(default)))
+        deps = {self.time_ticket(), self.all_parameters_ticket()}
+        self.DeclareVectorOutputPort("intended_state", BasicVector(2 * N_JOINTS), self._calc_intent,
+                                     prerequisites_of_calc=deps)
+        self.DeclareVectorOutputPort("signals", BasicVector(len(SIGNALS)), self._calc_signals,
+                                     prerequisites_of_calc=deps)
+
+    def set_plan(self, context, plan: TrialPlan) -> None:
+        """Play ``plan`` in ``context`` (this system's own context)."""
+        context.get_mutable_abstract_parameter(int(self._plan)).set_value(_Compiled(plan))
+
+    def plan(self, context) -> TrialPlan:
+        """The plan ``context`` plays."""
+        return context.get_abstract_parameter(int(self._plan)).get_value().plan
+
+    def _calc_intent(self, context, output) -> None:
+        c = context.get_abstract_parameter(int(self._plan)).get_value()
+        t = context.get_time()
+        out = output.get_mutable_value()
+        out[:N_JOINTS] = c.plan.intent.value(t)[:, 0]
+        out[N_JOINTS:] = c.velocity.value(t)[:, 0]
+
+    def _calc_signals(self, context, output) -> None:
+        c = context.get_abstract_parameter(int(self._plan)).get_value()
+        output.SetFromVector(c.plan.signals.value(context.get_time())[:, 0])
+
+
+class _Compiled:
+    """A plan with its velocity path precomputed (what the context holds)."""
+
+    def __init__(self, plan: TrialPlan) -> None:
+        self.plan = plan
+        self.velocity = plan.intent.derivative(1)
+
+    def __copy__(self):  # contexts are cloned; the plan itself is immutable
+        return self
+
+    def __deepcopy__(self, memo):
+        return self
