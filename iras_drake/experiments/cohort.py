@@ -3,7 +3,7 @@
 The driver prepares what every session shares (the expert's skill model and the intention
 recogniser, as folders of arrays + JSON), then runs one task per trainee: a worker process
 builds its own training Diagram, runs that trainee's whole session
-(:func:`iras_drake.session.run_session`) in a scratch folder of its own and returns the recorded
+(:func:`iras_drake.experiments.session.run_session`) in a scratch folder of its own and returns the recorded
 trials as :class:`~iras_drake.data.trial.Trial` objects (numpy arrays; Diagrams and Contexts never
 leave the worker). The driver alone writes: each finished session's trials go into the one
 dataset (``out/dataset``), the session's entry into ``out/cohort.json``, and at the end one
@@ -46,7 +46,7 @@ class CohortConfig:
     ``trainees`` sessions; trainee i is ``trainee_<i:03d>`` with skill drawn uniformly from
     [``skill_min``, ``skill_max``] by ``seed`` and session seed ``seed * 1000 + i``.
     ``familiarisation``/``cycles``/``tests``/``max_trial_s``: each session's curriculum
-    (:class:`iras_drake.session.SessionConfig`). ``skill_model``/``recognizer``: shared model
+    (:class:`iras_drake.experiments.session.SessionConfig`). ``skill_model``/``recognizer``: shared model
     folders (default: the shipped ones). ``report``: write the evaluation report of the tests.
     """
 
@@ -115,7 +115,7 @@ def run_trainee(spec: dict, session: dict, models: dict) -> dict:
     process that ran it).
     """
     from iras_drake.data.format import load_trial
-    from iras_drake.session import SessionConfig, run_session
+    from iras_drake.experiments.session import SessionConfig, run_session
     from iras_drake.threads import pinned
 
     t0 = time.perf_counter()
@@ -148,7 +148,7 @@ class CohortResult:
 
 def _models(cfg: CohortConfig) -> dict:
     from iras_drake.conventions import models_dir, resolve_path
-    from iras_drake.session import default_recognizer_path
+    from iras_drake.experiments.session import default_recognizer_path
 
     skill = resolve_path(cfg.skill_model) if cfg.skill_model else models_dir() / "skills" / "cholecystectomy"
     rec = resolve_path(cfg.recognizer) if cfg.recognizer else default_recognizer_path()
@@ -240,7 +240,7 @@ def run_cohort(cfg: CohortConfig, workers: int = 2, scheduler: str | None = None
 def _warm() -> int:
     """Import what a session needs (run on every worker before the clock starts)."""
     import iras_drake.diagram  # noqa: F401
-    import iras_drake.session  # noqa: F401
+    import iras_drake.experiments.session  # noqa: F401
 
     return os.getpid()
 
