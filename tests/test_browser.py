@@ -120,7 +120,7 @@ def _build_scene():
 
     from iras_drake.diagram import build_diagram
     from iras_drake.patient.config import PatientConfig
-    from iras_drake.patient.scene import scene_for
+    from iras_drake.patient.volume import scene_for
     from iras_drake.scenario import Scenario
 
     meshcat = Meshcat(MeshcatParams(host="localhost", port=None))

@@ -12,6 +12,7 @@ from iras_drake.cli import main
 from iras_drake.data.dataset import Dataset
 from iras_drake.data.format import load_trial
 from iras_drake.data.trial import TOOLS
+from iras_drake.experiments.browser import run_browser_session
 from iras_drake.operator.browser_teleop import (
     Session,
     TargetFilter,
@@ -21,7 +22,6 @@ from iras_drake.operator.browser_teleop import (
     sliders_to_tools,
     tool_slider_name,
 )
-from iras_drake.systems.browser_teleop import run_browser_session
 
 
 def test_sliders_span_the_travel_limits_in_display_units():

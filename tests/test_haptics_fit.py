@@ -11,9 +11,9 @@ from sklearn.metrics import r2_score
 
 from iras_drake.config import ConfigError
 from iras_drake.control.friction_compensation import DisturbanceObserverCompensator, MotionBasedCompensator
+from iras_drake.control.friction_stroke import AxisModel, simulate_axis
 from iras_drake.trainer.friction import PITCH_THESIS, YAW_THESIS, StribeckParams
 from iras_drake.trainer.friction_id import (
-    AxisModel,
     BinnedSurface,
     FrictionSamples,
     bin_samples,
@@ -22,7 +22,6 @@ from iras_drake.trainer.friction_id import (
     max_residual,
     rms_vs_truth,
     save_fit_params,
-    simulate_axis,
     stroke_speeds,
     surface_volume,
     volume_reduction_pct,

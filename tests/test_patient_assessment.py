@@ -10,7 +10,7 @@ import pytest
 from iras_drake.cli import main
 from iras_drake.data.format import save_trial
 from iras_drake.data.trial import Event, Trial, TrialMeta
-from iras_drake.patient.assessment import assess
+from iras_drake.evaluation.assessment import assess
 
 GRASPER, HOOK, CLIPPER = 0, 1, 3
 

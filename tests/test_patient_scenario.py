@@ -7,7 +7,7 @@ import yaml
 from iras_drake.config import from_dict
 from iras_drake.conventions import repo_root
 from iras_drake.patient.config import PatientConfig
-from iras_drake.patient.scene import scene_for
+from iras_drake.patient.volume import scene_for
 
 
 def test_operate_on_patient_scenario_patient_section_loads():

@@ -9,8 +9,7 @@ import pytest
 from iras_drake.config import ConfigError
 from iras_drake.patient.config import PatientConfig
 from iras_drake.patient.interaction import PatientModel
-from iras_drake.patient.scene import scene_for
-from iras_drake.patient.volume import DEFAULT_LABELS, scene_from_labels, scene_from_volume
+from iras_drake.patient.volume import DEFAULT_LABELS, scene_for, scene_from_labels, scene_from_volume
 from iras_drake.trainer.kinematics import joints_from_tip_world
 
 VOX_MM = 2.0

@@ -25,7 +25,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """Load the trial, assess it, print."""
     from iras_drake.data.format import load_trial
-    from iras_drake.patient.assessment import assess, format_assessment
+    from iras_drake.evaluation.assessment import assess, format_assessment
 
     trial = load_trial(args.trial)
     a = assess(trial)

@@ -116,7 +116,7 @@ def _synthetic(args, ds) -> list:
 def _browser(args, ds) -> list:
     from pydrake.geometry import Meshcat, MeshcatParams
 
-    from iras_drake.systems.browser_teleop import run_browser_session
+    from iras_drake.experiments.browser import run_browser_session
 
     meshcat = Meshcat(MeshcatParams(host="localhost", port=args.port))
     return run_browser_session(meshcat, ds, args.subject or "P1", task=args.task or "free",

@@ -3,7 +3,7 @@
 Pure numpy (no Drake). A task is a sequence of *phases* (the subtasks of thesis 5.3.1, or one phase
 for the learning tasks of 4.2.1); in each phase each arm runs a sequence of *segments*, and every
 segment is one motion primitive: a minimum-jerk move of the tool tip (world frame) to a via-point
-placed at an anatomical landmark (:mod:`iras_drake.patient.landmarks`) plus an offset, with the
+placed at an anatomical landmark (:mod:`iras_drake.data.landmarks`) plus an offset, with the
 handle's grasp angle and the roll blended to the segment's targets. Joint positions follow from the
 tip through the trocar (:func:`iras_drake.trainer.kinematics.joints_from_tip_world`), so the tips
 reach the landmarks exactly as the trainer's kinematics (eq 3.1) would place them.
@@ -44,8 +44,8 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from iras_drake.conventions import ARMS, JOINT_LOWER, JOINT_UPPER, N_ARM_JOINTS
+from iras_drake.data.landmarks import Landmarks, default_landmarks
 from iras_drake.data.trial import TOOLS, Event, Trial, TrialMeta
-from iras_drake.patient.landmarks import Landmarks, default_landmarks
 from iras_drake.trainer.kinematics import joints_from_tip_world, tip_pose_world
 
 OPEN = 0.70  # rad, jaws/handle open (limit 60 deg = 1.047 rad)

@@ -10,7 +10,8 @@ from pydrake.systems.primitives import MatrixGain
 
 from iras_drake.control.force_control import axis_radii
 from iras_drake.patient.config import PatientConfig
-from iras_drake.patient.scene import Scene, scene_for
+from iras_drake.patient.scene import Scene
+from iras_drake.patient.volume import scene_for
 from iras_drake.systems.patient_interaction import PatientInteraction
 
 

@@ -4,7 +4,7 @@
 * :mod:`~iras_drake.evaluation.expert_model` -- one Gaussian HMM per subtask trained on the expert;
   scores raw, per frame and Megali-normalised (eq 2.24-2.26); Table 6-1 ranking; JSON model files.
 * :mod:`~iras_drake.evaluation.metrics` -- motion metrics of a trial (pure; shared with
-  :mod:`iras_drake.patient.assessment`).
+  :mod:`iras_drake.evaluation.assessment`).
 * :mod:`~iras_drake.evaluation.stats` -- t-tests (Student / Welch), AUC, Spearman, group tables.
 * :mod:`~iras_drake.evaluation.rating` -- GOALS and the cholecystectomy checklist (Tables 2-1/2-2),
   rating-sheet files, aggregation as Tables 6-5/6-6.

@@ -34,8 +34,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from iras_drake.data.landmarks import Landmarks, default_landmarks
 from iras_drake.data.trial import Trial
-from iras_drake.patient.landmarks import Landmarks, default_landmarks
 
 #: Feature groups of eq 6.1 in order, with their column counts.
 GROUPS: tuple[tuple[str, int], ...] = (

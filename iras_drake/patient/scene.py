@@ -18,8 +18,8 @@ import numpy as np
 
 from iras_drake.config import ConfigError, check, check_nonneg, check_positive, load_yaml
 from iras_drake.conventions import models_dir
+from iras_drake.data.landmarks import Landmarks, default_landmarks
 from iras_drake.patient.geometry import Box, Capsule, Ellipsoid, Shape, Sphere, rotation_from_axis
-from iras_drake.patient.landmarks import Landmarks, default_landmarks
 
 SCHEMA_VERSION = 1
 #: Organs every scene must have (the procedure of 5.3.1 needs them).
@@ -207,14 +207,3 @@ def load_scene(path: str | Path | None = None, include_optional: bool = False,
     scene = Scene(spec.name, organs, landmarks or default_landmarks())
     scene.duct()
     return scene
-
-
-def scene_for(config) -> Scene:
-    """The scene a :class:`~iras_drake.patient.config.PatientConfig` asks for: a labelled volume
-    if ``config.volume`` is set, else the scene file (the shipped one by default)."""
-    if config.volume:
-        from iras_drake.patient.volume import scene_from_volume
-
-        pose = np.asarray(config.volume_pose, float).reshape(4, 4) if config.volume_pose else None
-        return scene_from_volume(config.volume, config.labels or None, pose)
-    return load_scene(config.scene or None, include_optional=config.include_cystic_artery)

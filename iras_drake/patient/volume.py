@@ -29,9 +29,9 @@ from pathlib import Path
 import numpy as np
 
 from iras_drake.config import ConfigError
+from iras_drake.data.landmarks import Landmarks, default_landmarks
 from iras_drake.patient.geometry import Capsule, GridSDF
-from iras_drake.patient.landmarks import Landmarks, default_landmarks
-from iras_drake.patient.scene import DUCT, Organ, Scene, TissueSpec
+from iras_drake.patient.scene import DUCT, Organ, Scene, TissueSpec, load_scene
 
 #: The project's default label -> organ mapping (organ name: label value).
 DEFAULT_LABELS: dict[str, int] = {
@@ -204,3 +204,12 @@ def scene_from_volume(path: str | Path, mapping: dict[str, int] | None = None,
     """A :class:`Scene` from a NIfTI label volume (see the module docstring)."""
     labels, affine = load_label_volume(path)
     return scene_from_labels(labels, affine, mapping, pose, name=Path(path).name)
+
+
+def scene_for(config) -> Scene:
+    """The scene a :class:`~iras_drake.patient.config.PatientConfig` asks for: a labelled volume
+    if ``config.volume`` is set, else the scene file (the shipped one by default)."""
+    if config.volume:
+        pose = np.asarray(config.volume_pose, float).reshape(4, 4) if config.volume_pose else None
+        return scene_from_volume(config.volume, config.labels or None, pose)
+    return load_scene(config.scene or None, include_optional=config.include_cystic_artery)

@@ -232,7 +232,7 @@ class StackedHMM:
     # ---------------------------------------------------------------- helpers
     def _organ_point(self) -> np.ndarray:
         if self.organ_point is None:
-            from iras_drake.patient.landmarks import default_landmarks
+            from iras_drake.data.landmarks import default_landmarks
 
             self.organ_point = default_landmarks().point(self.config.organ_point)
         return self.organ_point

@@ -1,0 +1,107 @@
+"""Acquisition with a person at the browser (1.2): the acquisition Diagram with the
+:class:`~iras_drake.systems.browser_teleop.BrowserTeleop` operator driving the hand, the recorder and
+the Meshcat visualizer; the buttons start and stop trials (each one saved into the dataset as it
+ends) and quit. ``script(t, meshcat)`` lets a test (or a scripted demo) move sliders and press
+buttons programmatically; the command line passes none.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from iras_drake.operator.browser_teleop import BUTTON_QUIT, BUTTON_START, BUTTON_STOP, Session
+from iras_drake.systems.browser_teleop import BrowserTeleop
+
+
+def run_browser_session(meshcat, dataset, subject: str, task: str = "free", skill_level: str = "unknown",
+                        rate_hz: float = 100.0, max_trials: int | None = None,
+                        max_trial_s: float | None = None, session_s: float | None = None,
+                        realtime: bool = True, auto_start: bool = False, script: Callable | None = None,
+                        step_s: float = 0.05, log=print) -> list[Path]:
+    """Acquisition with a person at the browser; returns the trial files written (see module doc).
+
+    ``max_trials`` / ``max_trial_s`` end trials automatically, ``session_s`` ends the session (s of
+    simulated time); ``auto_start`` starts the first trial without a click; ``realtime`` paces the
+    simulation to the wall clock (off in tests).
+    """
+    from pydrake.systems.analysis import Simulator
+
+    from iras_drake.data.trial import TrialMeta
+    from iras_drake.diagram import build_diagram
+    from iras_drake.experiments.acquisition import acquisition_scenario
+
+    teleop = BrowserTeleop(meshcat)
+    acq = build_diagram(acquisition_scenario(rate_hz), meshcat=meshcat, operator=teleop)
+    ctx = acq.create_context(q0=np.asarray(teleop.start_q, float))
+    sim = Simulator(acq.diagram, ctx)
+    if realtime:
+        sim.set_target_realtime_rate(1.0)
+    sim.Initialize()
+    session = Session()
+    written: list[Path] = []
+    number = len(dataset.select(subject=subject, task=task)) if len(dataset) else 0
+    t_start = 0.0
+    log(f"browser teleoperation: open {meshcat.web_url()} ; buttons '{BUTTON_START}', '{BUTTON_STOP}', "
+        f"'{BUTTON_QUIT}'")
+
+    def clicks(name: str) -> int:
+        return meshcat.GetButtonClicks(name)
+
+    def begin():
+        nonlocal number, t_start
+        meta = TrialMeta(subject=subject, skill_level=skill_level, task=task, trial_number=number,
+                         rate_hz=rate_hz, extra={"operator": "browser"})
+        path = dataset.path_for(meta)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        t_start = sim.get_context().get_time()
+        acq.recorder.start(path, meta, t0=None)  # the first recorded frame is time 0
+        log(f"recording trial {number} -> {path}")
+
+    def end():
+        nonlocal number
+        p = acq.recorder.stop()
+        dataset.register(p)
+        written.append(p)
+        number += 1
+        log(f"saved {p} ({acq.recorder.frames_recorded} frames)")
+
+    pending_auto = auto_start
+    try:
+        while True:
+            t = sim.get_context().get_time()
+            if script is not None:
+                script(t, meshcat)
+            actions = session.update(clicks(BUTTON_START), clicks(BUTTON_STOP), clicks(BUTTON_QUIT))
+            if pending_auto:
+                session.recording, pending_auto = True, False
+                actions.insert(0, "start")
+            if session.recording and max_trial_s is not None and t - t_start >= max_trial_s - 1e-9 \
+                    and acq.recorder.writer is not None:
+                session.recording = False
+                actions.append("stop")
+                if max_trials is None or len(written) + 1 < max_trials:
+                    session.recording = True
+                    actions.append("start")
+            done = False
+            for a in actions:
+                if a == "start":
+                    begin()
+                elif a == "stop":
+                    end()
+                elif a == "quit":
+                    done = True
+            if max_trials is not None and len(written) >= max_trials:
+                done = True
+            if session_s is not None and t >= session_s - 1e-9:
+                done = True
+            if done:
+                break
+            sim.AdvanceTo(t + step_s)
+    finally:
+        if acq.recorder.writer is not None:
+            end()
+        teleop.delete_controls()
+    return written
