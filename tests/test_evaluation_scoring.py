@@ -4,11 +4,10 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import json
 
 import numpy as np
 import pytest
-from hmmlearn.hmm import GaussianHMM
+from hmmlearn.hmm import GaussianHMM  # reference sampler
 
 from iras_drake.data.synthetic import generate_trial, make_profile
 from iras_drake.evaluation.expert_model import (
@@ -143,14 +142,13 @@ def test_sampler_matches_hmmlearn_statistics():
 # --- expert model ---------------------------------------------------------------------------------
 
 
-def test_model_uses_kmeans_full_covariance_and_stochastic_matrices(small_model):
+def test_model_uses_full_covariance_and_stochastic_matrices(small_model):
     assert sorted(small_model.models) == [0, 1, 2, 3]
     for m in small_model.models.values():
-        h = m.hmm
-        assert h.covariance_type == "full" and h.n_components == 3
-        assert "m" in h.init_params  # means initialised by K-means
-        np.testing.assert_allclose(h.transmat_.sum(1), 1.0)
-        assert np.all(np.linalg.eigvalsh(h.covars_) > 0)
+        p = m.params
+        assert p.shape[:2] == (3, 1) and p.covars.shape[-2:] == (p.shape[2], p.shape[2])  # full
+        np.testing.assert_allclose(p.transmat.sum(1), 1.0)
+        assert np.all(np.linalg.eigvalsh(p.covars) > 0)
         assert m.n_iter_run >= 1
 
 
@@ -179,7 +177,7 @@ def test_raw_score_is_the_hmmlearn_forward_loglik(small_model, expert_profile):
     sc = small_model.score_trial(t)
     m = small_model.models[1]
     x = observation_features(t, 1, SMALL)[::4]
-    assert sc.subtasks[1].loglik == pytest.approx(m.hmm.score((x - m.mean) / m.std))
+    assert sc.subtasks[1].loglik == pytest.approx(m.params.to_hmmlearn().score((x - m.mean) / m.std))
 
 
 def test_scored_subject_must_be_left_out_of_the_model(small_model, expert_trials):
@@ -222,18 +220,22 @@ def test_number_of_states_by_cross_validation(expert_trials):
     assert any(sm.cv_table[3] > sm.cv_table[1] for sm in m.models.values())
 
 
-def test_model_file_is_json_and_reproduces_scores(small_model, tmp_path):
-    path = small_model.save(tmp_path / "expert.json")
-    d = json.loads(path.read_text())
-    assert d["schema"] == "iras-expert-hmm/1" and d["training_subjects"] == ["expert"]
+def test_model_file_is_arrays_and_json_and_reproduces_scores(small_model, tmp_path):
+    from iras_drake.errors import ModelError
+    from iras_drake.recognition.hmm import load_hmms, save_hmms
+
+    path = small_model.save(tmp_path / "expert.npz")
+    hmms, info, arrays = load_hmms(path)
+    assert info["schema"] == "iras-expert-hmm/2" and info["training_subjects"] == ["expert"]
     loaded = ExpertModel.load(path)
     t = generate_trial(TASK, make_profile("x", 0.3, 11), 0)
     a, b = small_model.score_trial(t, rng=3), loaded.score_trial(t, rng=3)
     assert a.loglik == pytest.approx(b.loglik, rel=1e-12)
     assert a.megali == pytest.approx(b.megali, rel=1e-12)
-    d["schema"] = "other"
-    with pytest.raises(ValueError, match="schema"):
-        ExpertModel.from_json(d)
+    info["schema"] = "other"
+    save_hmms(tmp_path / "bad.npz", hmms, info, arrays)
+    with pytest.raises(ModelError, match="schema"):
+        ExpertModel.load(tmp_path / "bad.npz")
 
 
 def test_score_without_identity_bearing_features(expert_trials):

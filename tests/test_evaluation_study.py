@@ -163,8 +163,13 @@ def test_iras_evaluate_study_then_recorded_dataset(tmp_path, capsys):
     )
     assert code == 0
     j = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
-    assert j["n_trainee_trials"] == 12 and "skill_validity" in j
-    assert (out1 / "index.html").exists() and (out1 / "expert_model_eq6.1.json").exists()
+    assert j["n_scored_trials"] == 12 and j["expert_subjects"] == ["expert"] and j["labels"] == "subtask"
+    ab = next(c for c in j["comparisons"] if c["name"] == "A vs B")
+    assert ab["possible"] and ab["n_trials_a"] == ab["n_trials_b"] == 6
+    en = next(c for c in j["comparisons"] if c["name"] == "expert vs novice")
+    assert not en["possible"]  # the one expert trains the model; the trainees declare no level (thesis)
+    assert "skill" in j["correlations"] and j["correlations"]["skill"]["duration"]["rho"] is not None
+    assert (out1 / "index.html").exists() and (out1 / "expert_model_eq6.1.npz").exists()
     # the recorded dataset evaluates from disk; groups come from the recorded metadata
     code = main(
         [
@@ -185,8 +190,9 @@ def test_iras_evaluate_study_then_recorded_dataset(tmp_path, capsys):
     )
     assert code == 0
     j2 = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
-    assert j2["groups"] == ["A", "B"] and j2["n_trainee_trials"] == 4 * 3  # the tests, not the practice
-    assert "no_identity:megali" not in j2["scores"]  # Megali off
+    assert j2["scored_groups"][-2:] == ["A", "B"] and j2["n_scored_trials"] == 4 * 3  # tests, not practice
+    assert all(t["scores"]["megali"] is None for t in j2["trials"])  # Megali off
+    assert {t["order_source"] for t in j2["trials"]} == {"recorded test session"}
     assert main(["evaluate", str(rec), "--expert", "nobody", "--out", str(out2)]) == 2
     assert "--expert = 'nobody'" in capsys.readouterr().err
 

@@ -1,41 +1,45 @@
-"""Expert HMMs that score a trainee (thesis 6.1.1): one Gaussian HMM per subtask, trained on the expert.
+"""Expert HMMs that score a trainee (thesis 6.1.1): one Gaussian HMM per labelled unit, trained on experts.
 
-Each subtask model lambda_st is a :class:`hmmlearn.hmm.GaussianHMM` with a full transition matrix
-and full-covariance Gaussian emissions, initialised by K-means (hmmlearn's ``init_params`` means
-step runs :class:`sklearn.cluster.KMeans`) and fitted by EM (Baum-Welch). The number of states is
-chosen by cross-validation over the expert's trials (held-out log-likelihood per frame), or fixed.
-Features (eq 6.1, :mod:`iras_drake.evaluation.features`) are standardised with the expert's mean
-and standard deviation per subtask before fitting, so the covariance floor ``min_covar`` is in
+A *unit* is what one model covers, chosen by the label layer (``ExpertModelConfig.labels``): a
+subtask (``"subtask"``: ``trial.subtask``), a gesture / primitive (``"primitive"``: the right
+arm's ``trial.primitive`` column, which for JIGSAWS gestures equals the left's), or the whole trial
+(``"none"``: one model). Each unit model lambda_u is a Gaussian HMM with a full transition matrix
+and full-covariance emissions (K-means initialisation, EM), trained through the project's one
+hmmlearn wrapper :func:`iras_drake.recognition.hmm.fit_hmm` (its guard policy, pinned BLAS). The
+number of states is chosen by cross-validation over the training trials (held-out log-likelihood
+per frame), or fixed. Features (eq 6.1, :mod:`iras_drake.evaluation.features`) are standardised
+with the training mean and standard deviation per unit, so the covariance floor ``min_covar`` is in
 units of one expert standard deviation; log-likelihoods are densities of the standardised features
 (nats).
 
-A trial is scored per subtask by log P(O | lambda_st) (forward algorithm): raw, per frame, and with
-the normalisation of Megali et al. (eq 2.25-2.26, :func:`megali_score`). The model file is JSON
-(schema :data:`SCHEMA`), never a pickle.
+A trial is scored per unit by log P(O | lambda_u) (forward algorithm): raw, per frame, and with the
+normalisation of Megali et al. (eq 2.25-2.26). With subtasks every unit must be present in a scored
+trial; with gestures a trial is scored on the gestures it has (real transcriptions miss rare
+gestures). Saved form: :func:`iras_drake.recognition.hmm.save_hmms` (``.npz`` arrays + JSON header,
+schema :data:`SCHEMA`), never a pickle.
 
-Guard (DESIGN.md): a trial of a subject whose trials trained the model is refused unless the caller
-asks for it explicitly (``allow_training_subject=True``); such scores are flagged ``in_model``.
+Guard: a trial of a subject whose trials trained the model is refused unless the caller asks for it
+explicitly (``allow_training_subject=True``); such scores are flagged ``in_model``.
 """
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from threadpoolctl import threadpool_limits
 
 from iras_drake.data.trial import Trial
-from iras_drake.evaluation.features import (
-    FeatureConfig,
-    observation_features,
-    subtask_name,
-    subtasks_present,
-)
+from iras_drake.errors import DatasetError, ModelError
+from iras_drake.evaluation.features import FeatureConfig, observation_features, subtask_name
+from iras_drake.recognition.hmm import GuardPolicy, HmmParams, fit_hmm, load_hmms, save_hmms
 
-SCHEMA = "iras-expert-hmm/1"
+SCHEMA = "iras-expert-hmm/2"
+#: Label layers a model can be built on.
+LABEL_LAYERS = ("subtask", "primitive", "none")
+#: Subtask index passed to the features for a gesture or whole-trial unit (no footswitch swap).
+_NO_SUBTASK = -2
 
 
 @dataclass
@@ -48,7 +52,10 @@ class ExpertModelConfig:
     ``tol_per_frame`` x frames (hmmlearn's tol is absolute; DESIGN.md). ``min_covar``: covariance
     floor (standardised units). ``decimate``: keep every k-th frame (1 = all). ``megali_samples``:
     sequences drawn from each model for eq 2.25-2.26 (0 = skip). ``min_frames_per_parameter``: the
-    expert must supply at least this many frames per free parameter of a subtask model.
+    expert must supply at least this many frames per free parameter of a unit model (units with
+    fewer frames are left out and reported). ``labels``: the label layer (:data:`LABEL_LAYERS`).
+    ``min_unit_share``: with gestures, a gesture gets a model when it occurs in at least this share
+    of the training trials.
     """
 
     n_states: int = 0
@@ -62,6 +69,8 @@ class ExpertModelConfig:
     min_frames_per_parameter: float = 2.0
     seed: int = 0
     features: FeatureConfig = field(default_factory=FeatureConfig)
+    labels: str = "subtask"
+    min_unit_share: float = 0.5
 
     def __post_init__(self) -> None:
         from iras_drake.config import check, check_positive
@@ -86,6 +95,12 @@ class ExpertModelConfig:
         check(self.decimate >= 1, "decimate", self.decimate, "must be >= 1")
         check(self.megali_samples >= 0, "megali_samples", self.megali_samples, "must be >= 0")
         check_positive("min_frames_per_parameter", self.min_frames_per_parameter)
+        check(self.labels in LABEL_LAYERS, "labels", self.labels, f"must be one of {list(LABEL_LAYERS)}")
+        check(0 < self.min_unit_share <= 1, "min_unit_share", self.min_unit_share, "must be in (0, 1]")
+
+    def policy(self) -> GuardPolicy:
+        """The hmmlearn guard policy of these fits."""
+        return GuardPolicy(min_covar=self.min_covar, tol_per_frame=self.tol_per_frame, n_iter=self.n_iter)
 
 
 def n_free_parameters(n_states: int, n_features: int) -> int:
@@ -152,82 +167,88 @@ def sample_gaussian_hmm(startprob, transmat, means, covars, n: int, rng: np.rand
     return np.asarray(means)[states] + np.einsum("nij,nj->ni", chol[states], z)
 
 
-# --- one subtask model ----------------------------------------------------------------------------
+# --- units of a label layer ----------------------------------------------------------------------
 
 
-def _make_hmm(n_states: int, cfg: ExpertModelConfig, n_frames: int, n_features: int, seed: int):
-    from hmmlearn.hmm import GaussianHMM
-
-    # hmmlearn adds ``covars_prior`` to the scatter matrix and divides by the state's occupancy, and
-    # a scalar prior lands on every entry; a diagonal prior of min_covar x (expected frames per
-    # state) keeps every covariance about min_covar above singular throughout EM. Dirichlet priors of
-    # 2 (one pseudo-count per entry) and a weak mean prior at the expert mean (0 after
-    # standardisation) keep a state that loses all its frames finite instead of NaN.
-    d = n_features
-    prior = np.broadcast_to(cfg.min_covar * (n_frames / n_states) * np.eye(d), (n_states, d, d)).copy()
-    return GaussianHMM(
-        n_components=n_states,
-        covariance_type="full",
-        min_covar=cfg.min_covar,
-        n_iter=cfg.n_iter,
-        tol=cfg.tol_per_frame * n_frames,
-        random_state=seed,
-        init_params="stmc",
-        params="stmc",
-        covars_prior=prior,
-        covars_weight=d + 1.0,
-        startprob_prior=2.0,
-        transmat_prior=2.0,
-        means_prior=0.0,
-        means_weight=1e-3,
-    )
+def unit_labels(trial: Trial, layer: str) -> np.ndarray | None:
+    """Per-frame unit label of ``trial`` in ``layer`` (-1 unlabelled), or None when it lacks the layer."""
+    if layer == "subtask":
+        return None if trial.subtask is None else np.asarray(trial.subtask)
+    if layer == "primitive":
+        if trial.primitive is None:
+            return None
+        p = np.asarray(trial.primitive)
+        return p[:, 1] if p.ndim == 2 else p
+    return np.zeros(trial.n_frames, dtype=np.int64)
 
 
-def fit_gaussian_hmm(sequences: list[np.ndarray], n_states: int, cfg: ExpertModelConfig, seed: int):
+def units_present(trial: Trial, layer: str) -> list[int]:
+    """Unit indices (>= 0) with at least one frame in ``trial``."""
+    lab = unit_labels(trial, layer)
+    return [] if lab is None else sorted(int(u) for u in np.unique(lab) if u >= 0)
+
+
+def unit_name(trial: Trial, layer: str, index: int) -> str:
+    """Display name of a unit."""
+    if layer == "subtask":
+        return subtask_name(trial, index)
+    if layer == "primitive":
+        names = trial.meta.primitive_names
+        return names[index] if 0 <= index < len(names) else f"P{index}"
+    return "whole trial"
+
+
+def layer_available(trials: list[Trial], layer: str) -> bool:
+    """True when every trial has at least one labelled frame in ``layer``."""
+    return all(units_present(t, layer) for t in trials)
+
+
+def choose_layer(trials: list[Trial], requested: str = "auto") -> str:
+    """The label layer to use: ``requested``, or with ``"auto"`` subtasks, else gestures, else none.
+
+    A requested layer the data lacks is a :class:`DatasetError` naming the first trial without it.
+    """
+    if requested == "auto":
+        return next(layer for layer in LABEL_LAYERS if layer_available(trials, layer))
+    if requested not in LABEL_LAYERS:
+        raise DatasetError(f"must be one of {['auto', *LABEL_LAYERS]}", field="labels", value=requested)
+    for t in trials:
+        if not units_present(t, requested):
+            raise DatasetError(f"trial {t.meta.subject!r} #{t.meta.trial_number} has no {requested} labels "
+                               "(use --labels none or a layer the data has)", field="labels", value=requested)
+    return requested
+
+
+def _unit_frames(trial: Trial, layer: str, index: int) -> np.ndarray:
+    return np.flatnonzero(unit_labels(trial, layer) == index)
+
+
+def unit_features(trial: Trial, layer: str, index: int, cfg: ExpertModelConfig) -> np.ndarray:
+    """Features of eq 6.1 of one unit of ``trial``, decimated, ``(n, d)``."""
+    frames = _unit_frames(trial, layer, index)
+    sub = index if layer == "subtask" else _NO_SUBTASK
+    return observation_features(trial, sub, cfg.features, frames=frames)[:: cfg.decimate]
+
+
+# --- one unit model ------------------------------------------------------------------------------
+
+
+def fit_gaussian_hmm(sequences: list[np.ndarray], n_states: int, cfg: ExpertModelConfig, seed: int,
+                     name: str = "expert") -> HmmParams:
     """Fit one full-transition, full-covariance Gaussian HMM to standardised sequences (K-means + EM)."""
-    x = np.concatenate(sequences)
-    lengths = [len(s) for s in sequences]
-    import logging
-
-    logging.getLogger("hmmlearn.base").setLevel(logging.ERROR)  # MAP-EM "not converging" chatter
-    for attempt in range(3):
-        model = _make_hmm(n_states, cfg, len(x), x.shape[1], seed + 7919 * attempt)
-        # one BLAS thread: small matrices, and threads fighting over 2 shared cores ran EM 10x slower
-        with np.errstate(invalid="ignore", divide="ignore"), threadpool_limits(1):
-            model.fit(x, lengths)
-        if _healthy(model):
-            return model
-    raise ValueError(
-        f"n_states = {n_states}: EM ended with an empty state or a degenerate covariance on "
-        f"{len(x)} frames in 3 attempts; use fewer states or more expert data"
-    )
-
-
-def _healthy(model) -> bool:
-    """Finite parameters, stochastic rows and positive-definite covariances."""
-    try:
-        ok = (
-            np.all(np.isfinite(model.means_))
-            and np.all(np.isfinite(model.transmat_))
-            and np.allclose(model.transmat_.sum(axis=1), 1.0)
-            and np.isclose(model.startprob_.sum(), 1.0)
-        )
-        if ok:
-            np.linalg.cholesky(model.covars_)
-        return bool(ok)
-    except (np.linalg.LinAlgError, ValueError):
-        return False
+    params, _ = fit_hmm(sequences, n_states, seed=seed, name=name, policy=cfg.policy())
+    return params
 
 
 @dataclass
 class SubtaskModel:
-    """lambda_st of one subtask: the HMM and the standardisation of its features."""
+    """lambda_u of one unit (subtask, gesture or whole trial): the HMM and its feature standardisation."""
 
     index: int
     name: str
     mean: np.ndarray
     std: np.ndarray
-    hmm: object
+    params: HmmParams
     n_frames_trained: int
     converged: bool
     n_iter_run: int
@@ -236,25 +257,25 @@ class SubtaskModel:
     @property
     def n_states(self) -> int:
         """Number of hidden states."""
-        return int(self.hmm.n_components)
+        return int(self.params.shape[0])
 
     def standardise(self, x: np.ndarray) -> np.ndarray:
-        """Features in units of the expert's standard deviation."""
+        """Features in units of the training standard deviation."""
         return (x - self.mean) / self.std
 
     def loglik(self, xs: np.ndarray) -> float:
-        """log P(O | lambda_st) of a standardised sequence (forward algorithm), nats."""
-        return float(self.hmm.score(xs))
+        """log P(O | lambda_u) of a standardised sequence (forward algorithm), nats."""
+        return self.params.score(xs)
 
     def sample(self, n: int, rng: np.random.Generator) -> np.ndarray:
         """A standardised sequence of ``n`` frames drawn from the model."""
-        h = self.hmm
-        return sample_gaussian_hmm(h.startprob_, h.transmat_, h.means_, h.covars_, n, rng)
+        p = self.params
+        return sample_gaussian_hmm(p.startprob, p.transmat, p.means[:, 0], p.covars[:, 0], n, rng)
 
 
 @dataclass
 class SubtaskScore:
-    """Scores of one subtask of one trial. Log-likelihoods in nats; ``megali`` lower is better."""
+    """Scores of one unit of one trial. Log-likelihoods in nats; ``megali`` lower is better."""
 
     subtask: int
     name: str
@@ -268,7 +289,7 @@ class SubtaskScore:
 
 @dataclass
 class TrialScore:
-    """Expert-model scores of one trial, per subtask and combined."""
+    """Expert-model scores of one trial, per unit and combined; ``model_subjects`` trained the model."""
 
     subject: str
     trial_number: int
@@ -276,20 +297,21 @@ class TrialScore:
     duration_s: float
     subtasks: list[SubtaskScore]
     in_model: bool = False
+    model_subjects: tuple[str, ...] = ()
 
     @property
     def loglik(self) -> float:
-        """Sum of the raw subtask log-likelihoods, nats."""
+        """Sum of the raw unit log-likelihoods, nats."""
         return float(sum(s.loglik for s in self.subtasks))
 
     @property
     def loglik_per_frame(self) -> float:
-        """Mean over subtasks of the per-frame log-likelihood, nats/frame (higher = closer to expert)."""
+        """Mean over units of the per-frame log-likelihood, nats/frame (higher = closer to expert)."""
         return float(np.mean([s.loglik_per_frame for s in self.subtasks]))
 
     @property
     def megali(self) -> float:
-        """Mean over subtasks of Megali's S_m (lower = closer to expert)."""
+        """Mean over units of Megali's S_m (lower = closer to expert)."""
         return float(np.mean([s.megali for s in self.subtasks]))
 
     def to_json(self) -> dict:
@@ -300,6 +322,7 @@ class TrialScore:
             "skill_level": self.skill_level,
             "duration_s": self.duration_s,
             "in_model": self.in_model,
+            "model_subjects": list(self.model_subjects),
             "loglik": self.loglik,
             "loglik_per_frame": self.loglik_per_frame,
             "megali": self.megali,
@@ -312,26 +335,39 @@ def _trial_label(trial: Trial) -> str:
 
 
 class ExpertModel:
-    """The expert's subtask HMMs (thesis 6.1.1); build with :meth:`fit`, score with :meth:`score_trial`."""
+    """The experts' unit HMMs (thesis 6.1.1); build with :meth:`fit`, score with :meth:`score_trial`."""
 
-    def __init__(self, models: dict[int, SubtaskModel], config: ExpertModelConfig, subjects: list[str]):
+    def __init__(self, models: dict[int, SubtaskModel], config: ExpertModelConfig, subjects: list[str],
+                 skipped: dict[str, str] | None = None):
         self.models = dict(sorted(models.items()))
         self.config = config
         self.training_subjects = list(subjects)
+        self.skipped = dict(skipped or {})  # unit name -> why it has no model
 
     # -- training --------------------------------------------------------------------------------
 
     @classmethod
     def fit(cls, trials: list[Trial], config: ExpertModelConfig | None = None, progress=None) -> ExpertModel:
-        """Train one HMM per subtask present in every expert trial. ``progress(msg)`` is optional."""
+        """Train one HMM per unit of the label layer. ``progress(msg)`` is optional."""
         cfg = config or ExpertModelConfig()
+        layer = cfg.labels
         if not trials:
             raise ValueError("expert trials = []: need at least one trial")
-        common = set(subtasks_present(trials[0]))
-        for t in trials[1:]:
-            common &= set(subtasks_present(t))
-        if not common:
-            raise ValueError("expert trials: no subtask is labelled in every trial (trial.subtask)")
+        present = [set(units_present(t, layer)) for t in trials]
+        if layer == "subtask":
+            common = set.intersection(*present)
+            if not common:
+                raise DatasetError("no subtask is labelled in every expert trial (use --labels primitive "
+                                   "or none)", field="labels", value=layer)
+        else:
+            counts: dict[int, int] = {}
+            for p in present:
+                for u in p:
+                    counts[u] = counts.get(u, 0) + 1
+            common = {u for u, c in counts.items() if c >= cfg.min_unit_share * len(trials)}
+            if not common:
+                raise DatasetError(f"no {layer} unit occurs in {cfg.min_unit_share:.0%} of the expert trials",
+                                   field="labels", value=layer)
         subjects = sorted({t.meta.subject for t in trials})
         n_tr = len(trials)
         if cfg.n_states == 0 and n_tr < cfg.cv_folds:
@@ -340,9 +376,12 @@ class ExpertModel:
                 f"cross-validation needs at least {cfg.cv_folds} trials (or set n_states)"
             )
         models: dict[int, SubtaskModel] = {}
+        skipped: dict[str, str] = {}
         for st in sorted(common):
-            name = subtask_name(trials[0], st)
-            raw = [observation_features(t, st, cfg.features)[:: cfg.decimate] for t in trials]
+            with_unit = [t for t in trials if st in units_present(t, layer)]
+            name = unit_name(with_unit[0], layer, st)
+            raw = [unit_features(t, layer, st, cfg) for t in with_unit]
+            raw = [r for r in raw if len(r)]
             x_all = np.concatenate(raw)
             d = x_all.shape[1]
             # in CV the training folds hold about (folds-1)/folds of the frames
@@ -355,73 +394,74 @@ class ExpertModel:
             feasible = [k for k in cands if have >= need(k)]
             if not feasible:
                 k = cfg.n_states or min(cfg.candidate_states)
-                raise ValueError(
-                    f"expert trials = {n_tr} ({len(x_all)} frames of subtask {name!r} after "
-                    f"decimate={cfg.decimate}): {k} states x {d} features need at least {need(k)} "
-                    f"training frames ({cfg.min_frames_per_parameter} per free parameter); "
-                    "record more expert trials or use fewer states"
-                )
+                why = (f"expert trials = {n_tr} ({len(x_all)} frames of {layer} {name!r} after "
+                       f"decimate={cfg.decimate}): {k} states x {d} features need at least {need(k)} "
+                       f"training frames ({cfg.min_frames_per_parameter} per free parameter); "
+                       "record more expert trials or use fewer states")
+                if layer == "subtask" or len(common) == 1:
+                    raise ValueError(why)
+                skipped[name] = why
+                continue
+            if cfg.n_states == 0 and len(raw) < cfg.cv_folds:
+                feasible = feasible[:1]
             mean = x_all.mean(axis=0)
             std = np.maximum(x_all.std(axis=0), 1e-3)  # floor: 1 mm, 1 mrad
             seqs = [(r - mean) / std for r in raw]
             cv_table: dict[int, float] = {}
-            if cfg.n_states:
-                k_best = cfg.n_states
+            if cfg.n_states or len(feasible) == 1:
+                k_best = feasible[0]
             else:
-                folds = np.arange(n_tr) % cfg.cv_folds
+                folds = np.arange(len(seqs)) % cfg.cv_folds
                 for k in feasible:
                     held = []
                     for f in range(cfg.cv_folds):
                         train = [s for s, g in zip(seqs, folds, strict=True) if g != f]
                         test = [s for s, g in zip(seqs, folds, strict=True) if g == f]
                         try:
-                            m = fit_gaussian_hmm(train, k, cfg, cfg.seed + f)
-                        except ValueError:
+                            m = fit_gaussian_hmm(train, k, cfg, cfg.seed + f, name)
+                        except ModelError:
                             held.append(-np.inf)
                             continue
                         held.append(sum(m.score(s) for s in test) / sum(len(s) for s in test))
                     cv_table[int(k)] = float(np.mean(held))
                     if progress:
-                        progress(f"subtask {name}: {k} states, held-out {cv_table[int(k)]:.3f} nats/frame")
+                        progress(f"{layer} {name}: {k} states, held-out {cv_table[int(k)]:.3f} nats/frame")
                 k_best = max(cv_table, key=cv_table.get)
-            hmm = fit_gaussian_hmm(seqs, k_best, cfg, cfg.seed)
-            models[st] = SubtaskModel(
-                st,
-                name,
-                mean,
-                std,
-                hmm,
-                int(len(x_all)),
-                bool(hmm.monitor_.converged),
-                int(hmm.monitor_.iter),
-                cv_table,
-            )
+            params, rep = fit_hmm(seqs, k_best, seed=cfg.seed, name=name, policy=cfg.policy())
+            models[st] = SubtaskModel(st, name, mean, std, params, int(len(x_all)), bool(rep.converged),
+                                      int(rep.n_iter), cv_table)
             if progress:
-                progress(f"subtask {name}: {k_best} states, {len(x_all)} frames, EM {hmm.monitor_.iter} it")
-        return cls(models, cfg, subjects)
+                progress(f"{layer} {name}: {k_best} states, {len(x_all)} frames, EM {rep.n_iter} it")
+        if not models:
+            raise ModelError("every unit has too few training frames for its model: "
+                             + "; ".join(skipped.values()), field="labels", value=layer)
+        return cls(models, cfg, subjects, skipped)
 
     # -- scoring ---------------------------------------------------------------------------------
 
     def score_trial(
         self, trial: Trial, rng: np.random.Generator | int | None = None, allow_training_subject: bool = False
     ) -> TrialScore:
-        """log P(O | lambda_st) per subtask: raw, per frame and Megali-normalised (eq 2.26)."""
+        """log P(O | lambda_u) per unit: raw, per frame and Megali-normalised (eq 2.26)."""
         in_model = trial.meta.subject in self.training_subjects
         if in_model and not allow_training_subject:
             raise ValueError(
                 f"{_trial_label(trial)}: subject {trial.meta.subject!r} trained the expert model; "
                 "score it with a model built without that subject (leave-subject-out)"
             )
-        present = set(subtasks_present(trial))
+        layer = self.config.labels
+        present = set(units_present(trial, layer))
         missing = [self.models[s].name for s in self.models if s not in present]
-        if missing:
+        if missing and (layer == "subtask" or len(missing) == len(self.models)):
             raise ValueError(
-                f"{_trial_label(trial)}: subtask(s) {missing} of the expert model have no "
+                f"{_trial_label(trial)}: {layer}(s) {missing} of the expert model have no "
                 "frames in this trial"
             )
         rng = np.random.default_rng(rng if rng is not None else self.config.seed)
-        with threadpool_limits(1):
-            out = self._score_subtasks(trial, rng)
+        from iras_drake.threads import pinned
+
+        with pinned():
+            out = self._score_units(trial, rng, present)
         return TrialScore(
             trial.meta.subject,
             int(trial.meta.trial_number),
@@ -429,14 +469,17 @@ class ExpertModel:
             float(trial.duration_s),
             out,
             in_model,
+            tuple(self.training_subjects),
         )
 
-    def _score_subtasks(self, trial: Trial, rng: np.random.Generator) -> list[SubtaskScore]:
+    def _score_units(self, trial: Trial, rng: np.random.Generator, present: set[int]) -> list[SubtaskScore]:
         cfg = self.config
         out = []
         for st, m in self.models.items():
-            frames = np.flatnonzero(np.asarray(trial.subtask) == st)
-            x = m.standardise(observation_features(trial, st, cfg.features, frames=frames)[:: cfg.decimate])
+            if st not in present:
+                continue
+            frames = _unit_frames(trial, cfg.labels, st)
+            x = m.standardise(unit_features(trial, cfg.labels, st, cfg))
             ll = m.loglik(x)
             dur = float(trial.time[frames[-1]] - trial.time[frames[0]])
             sc = SubtaskScore(st, m.name, len(x), dur, ll, ll / len(x))
@@ -446,100 +489,48 @@ class ExpertModel:
             out.append(sc)
         return out
 
-    # -- persistence (JSON, no pickle) ----------------------------------------------------------
+    # -- persistence (arrays + JSON header, no pickle) --------------------------------------------
 
-    def to_json(self) -> dict:
-        """The model as plain data (schema :data:`SCHEMA`)."""
+    def _info(self) -> dict:
         c = self.config
-        cfg = {
-            k: getattr(c, k)
-            for k in (
-                "n_states",
-                "cv_folds",
-                "n_iter",
-                "tol_per_frame",
-                "min_covar",
-                "decimate",
-                "megali_samples",
-                "min_frames_per_parameter",
-                "seed",
-            )
-        }
+        cfg = {k: getattr(c, k) for k in ("n_states", "cv_folds", "n_iter", "tol_per_frame", "min_covar",
+                                          "decimate", "megali_samples", "min_frames_per_parameter", "seed",
+                                          "labels", "min_unit_share")}
         cfg["candidate_states"] = list(c.candidate_states)
         cfg["features"] = c.features.to_json()
-        subs = []
-        for m in self.models.values():
-            h = m.hmm
-            subs.append(
-                {
-                    "index": m.index,
-                    "name": m.name,
-                    "n_states": m.n_states,
-                    "feature_mean": m.mean.tolist(),
-                    "feature_std": m.std.tolist(),
-                    "startprob": h.startprob_.tolist(),
-                    "transmat": h.transmat_.tolist(),
-                    "means": h.means_.tolist(),
-                    "covars": h.covars_.tolist(),
-                    "n_frames_trained": m.n_frames_trained,
-                    "converged": m.converged,
-                    "n_iter_run": m.n_iter_run,
-                    "cv_table": {str(k): v for k, v in m.cv_table.items()},
-                }
-            )
-        return {
-            "schema": SCHEMA,
-            "training_subjects": self.training_subjects,
-            "config": cfg,
-            "columns": c.features.column_names(),
-            "subtasks": subs,
-        }
+        units = [{"index": m.index, "name": m.name, "n_frames_trained": m.n_frames_trained,
+                  "converged": m.converged, "n_iter_run": m.n_iter_run,
+                  "cv_table": {str(k): v for k, v in m.cv_table.items()}} for m in self.models.values()]
+        return {"schema": SCHEMA, "training_subjects": self.training_subjects, "config": cfg,
+                "columns": c.features.column_names(), "units": units, "skipped": self.skipped}
 
     def save(self, path: str | Path) -> Path:
-        """Write the model as JSON."""
-        path = Path(path)
-        path.write_text(json.dumps(self.to_json()))
-        return path
+        """Write the model with :func:`iras_drake.recognition.hmm.save_hmms` (``.npz``)."""
+        hmms = {f"unit_{m.index}": m.params for m in self.models.values()}
+        arrays = {}
+        for m in self.models.values():
+            arrays[f"unit_{m.index}_mean"] = m.mean
+            arrays[f"unit_{m.index}_std"] = m.std
+        return save_hmms(path, hmms, self._info(), arrays)
 
     @classmethod
-    def from_json(cls, d: dict) -> ExpertModel:
-        """Rebuild a model written by :meth:`to_json`; a wrong schema is an error."""
-        from hmmlearn.hmm import GaussianHMM
-
-        if d.get("schema") != SCHEMA:
-            raise ValueError(f"schema = {d.get('schema')!r}: expected {SCHEMA!r}")
-        c = dict(d["config"])
+    def load(cls, path: str | Path) -> ExpertModel:
+        """Read a model file written by :meth:`save`; a wrong schema is a :class:`ModelError`."""
+        hmms, info, arrays = load_hmms(path)
+        if info.get("schema") != SCHEMA:
+            raise ModelError(f"expected {SCHEMA!r}", file=path, field="schema", value=info.get("schema"))
+        c = dict(info["config"])
         c["features"] = FeatureConfig.from_json(c["features"])
         c["candidate_states"] = tuple(c["candidate_states"])
         cfg = ExpertModelConfig(**c)
         models = {}
-        for s in d["subtasks"]:
-            h = GaussianHMM(n_components=s["n_states"], covariance_type="full", min_covar=cfg.min_covar)
-            h.n_features = len(s["feature_mean"])
-            h.startprob_ = np.array(s["startprob"])
-            h.transmat_ = np.array(s["transmat"])
-            h.means_ = np.array(s["means"])
-            h.covars_ = np.array(s["covars"])
-            models[int(s["index"])] = SubtaskModel(
-                int(s["index"]),
-                s["name"],
-                np.array(s["feature_mean"]),
-                np.array(s["feature_std"]),
-                h,
-                int(s["n_frames_trained"]),
-                bool(s["converged"]),
-                int(s["n_iter_run"]),
-                {int(k): float(v) for k, v in s["cv_table"].items()},
-            )
-        return cls(models, cfg, d["training_subjects"])
-
-    @classmethod
-    def load(cls, path: str | Path) -> ExpertModel:
-        """Read a model file written by :meth:`save`."""
-        path = Path(path)
-        if not path.is_file():
-            raise FileNotFoundError(f"model file {str(path)!r} does not exist")
-        return cls.from_json(json.loads(path.read_text()))
+        for u in info["units"]:
+            k = int(u["index"])
+            models[k] = SubtaskModel(k, u["name"], np.asarray(arrays[f"unit_{k}_mean"], float),
+                                     np.asarray(arrays[f"unit_{k}_std"], float), hmms[f"unit_{k}"],
+                                     int(u["n_frames_trained"]), bool(u["converged"]), int(u["n_iter_run"]),
+                                     {int(kk): float(v) for kk, v in u["cv_table"].items()})
+        return cls(models, cfg, info["training_subjects"], info.get("skipped"))
 
 
 # --- ranking (Table 6-1) ---------------------------------------------------------------------------

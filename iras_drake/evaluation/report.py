@@ -17,16 +17,8 @@ import numpy as np
 
 from iras_drake.evaluation.metrics import METRIC_UNITS
 from iras_drake.evaluation.pipeline import FULL, NO_IDENTITY, Evaluation
+from iras_drake.evaluation.skill_report import DISPLAY as _DISPLAY
 
-#: Display unit and scale per metric unit (mm at the edges).
-_DISPLAY = {
-    "m": ("mm", 1e3),
-    "m/s": ("mm/s", 1e3),
-    "m/s^3": ("m/s^3", 1.0),
-    "s": ("s", 1.0),
-    "1": ("-", 1.0),
-    "count": ("count", 1.0),
-}
 _SET_LABEL = {FULL: "all features of eq 6.1", NO_IDENTITY: "identity-bearing features removed",
               "duration": "baseline: ranked by subtask duration alone, shortest first"}
 

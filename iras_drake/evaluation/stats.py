@@ -102,3 +102,36 @@ def group_table(values: dict[str, dict[str, list[float]]], a: str, b: str, welch
             row["test"] = t_test(by_group[a], by_group[b], welch).to_json()
         out[metric] = row
     return out
+
+
+def bootstrap_by_subject(stat, subjects, strata, n_boot: int = 2000, seed: int = 0, level: float = 0.95):
+    """Percentile bootstrap interval of ``stat(idx)`` with subjects resampled within each stratum.
+
+    ``subjects[i]`` and ``strata[i]`` are the subject and the group of trial ``i``; a resample draws,
+    in every stratum, as many subjects as it has (with replacement) and takes all their trials, so
+    the trials of one subject stay together. ``stat`` maps trial indices (with repeats) to a number.
+    Returns ``(low, high, samples)``; the interval is NaN when fewer than half the resamples give a
+    finite value.
+    """
+    subjects, strata = np.asarray(subjects), np.asarray(strata)
+    rng = np.random.default_rng(seed)
+    by_stratum: dict = {}
+    for i, (s, g) in enumerate(zip(subjects, strata, strict=True)):
+        by_stratum.setdefault(g, {}).setdefault(s, []).append(i)
+    pools = [[np.array(v) for v in d.values()] for d in by_stratum.values()]
+    out = np.empty(n_boot)
+    for b in range(n_boot):
+        parts = []
+        for pool in pools:
+            pick = rng.integers(0, len(pool), len(pool))
+            parts += [pool[k] for k in pick]
+        try:
+            out[b] = stat(np.concatenate(parts))
+        except ValueError:
+            out[b] = np.nan
+    ok = out[np.isfinite(out)]
+    if ok.size < n_boot / 2:
+        return float("nan"), float("nan"), out
+    a = (1.0 - level) / 2.0
+    lo, hi = np.quantile(ok, [a, 1.0 - a])
+    return float(lo), float(hi), out

@@ -159,6 +159,7 @@ def simulate_recordings(cfg: StudyConfig, progress=None) -> StudyData:
         for c, s in enumerate(curve):
             skill = float(np.clip(s + rng.normal(0.0, cfg.effect.trial_noise), 0.0, 1.0))
             tr = generate_trial(cfg.task, make_profile(subj, skill, seed), n)
+            tr.meta.skill_level = "trainee"  # as in the thesis: trainees declare no expertise level
             tr.meta.extra.update({"group": g, "session_kind": "practice", "cycle": c + 1})
             practice.append(tr)
             n += 1
@@ -167,6 +168,7 @@ def simulate_recordings(cfg: StudyConfig, progress=None) -> StudyData:
             s = s + cfg.effect.test_gain * (1.0 - s)
             skill = float(np.clip(s + rng.normal(0.0, cfg.effect.trial_noise), 0.0, 1.0))
             tr = generate_trial(cfg.task, make_profile(subj, skill, seed), n)
+            tr.meta.skill_level = "trainee"
             tr.meta.extra.update({"group": g, "session_kind": "test", "test_session": k + 1})
             tests.append(tr)
             n += 1
