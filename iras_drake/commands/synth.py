@@ -33,7 +33,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     from iras_drake.data.synthetic import COHORTS
 
     parser.add_argument("--cohort", default="all",
-                        choices=[*COHORTS, *LAYOUT_COHORTS, "skill_decoupled", "all"],
+                        choices=[*COHORTS, *LAYOUT_COHORTS, "all"],
                         help="cohort to write (default all; jigsaws_like and skill_decoupled: JIGSAWS "
                              "layout, iras_drake.data.cohorts)")
     parser.add_argument("--out", required=True,
@@ -75,16 +75,6 @@ def run(args: argparse.Namespace) -> int:
     names = list(COHORTS) if args.cohort == "all" else [args.cohort]
     out = Path(args.out)
     summary = {}
-    if args.cohort == "skill_decoupled":
-        from iras_drake.data.cohorts import skill_decoupled
-
-        trials = skill_decoupled.generate()
-        root = skill_decoupled.write(out, trials=trials)
-        summary[args.cohort] = {"folder": str(root), "trials": len(trials),
-                                "version": skill_decoupled.VERSION,
-                                "frames": sum(t.n_frames for t in trials),
-                                "duration_s": sum(t.duration_s for t in trials)}
-        names = []
     for name in names:
         root = out / name if args.cohort == "all" else out
         ds = Dataset(root, create=True)

@@ -1,8 +1,9 @@
 """Expert HMMs that score a trainee (thesis 6.1.1): one Gaussian HMM per labelled unit, trained on experts.
 
 A *unit* is what one model covers, chosen by the label layer (``ExpertModelConfig.labels``): a
-subtask (``"subtask"``: ``trial.subtask``), a gesture / primitive (``"primitive"``: the right
-arm's ``trial.primitive`` column, which for JIGSAWS gestures equals the left's), or the whole trial
+subtask (``"subtask"``: ``trial.subtask``), a gesture / primitive (``"primitive"``: the one label
+per frame ``trial.primitive_frame`` of a bimanual gesture, else the right arm's ``trial.primitive``
+column), or the whole trial
 (``"none"``: one model). Each unit model lambda_u is a Gaussian HMM with a full transition matrix
 and full-covariance emissions (K-means initialisation, EM), trained through the project's one
 hmmlearn wrapper :func:`iras_drake.recognition.hmm.fit_hmm` (its guard policy, pinned BLAS). The
@@ -175,10 +176,11 @@ def unit_labels(trial: Trial, layer: str) -> np.ndarray | None:
     if layer == "subtask":
         return None if trial.subtask is None else np.asarray(trial.subtask)
     if layer == "primitive":
-        if trial.primitive is None:
+        got = trial.frame_labels("primitive")
+        if got is None:
             return None
-        p = np.asarray(trial.primitive)
-        return p[:, 1] if p.ndim == 2 else p
+        lab, per_frame = got
+        return np.asarray(lab) if per_frame else np.asarray(lab)[:, 1]
     return np.zeros(trial.n_frames, dtype=np.int64)
 
 

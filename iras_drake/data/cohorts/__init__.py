@@ -16,7 +16,9 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from iras_drake.data.cohorts import jigsaws_like
+from iras_drake.data.cohorts import jigsaws_like, skill_decoupled
 
-LAYOUT_COHORTS: dict[str, Callable[..., dict]] = {"jigsaws_like": jigsaws_like.write}
-LAYOUT_VERSIONS: dict[str, str] = {"jigsaws_like": jigsaws_like.VERSION}
+LAYOUT_COHORTS: dict[str, Callable[..., dict]] = {"jigsaws_like": jigsaws_like.write,
+                                                  "skill_decoupled": skill_decoupled.write_layout}
+LAYOUT_VERSIONS: dict[str, str] = {"jigsaws_like": jigsaws_like.VERSION,
+                                   "skill_decoupled": skill_decoupled.VERSION}

@@ -109,17 +109,63 @@ def truth(seed: int = SEED) -> dict[str, float]:
     return {p.subject: p.skill for p in profiles(seed)}
 
 
+def _segments(labels: np.ndarray, names: tuple[str, ...]) -> list[tuple[int, int, str]]:
+    """Runs of one label as JIGSAWS transcription segments (1-based, inclusive); -1 is left out."""
+    lab = np.asarray(labels)
+    starts = np.concatenate([[0], np.flatnonzero(np.diff(lab)) + 1])
+    ends = np.concatenate([starts[1:], [len(lab)]])
+    return [(int(a) + 1, int(b), names[lab[a]]) for a, b in zip(starts, ends, strict=True) if lab[a] >= 0]
+
+
+def layout_trials(trials: list[Trial]):
+    """The trials as :class:`~iras_drake.data.cohorts.layout.LayoutTrial` (30 Hz, 76 columns).
+
+    The trainer's tip is both master and patient side; the gesture transcription is the right
+    arm's primitive labels; the meta file declares E / I / N and the GRS.
+    """
+    from iras_drake.data.cohorts.layout import LayoutTrial
+    from iras_drake.data.jigsaws import trial_to_kinematics
+
+    out = []
+    for t in trials:
+        kin, prim = trial_to_kinematics(t, RATE_HZ)
+        code = next(c for c, lv in LEVELS.items() if lv == t.meta.skill_level)
+        ex = t.meta.extra
+        out.append(LayoutTrial(f"{TASK_NAME}_{t.meta.subject}{int(t.meta.trial_number):03d}", kin,
+                               _segments(prim, t.meta.primitive_names), code, [ex["grs_total"], *ex["grs"]]))
+    return out
+
+
 def write(out_dir: str | Path, seed: int = SEED, trials: list[Trial] | None = None) -> Path:
     """Write the cohort in the JIGSAWS layout under ``out_dir``; returns the task folder.
 
     ``trials``: the cohort's trials when already generated with ``seed`` (default: generate them).
+    Uses the project's layout writer (:func:`iras_drake.data.cohorts.layout.write_jigsaws_layout`).
     """
-    from iras_drake.data.jigsaws import export_jigsaws
+    from iras_drake.data.cohorts.layout import write_jigsaws_layout
 
-    root = export_jigsaws(trials if trials is not None else generate(seed), out_dir, TASK_NAME)
+    trials = trials if trials is not None else generate(seed)
+    root = write_jigsaws_layout(out_dir, TASK_NAME, layout_trials(trials))
     (root / TRUTH_FILE).write_text(json.dumps(
         {"cohort": VERSION, "seed": seed, "skill": truth(seed)}, indent=1))
     return root
+
+
+def write_layout(out_dir: str | Path, scale: float = 1.0, seed: int = 0,
+                 trials_per_subject: int = TRIALS_PER_SUBJECT) -> dict:
+    """``iras synth --cohort skill_decoupled``: write and summarise (``seed`` 0 = the frozen cohort).
+
+    The cohort is frozen, so ``scale`` must be 1; ``trials_per_subject`` keeps the first N trials.
+    """
+    if scale != 1.0:
+        raise ValueError(f"scale = {scale!r}: skill_decoupled is frozen at full duration (scale 1)")
+    if not 1 <= trials_per_subject <= TRIALS_PER_SUBJECT:
+        raise ValueError(f"trials_per_subject = {trials_per_subject!r}: must be 1..{TRIALS_PER_SUBJECT}")
+    trials = [t for t in generate(SEED + seed) if t.meta.trial_number <= trials_per_subject]
+    root = write(out_dir, SEED + seed, trials)
+    frames = sum(int(np.floor(t.duration_s * RATE_HZ)) + 1 for t in trials)
+    return {"version": VERSION, "folder": str(root), "trials": len(trials), "frames": frames,
+            "duration_s": float(sum(t.duration_s for t in trials))}
 
 
 def load(task_dir: str | Path) -> list[Trial]:
