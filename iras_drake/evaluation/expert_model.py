@@ -50,7 +50,7 @@ class ExpertModelConfig:
     ``n_states``: states per subtask HMM; 0 chooses it by ``cv_folds``-fold cross-validation
     (folds are whole trials) among ``candidate_states``. ``n_iter``/``tol_per_frame``: EM stops
     after ``n_iter`` iterations or when the total log-likelihood gains less than
-    ``tol_per_frame`` x frames (hmmlearn's tol is absolute; DESIGN.md). ``min_covar``: covariance
+    ``tol_per_frame`` x frames (hmmlearn's tol is absolute). ``min_covar``: covariance
     floor (standardised units). ``decimate``: keep every k-th frame (1 = all). ``megali_samples``:
     sequences drawn from each model for eq 2.25-2.26 (0 = skip). ``min_frames_per_parameter``: the
     expert must supply at least this many frames per free parameter of a unit model (units with

@@ -1,8 +1,9 @@
 """Observation features O_st of the skill evaluation (thesis 6.1.1, eq 6.1), per frame.
 
 Every feature is a named group of columns so that a score can be recomputed with some groups left
-out (DESIGN.md: a skill score must not ride on features that identify the subject or the setup;
-:data:`IDENTITY_BEARING` lists the orientation groups that did so on real data).
+out: a skill score must not ride on features that identify the subject or the set-up
+(docs/architecture.md, Evaluation); :data:`IDENTITY_BEARING` lists the orientation groups that did
+so on real data.
 
 ======  =====  ================================================================================
 group   cols   meaning (world frame; m, rad, or 0/1)
@@ -51,7 +52,7 @@ GROUPS: tuple[tuple[str, int], ...] = (
 )
 GROUP_NAMES: tuple[str, ...] = tuple(g for g, _ in GROUPS)
 
-#: Groups that carry tool orientation, which can identify a subject or a setup (DESIGN.md).
+#: Groups that carry tool orientation, which can identify a subject or a setup.
 IDENTITY_BEARING: tuple[str, ...] = ("PO_L", "PO_R", "beta_L", "beta_R")
 
 #: Default organ point per subtask and tool (left, right) and organ vector per subtask, by landmark

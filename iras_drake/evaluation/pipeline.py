@@ -1,11 +1,11 @@
 """The evaluation of thesis 6.1 end to end: expert HMMs, scores, ranking, metrics, statistics.
 
 :func:`evaluate` takes the expert's trials and the trainees' trials (with a group per subject) and
-returns an :class:`Evaluation` holding every table the report shows. Two guards of DESIGN.md are
-built in: the expert's own subject is never scored by a model it trained (trials of that subject
-among the trainees are refused), and trial duration alone is reported as a baseline score beside
-every skill score. The HMM score is computed twice: with all features of eq 6.1 and with the
-identity-bearing (orientation) groups removed.
+returns an :class:`Evaluation` holding every table the report shows. Two guards are built in
+(docs/architecture.md, Evaluation): the expert's own subject is never scored by a model it
+trained (trials of that subject among the trainees are refused), and trial duration alone is
+reported as a baseline score beside every skill score. The HMM score is computed twice: with all
+features of eq 6.1 and with the identity-bearing (orientation) groups removed.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""The HTML report of an evaluation: tables and PNG plots (matplotlib, Agg) in one folder.
+"""The HTML report of the thesis' evaluation (6.1): Jinja2 template ``thesis_report.html.j2`` and PNG plots.
 
 Files: ``index.html``, ``evaluation.json`` (the figures), ``fig_6_4_session_loglik.png`` (mean
 log-likelihood per test session with sd bars, as Fig 6-4), ``metrics_by_group.png`` (metric
@@ -8,7 +8,6 @@ and ``card_<subject>.png`` (per-trainee score cards).
 
 from __future__ import annotations
 
-import html
 import json
 import math
 from pathlib import Path
@@ -43,12 +42,6 @@ def _fmt(m: float, s: float, digits: int = 1) -> str:
 
 def _p(p: float) -> str:
     return "&lt; 0.001" if p < 1e-3 else f"{p:.3f}"
-
-
-def _table(head: list[str], rows: list[list[str]], cls: str = "") -> str:
-    h = "".join(f"<th>{c}</th>" for c in head)
-    body = "".join("<tr>" + "".join(f"<td>{c}</td>" for c in r) + "</tr>" for r in rows)
-    return f'<table class="{cls}"><thead><tr>{h}</tr></thead><tbody>{body}</tbody></table>'
 
 
 def plot_session_curves(ev: Evaluation, path: Path, feature_set: str = FULL) -> Path:
@@ -167,18 +160,14 @@ def plot_card(ev: Evaluation, subject: str, path: Path) -> Path:
     return path
 
 
-_CSS = """body{font-family:sans-serif;max-width:1100px;margin:2em auto;color:#222}
-table{border-collapse:collapse;margin:0.6em 0 1.4em}
-td,th{border:1px solid #bbb;padding:3px 8px;text-align:right}
-th{background:#eee}.note{background:#fff4d6;border:1px solid #e0b84a;padding:0.6em 1em}
-.card{display:inline-block;border:1px solid #ccc;margin:6px;padding:6px;vertical-align:top}
-img{max-width:100%}"""
-
-
 def write_report(
     ev: Evaluation, out_dir: str | Path, title: str = "IRAS skill evaluation", notes: list[str] | None = None
 ) -> Path:
-    """Write ``index.html``, ``evaluation.json`` and the PNGs into ``out_dir``; returns the HTML path."""
+    """Write ``index.html`` (template ``thesis_report.html.j2``), ``evaluation.json`` and the PNGs."""
+    from markupsafe import Markup
+
+    from iras_drake.evaluation.skill_report import environment
+
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     summary = ev.to_json()
@@ -186,106 +175,51 @@ def write_report(
     plot_session_curves(
         ev, out / "fig_6_4_session_loglik.png", FULL if FULL in ev.scores else next(iter(ev.scores))
     )
+    figs_6_4 = ["fig_6_4_session_loglik.png"]
     if NO_IDENTITY in ev.scores and FULL in ev.scores:
         plot_session_curves(ev, out / "fig_6_4_session_loglik_no_identity.png", NO_IDENTITY)
+        figs_6_4.append("fig_6_4_session_loglik_no_identity.png")
     plot_metric_distributions(ev, out / "metrics_by_group.png")
     plot_score_vs_duration(ev, out / "score_vs_duration.png")
-    parts = [f"<h1>{html.escape(title)}</h1>"]
-    for n in notes or []:
-        parts.append(f'<p class="note">{html.escape(n)}</p>')
-    parts.append(
-        f"<p>Expert model: subject <b>{html.escape(ev.expert_subject)}</b>, one Gaussian HMM per subtask "
-        "(full transition, full covariance, K-means initialisation, EM); the expert's subject is not "
-        f"among the scored trials. {len(ev.trainee_trials)} trainee trials in groups {', '.join(ev.groups)}. "
-        "Log-likelihoods are in nats of the standardised features of eq 6.1; Megali's S<sub>m</sub> "
-        "(eq 2.26) is lower when closer to the expert.</p>"
-    )
-    # states and CV
-    rows = []
+
+    def fmt(*a, **k):
+        return Markup(_fmt(*a, **k))  # numbers and the &plusmn; entity only
+
+    def p(x):
+        return Markup(_p(x))
+
+    states = []
     for fs, d in ev.n_states.items():
         for st, k in d.items():
             cvt = ev.cv_tables[fs].get(st, {})
-            rows.append(
-                [
-                    _SET_LABEL.get(fs, fs),
-                    st,
-                    str(k),
-                    ", ".join(f"{kk}: {v:.2f}" for kk, v in sorted(cvt.items())) or "fixed",
-                ]
-            )
-    parts.append(
-        "<h2>Expert HMMs</h2>"
-        + _table(["features", "subtask", "states", "cross-validation (held-out nats/frame by states)"], rows)
-    )
-    # Table 6-1, and the same ranking by duration alone (the baseline)
+            states.append([_SET_LABEL.get(fs, fs), st, str(k),
+                           ", ".join(f"{kk}: {v:.2f}" for kk, v in sorted(cvt.items())) or "fixed"])
+    top_tables = []
     for fs in list(ev.scores) + ["duration"]:
         tn = ev.top_n_duration() if fs == "duration" else ev.top_n(fs)
         ns = list(next(iter(tn.values())))
-        rows = [[st] + [f"{100 * v[n]:.1f}%" for n in ns] for st, v in tn.items()]
-        parts.append(
-            f"<h2>Table 6-1: share of group {ev.groups[0]} in the top N ({_SET_LABEL.get(fs, fs)})</h2>"
-            + _table(["subtask"] + [f"top {n}" for n in ns], rows)
-        )
-    # scores with the duration baseline
-    st_ = ev.score_table()
-    rows = []
-    for k, row in st_.items():
+        top_tables.append({"label": _SET_LABEL.get(fs, fs), "ns": ns,
+                           "rows": [[st] + [f"{100 * v[n]:.1f}%" for n in ns] for st, v in tn.items()]})
+    score_rows = []
+    for k, row in ev.score_table().items():
         t = row.get("test")
-        rows.append(
-            [k]
-            + [_fmt(*row[g], digits=3 if "megali" not in k else 2) for g in ev.groups]
-            + ([f"{t['t']:.2f}", _p(t["p"])] if t else ["-", "-"])
-            + [_p(row["test_subject_means"]["p"]) if "test_subject_means" in row else "-"]
-        )
-    parts.append(
-        "<h2>Skill scores beside the duration baseline</h2><p>Trial duration alone is reported as a "
-        "baseline score beside every skill score (DESIGN.md); a skill score that does not beat it adds "
-        "little.</p>"
-        + _table(
-            ["score"] + [f"group {g}" for g in ev.groups] + ["Welch t", "p (trials)", "p (subject means)"],
-            rows,
-        )
-    )
-    sv = ev.skill_validity()
-    if sv:
-        rows = [[k, f"{v['spearman']:.3f}", f"{v['auc_top_vs_bottom_third']:.3f}"] for k, v in sv.items()]
-        parts.append(
-            "<h3>Validity against the true (simulated) skill</h3>"
-            + _table(["score (higher = more skilled)", "Spearman rho", "AUC top vs bottom third"], rows)
-        )
-    parts.append('<img src="score_vs_duration.png" alt="score vs duration">')
-    # Fig 6-4
-    parts.append(
-        '<h2>Fig 6-4: mean log-likelihood per test session</h2><img src="fig_6_4_session_loglik.png">'
-    )
-    if (out / "fig_6_4_session_loglik_no_identity.png").exists():
-        parts.append('<img src="fig_6_4_session_loglik_no_identity.png">')
-    # Tables 6-2 / 6-3
-    mt = ev.metric_table()
-    rows = []
-    for m, row in mt.items():
+        score_rows.append(
+            [k] + [fmt(*row[g], digits=3 if "megali" not in k else 2) for g in ev.groups]
+            + ([f"{t['t']:.2f}", p(t["p"])] if t else ["-", "-"])
+            + [p(row["test_subject_means"]["p"]) if "test_subject_means" in row else "-"])
+    validity = [[k, f"{v['spearman']:.3f}", f"{v['auc_top_vs_bottom_third']:.3f}"]
+                for k, v in ev.skill_validity().items()]
+    metric_rows = []
+    for m, row in ev.metric_table().items():
         unit, scale = _DISPLAY[METRIC_UNITS[m]]
         dig = 3 if unit in ("-",) or m.startswith("rms") else 1
-        cells = [_fmt(row[g][0] * scale, row[g][1] * scale, dig) for g in ev.groups]
-        cells.append(_fmt(row["expert"][0] * scale, row["expert"][1] * scale, dig))
+        cells = [fmt(row[g][0] * scale, row[g][1] * scale, dig) for g in ev.groups]
+        cells.append(fmt(row["expert"][0] * scale, row["expert"][1] * scale, dig))
         t = row.get("test")
-        cells += [_p(t["p"]) if t else "-"]
-        cells += [_p(row["test_subject_means"]["p"]) if "test_subject_means" in row else "-"]
-        rows.append([f"{m} ({unit})"] + cells)
-    parts.append(
-        "<h2>Tables 6-2 / 6-3: motion metrics (test sessions, mean &plusmn; sd)</h2><p>p-values: Welch's "
-        "t-test over all test trials (as the thesis) and over the per-subject means (the trials of one "
-        "subject are not independent; this one is the cautious figure).</p>"
-        + _table(
-            ["metric"]
-            + [f"group {g}" for g in ev.groups]
-            + ["expert", "Welch p (trials)", "p (subject means)"],
-            rows,
-        )
-    )
-    parts.append('<img src="metrics_by_group.png" alt="metric distributions">')
-    # per subtask metrics (compact: time and path lengths)
-    rows = []
+        cells += [p(t["p"]) if t else "-"]
+        cells += [p(row["test_subject_means"]["p"]) if "test_subject_means" in row else "-"]
+        metric_rows.append([f"{m} ({unit})"] + cells)
+    sub_rows = []
     g = np.array(ev.group_of_trials())
     for st, ms in ev.subtask_metrics.items():
         for m in ("task_time", "path_length_left", "path_length_right"):
@@ -293,51 +227,37 @@ def write_report(
             cells = []
             for k in ev.groups:
                 v = np.array([r[m] for r, gg in zip(ms, g, strict=True) if gg == k]) * scale
-                cells.append(_fmt(float(v.mean()), float(v.std(ddof=1)) if len(v) > 1 else 0.0))
-            rows.append([st, f"{m} ({unit})"] + cells)
-    parts.append(
-        "<h3>Per subtask</h3>" + _table(["subtask", "metric"] + [f"group {k}" for k in ev.groups], rows)
-    )
-    # score cards
-    parts.append("<h2>Per-trainee score cards</h2>")
+                cells.append(fmt(float(v.mean()), float(v.std(ddof=1)) if len(v) > 1 else 0.0))
+            sub_rows.append([st, f"{m} ({unit})"] + cells)
     subjects = sorted({t["subject"] for t in ev.trainee_trials})
     fs0 = NO_IDENTITY if NO_IDENTITY in ev.scores else next(iter(ev.scores))
     mean_score = {
-        s: np.mean(
-            [ev.scores[fs0][i].loglik_per_frame for i, t in enumerate(ev.trainee_trials) if t["subject"] == s]
-        )
+        s: np.mean([ev.scores[fs0][i].loglik_per_frame for i, t in enumerate(ev.trainee_trials)
+                    if t["subject"] == s])
         for s in subjects
     }
     rank = {s: r + 1 for r, s in enumerate(sorted(subjects, key=lambda s: -mean_score[s]))}
+    cards = []
     for s in subjects:
         idx = [i for i, t in enumerate(ev.trainee_trials) if t["subject"] == s]
         png = plot_card(ev, s, out / f"card_{s}.png")
-        grp = ev.trainee_trials[idx[0]]["group"]
-        lines = [
-            f"<b>{html.escape(s)}</b> (group {html.escape(grp)}), rank {rank[s]} of {len(subjects)} "
-            f"by mean score ({fs0})"
-        ]
+        lines = []
         for fs in ev.scores:
             v = [ev.scores[fs][i].loglik_per_frame for i in idx]
             mg = [ev.scores[fs][i].megali for i in idx]
-            sm = f", S<sub>m</sub> {np.mean(mg):.2f}" if np.all(np.isfinite(mg)) else ""
-            lines.append(f"{fs}: {np.mean(v):.3f} nats/frame{sm}")
-        d = [ev.trainee_trials[i]["duration_s"] for i in idx]
-        pl = [ev.metrics[i]["path_length_left"] * 1e3 for i in idx]
-        pr = [ev.metrics[i]["path_length_right"] * 1e3 for i in idx]
-        lines.append(
-            f"task time {np.mean(d):.1f} s; path left {np.mean(pl):.0f} mm, right {np.mean(pr):.0f} mm"
-        )
-        sk = ev.trainee_trials[idx[0]]["skill"]
-        if np.isfinite(sk):
-            lines.append(
-                f"simulated skill (truth) {np.mean([ev.trainee_trials[i]['skill'] for i in idx]):.2f}"
-            )
-        parts.append(f'<div class="card">{"<br>".join(lines)}<br><img src="{png.name}"></div>')
-    doc = (
-        f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>"
-        f"<style>{_CSS}</style></head><body>{''.join(parts)}</body></html>"
-    )
+            lines.append({"set": fs, "loglik": f"{np.mean(v):.3f}",
+                          "megali": f"{np.mean(mg):.2f}" if np.all(np.isfinite(mg)) else None})
+        sk = [ev.trainee_trials[i]["skill"] for i in idx]
+        cards.append({
+            "subject": s, "group": ev.trainee_trials[idx[0]]["group"], "rank": rank[s], "lines": lines,
+            "time": f"{np.mean([ev.trainee_trials[i]['duration_s'] for i in idx]):.1f}",
+            "left": f"{np.mean([ev.metrics[i]['path_length_left'] * 1e3 for i in idx]):.0f}",
+            "right": f"{np.mean([ev.metrics[i]['path_length_right'] * 1e3 for i in idx]):.0f}",
+            "skill": f"{np.mean(sk):.2f}" if np.all(np.isfinite(sk)) else None, "png": png.name})
+    html = environment().get_template("thesis_report.html.j2").render(
+        title=title, notes=notes or [], ev=ev, n_subjects=len(subjects), fs0=fs0, states=states,
+        top_tables=top_tables, first_group=ev.groups[0], score_rows=score_rows, validity=validity,
+        figs_6_4=figs_6_4, metric_rows=metric_rows, sub_rows=sub_rows, cards=cards)
     path = out / "index.html"
-    path.write_text(doc)
+    path.write_text(html)
     return path
