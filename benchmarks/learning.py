@@ -5,12 +5,21 @@ Prints progress on stderr and ONE JSON object on the last line of stdout:
 * ``pipeline_s``: DTW + PCA + mean shift + GMM + GMR on the 22 tissue-division demos (median of 3);
 * ``bandwidth_s``: the default plug-in (normal-reference) pilot bandwidth on 8,538 latent rows
   (``bandwidth_sheather_jones_s``: the Sheather-Jones plug-in on the same rows, for reference);
-* ``meanshift_speedup_vs_sklearn``: scikit-learn's MeanShift with every point as a seed
-  (``bin_seeding=False``, bandwidth = the same h_o) over our adaptive mean shift, same 8,538 rows;
-* ``gmr_speedup_vs_gmr_pkg``: the ``gmr`` package (``condition(...).to_mvn()`` per point) over our
-  vectorised GMR, 10,000 time points, means and covariances, same GMM;
+* ``meanshift_vs_sklearn_same_seeds``: scikit-learn's MeanShift on the same 8,538 rows, bandwidth
+  the same h_o, seeded with the very cells ours starts from (our binned points), over our adaptive
+  mean shift; ``meanshift_vs_sklearn_bin_seeding``: the same with sklearn's own ``bin_seeding``;
+  ``meanshift_modes``: the modes each found and the generator's true count (an unequal number of
+  modes means the two did not do the same job: read the ratio with it);
+* ``gmr_means_vs_gmr_predict``: the ``gmr`` package's vectorised ``GMM.predict`` (means only) over
+  our GMR asked for means only, 10,000 time points, same GMM; ``gmr_covariances_vs_gmr_per_point``:
+  the package's per-point ``condition(...).to_mvn()`` route (means and covariances; it has no
+  vectorised covariance) over ours with covariances;
 * ``primitives`` / ``primitives_true`` per arm, and ``rms`` per method (Table 4-1 and no-PCA), deg
   over rotational joints and mm for translation.
+
+The old ``meanshift_speedup_vs_sklearn`` (sklearn seeded with every raw point and a flat kernel
+against our binned Gaussian one) and ``gmr_speedup_vs_gmr_pkg`` (our vectorised means and
+covariances against the package's per-point route) compared unlike work; they are gone.
 
 Run: ``python benchmarks/learning.py`` (about 1-3 minutes, dominated by scikit-learn's MeanShift).
 """
@@ -28,16 +37,110 @@ def _log(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
 
 
-def main() -> None:
+def meanshift_baselines(z: np.ndarray, h0: float, log=_log, repeats: int = 3) -> dict:
+    """Our adaptive mean shift (binned cells as seeds and data, Gaussian kernel) against
+    scikit-learn's MeanShift (flat kernel, raw points as data, bandwidth ``h0``) seeded with the
+    same cells, and with ``bin_seeding=True``; one BLAS thread each. Times (s), ratios
+    (sklearn / ours) and modes found."""
+    from sklearn.cluster import MeanShift
     from threadpoolctl import threadpool_limits
 
+    from iras_drake.learning.meanshift import adaptive_mean_shift, bin_points
+
+    times = []
+    with threadpool_limits(1):
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            ours = adaptive_mean_shift(z, h0, adaptive=True, bin_fraction=0.1)
+            times.append(time.perf_counter() - t0)
+    ours_s = float(np.median(times))
+    cells = bin_points(z, 0.1 * h0)[0]
+    log(f"our adaptive mean shift: {ours.n_clusters} modes in {ours_s:.3f} s from {len(cells)} cells of "
+        f"{len(z)} rows; scikit-learn with the same {len(cells)} seeds ...")
+    with threadpool_limits(1):
+        t0 = time.perf_counter()
+        same = MeanShift(bandwidth=h0, seeds=cells, n_jobs=1).fit(z)
+        same_s = time.perf_counter() - t0
+        log(f"  {len(same.cluster_centers_)} modes in {same_s:.1f} s; scikit-learn with bin_seeding ...")
+        t0 = time.perf_counter()
+        binned = MeanShift(bandwidth=h0, bin_seeding=True, n_jobs=1).fit(z)
+        bin_s = time.perf_counter() - t0
+    log(f"  {len(binned.cluster_centers_)} modes in {bin_s:.2f} s")
+    return {
+        "meanshift_s": ours_s,
+        "meanshift_cells": int(len(cells)),
+        "sklearn_same_seeds_s": same_s,
+        "sklearn_bin_seeding_s": bin_s,
+        "meanshift_vs_sklearn_same_seeds": same_s / ours_s,
+        "meanshift_vs_sklearn_bin_seeding": bin_s / ours_s,
+        "meanshift_modes": {"ours": ours.n_clusters, "sklearn_same_seeds": int(len(same.cluster_centers_)),
+                            "sklearn_bin_seeding": int(len(binned.cluster_centers_))},
+    }
+
+
+def gmr_baselines(arm, t_q: np.ndarray, log=_log, repeats: int = 5) -> dict:
+    """Our GMR against the ``gmr`` package on the same GMM (``arm``: priors, means, covariances):
+    means only (ours without covariance vs the package's vectorised ``predict``) and means with
+    covariances (ours vs the package's per-point ``condition().to_mvn()``). Times (s), ratios
+    (package / ours), largest differences."""
+    from gmr import GMM
+
+    from iras_drake.learning.gmr import gmr
+
+    def best(fn) -> float:
+        ts = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            fn()
+            ts.append(time.perf_counter() - t0)
+        return float(np.median(ts))
+
+    ref = GMM(n_components=arm.n_primitives, priors=arm.priors, means=arm.means, covariances=arm.covariances)
+    mean, _ = gmr(arm.priors, arm.means, arm.covariances, t_q, (0,), "total", return_covariance=False)
+    ours_means_s = best(lambda: gmr(arm.priors, arm.means, arm.covariances, t_q, (0,), "total",
+                                    return_covariance=False))
+    pkg_mean = ref.predict(np.array([0]), t_q[:, None])
+    pkg_means_s = best(lambda: ref.predict(np.array([0]), t_q[:, None]))
+    mean_c, cov = gmr(arm.priors, arm.means, arm.covariances, t_q, (0,), "total")
+    ours_cov_s = best(lambda: gmr(arm.priors, arm.means, arm.covariances, t_q, (0,), "total"))
+    t0 = time.perf_counter()
+    ref_mean = np.empty_like(mean_c)
+    ref_cov = np.empty_like(cov)
+    for i, ti in enumerate(t_q):
+        mvn = ref.condition([0], [ti]).to_mvn()
+        ref_mean[i], ref_cov[i] = mvn.mean, mvn.covariance
+    pkg_cov_s = time.perf_counter() - t0
+    d_means = float(np.abs(mean - pkg_mean).max())
+    d_cov = float(max(np.abs(mean_c - ref_mean).max(), np.abs(cov - ref_cov).max()))
+    log(f"GMR means: ours {ours_means_s * 1e3:.2f} ms, gmr predict {pkg_means_s * 1e3:.2f} ms (max diff "
+        f"{d_means:.1e}); with covariances: ours {ours_cov_s * 1e3:.2f} ms, gmr per point {pkg_cov_s:.2f} s "
+        f"(max diff {d_cov:.1e})")
+    return {
+        "gmr_means_s": ours_means_s,
+        "gmr_predict_s": pkg_means_s,
+        "gmr_means_vs_gmr_predict": pkg_means_s / ours_means_s,
+        "gmr_covariances_s": ours_cov_s,
+        "gmr_per_point_s": pkg_cov_s,
+        "gmr_covariances_vs_gmr_per_point": pkg_cov_s / ours_cov_s,
+        "gmr_max_abs_difference": {"means": d_means, "covariances": d_cov},
+        "gmr_points": int(len(t_q)),
+    }
+
+
+def latent_rows(learner, n: int = 8538) -> np.ndarray:
+    """The first ``n`` latent rows of the left arm's aligned demos (PCA 95 %), as mean shift sees them."""
+    from iras_drake.learning.pca import fit_pca
+    from iras_drake.learning.pipeline import DISPLAY
+
+    al = learner.aligned_["left"].reshape(-1, 5)
+    return fit_pca(al, 0.95, 1.0 / DISPLAY).transform(al)[:n]
+
+
+def main() -> None:
     from iras_drake.data.synthetic import cohort
     from iras_drake.experiments.learning import table_4_1, table_4_2
     from iras_drake.learning.bandwidth import normal_reference_bandwidth, sheather_jones_bandwidth
-    from iras_drake.learning.gmr import gmr
-    from iras_drake.learning.meanshift import adaptive_mean_shift
-    from iras_drake.learning.pca import fit_pca
-    from iras_drake.learning.pipeline import DISPLAY, LearningConfig, SkillLearner
+    from iras_drake.learning.pipeline import LearningConfig, SkillLearner
 
     trials = cohort("tissue_division")
     n_rows = sum(t.n_frames for t in trials)
@@ -55,9 +158,7 @@ def main() -> None:
     stage = learner.timings_
 
     # 2. bandwidth on 8,538 latent rows (the left arm's aligned data, PCA 95 %)
-    al = learner.aligned_["left"].reshape(-1, 5)
-    pca = fit_pca(al, 0.95, 1.0 / DISPLAY)
-    z = pca.transform(al)[:8538]
+    z = latent_rows(learner)
     reps = 20
     t0 = time.perf_counter()
     for _ in range(reps):
@@ -69,42 +170,12 @@ def main() -> None:
     _log(f"bandwidth: normal reference {h0:.3f} in {bandwidth_s * 1e3:.3f} ms; "
          f"Sheather-Jones {h_sj:.3f} in {sj_s * 1e3:.1f} ms")
 
-    # 3. mean shift: ours (adaptive, every binned point a seed) vs scikit-learn (every point a seed)
-    ms_times = []
-    with threadpool_limits(1):
-        for _ in range(3):
-            t0 = time.perf_counter()
-            ours = adaptive_mean_shift(z, h0, adaptive=True)
-            ms_times.append(time.perf_counter() - t0)
-    ours_s = float(np.median(ms_times))
-    _log(f"our adaptive mean shift: {ours.n_clusters} modes in {ours_s:.3f} s; running scikit-learn ...")
-    from sklearn.cluster import MeanShift
+    # 3. mean shift: ours against scikit-learn on the same rows, same seeds / sklearn's bin seeding
+    ms = meanshift_baselines(z, h0, _log)
+    ms["meanshift_modes"]["true"] = int(trials[0].meta.extra["n_primitives_true"]["left"])  # rows: left arm
 
-    t0 = time.perf_counter()
-    with threadpool_limits(1):
-        sk = MeanShift(bandwidth=h0, bin_seeding=False, n_jobs=1).fit(z)
-    sk_s = time.perf_counter() - t0
-    _log(f"scikit-learn MeanShift: {len(sk.cluster_centers_)} modes in {sk_s:.1f} s")
-
-    # 4. GMR: 10,000 time points, means and covariances
-    from gmr import GMM
-
-    arm = model.arms["left"]
-    t_q = np.linspace(0, model.duration_s, 10_000)
-    t0 = time.perf_counter()
-    for _ in range(5):
-        mean, cov = gmr(arm.priors, arm.means, arm.covariances, t_q, (0,), "total")
-    ours_gmr_s = (time.perf_counter() - t0) / 5
-    ref = GMM(n_components=arm.n_primitives, priors=arm.priors, means=arm.means, covariances=arm.covariances)
-    t0 = time.perf_counter()
-    ref_mean = np.empty_like(mean)
-    ref_cov = np.empty_like(cov)
-    for i, ti in enumerate(t_q):
-        mvn = ref.condition([0], [ti]).to_mvn()
-        ref_mean[i], ref_cov[i] = mvn.mean, mvn.covariance
-    pkg_s = time.perf_counter() - t0
-    gmr_err = float(max(np.abs(mean - ref_mean).max(), np.abs(cov - ref_cov).max()))
-    _log(f"GMR: ours {ours_gmr_s * 1e3:.2f} ms, gmr package {pkg_s:.2f} s, max difference {gmr_err:.2e}")
+    # 4. GMR: 10,000 time points, same GMM
+    g = gmr_baselines(model.arms["left"], np.linspace(0, model.duration_s, 10_000), _log)
 
     # 5. Table 4-1 and 4-2 RMS
     _log("Table 4-1 / 4-2 ...")
@@ -125,14 +196,8 @@ def main() -> None:
         "bandwidth_sheather_jones_s": sj_s,
         "bandwidth_rows": int(len(z)),
         "h0": {"normal_reference": h0, "sheather_jones": h_sj},
-        "meanshift_s": ours_s,
-        "sklearn_meanshift_s": sk_s,
-        "meanshift_speedup_vs_sklearn": sk_s / ours_s,
-        "meanshift_modes": {"ours_adaptive": ours.n_clusters, "sklearn_fixed": int(len(sk.cluster_centers_))},
-        "gmr_s": ours_gmr_s,
-        "gmr_pkg_s": pkg_s,
-        "gmr_speedup_vs_gmr_pkg": pkg_s / ours_gmr_s,
-        "gmr_max_abs_difference": gmr_err,
+        **ms,
+        **g,
         "primitives": model.n_primitives(),
         "primitives_true": trials[0].meta.extra["n_primitives_true"],
         "rms": rms,

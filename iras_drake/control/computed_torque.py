@@ -29,6 +29,11 @@ class ComputedTorqueConfig:
     the integral state (rad*s or m*s). ``inertia_scale`` scales every mass and inertia of the
     controller's model; ``friction_scale`` scales its friction estimate (1 = exact, 0 = none);
     ``friction_velocity`` picks the velocity the friction estimate uses.
+
+    ``inner_pd``: the multi-rate loop of the thesis' FPGA (20 kHz): the PD part of u runs as a
+    joint-level inner loop at the plant's rate (Drake C++ primitives, gains
+    :func:`inner_pd_gain`), and the controller at ``rate_hz`` computes only the model terms
+    ``D(q) (qdd_d + Ki integral) + C v + g + damping + f_dis``.
     """
 
     rate_hz: float = 1000.0
@@ -40,6 +45,7 @@ class ComputedTorqueConfig:
     inertia_scale: float = 1.0
     friction_scale: float = 1.0
     friction_velocity: str = "desired"
+    inner_pd: bool = False
 
     def __post_init__(self) -> None:
         check_positive("controller.rate_hz", self.rate_hz)
@@ -81,6 +87,15 @@ def pid_acceleration_into(err: np.ndarray, integral: np.ndarray, a_d: np.ndarray
     np.multiply(integral, ki, out=scratch[:n])
     np.add(out, scratch[:n], out=out)
     return out
+
+
+def inner_pd_gain(kp: np.ndarray, kd: np.ndarray, inertia: np.ndarray) -> np.ndarray:
+    """Gain (n x 4n) of the joint-level inner PD loop on ``[x_d; x_measured]`` (each ``[q; v]``):
+    ``tau = m (Kp (q_d - q) + Kd (v_d - v))`` per joint, ``m`` the model's mass-matrix diagonal
+    (kg m^2, kg) at a nominal pose, so the loop has eq 3.9's per-unit-acceleration gains."""
+    kp, kd, m = (np.asarray(a, dtype=float) for a in (kp, kd, inertia))
+    gp, gd = np.diag(m * kp), np.diag(m * kd)
+    return np.hstack([gp, gd, -gp, -gd])
 
 
 def computed_torque(mass_matrix, bias, u, friction=0.0) -> np.ndarray:

@@ -50,6 +50,10 @@ class ComputedTorqueController(LeafSystem):
     model (``inertia_scale``) and friction estimate (``friction``, eq 3.17, possibly
     mis-identified), so model mismatch is a parameter. A non-finite input holds the last output.
 
+    With ``cfg.inner_pd`` the PD part of u is left to the joint-level inner loop at the plant's
+    rate (:func:`iras_drake.control.computed_torque.inner_pd_gain`) and ``actuation`` carries the
+    model terms (and the integral action) only.
+
     Per step: three port evaluations, four C++ model calls and a dozen in-place ufuncs on
     preallocated vectors (permutations precomputed); the scratch vectors hold no run state.
     """
@@ -66,7 +70,8 @@ class ComputedTorqueController(LeafSystem):
         self._to_project = np.argmax(self._perm, axis=1)
         self._to_plant_x = np.concatenate([self._to_plant, self._to_plant + n])
         kp, kd, self._ki = cfg.gains()
-        self._kpd = np.concatenate([kp, kd])
+        # with the inner PD loop the PD part of u runs at the plant's rate elsewhere (model terms here)
+        self._kpd = np.zeros(2 * n) if cfg.inner_pd else np.concatenate([kp, kd])
         self._friction = friction if cfg.friction_scale > 0 else None
         self._use_desired_v = cfg.friction_velocity == "desired"
         self._err, self._scratch = np.empty(2 * n), np.empty(2 * n)
@@ -82,6 +87,17 @@ class ComputedTorqueController(LeafSystem):
             "gravity_hold", n,
             lambda c, o: o.SetFromVector(c.get_discrete_state(self._x).get_value()[2 * n:]),
             prerequisites_of_calc={self.xd_ticket()})
+
+    def model_inertia(self, q_project: np.ndarray) -> np.ndarray:
+        """The controller model's mass-matrix diagonal at ``q_project`` (10,), kg m^2 / kg."""
+        ctx = self._ctx.Clone()  # the model's (possibly scaled) inertias
+        self._plant.SetPositions(ctx, np.asarray(q_project, float)[self._to_plant])
+        return np.diag(self._plant.CalcMassMatrix(ctx))[self._to_project].copy()
+
+    @property
+    def limits(self) -> np.ndarray:
+        """Effort limits (10,), N*m / N, project order."""
+        return self._limits.copy()
 
     @property
     def config(self) -> ComputedTorqueConfig:

@@ -1,0 +1,208 @@
+"""Speed benchmark: the per-step cost of the loops, the multi-rate 20 kHz loop, the demo's CPU
+time, the fair baselines of learning and recognition, and cohorts on Dask; one run.
+
+Real-time factors are simulated time over wall time (the best of ``--repeats``), measured in this
+run beside their baselines:
+
+* ``us_per_step_1khz`` / ``rtf_1khz``: the 3.4.1 loop (complete guidance of the built-in
+  trajectory, controller model mismatched, no user) at 1 kHz; ``rtf_cpp_reference_1khz``: the same
+  plant driven by Drake's C++ InverseDynamicsController; ``rtf_vs_cpp`` their ratio.
+* ``rtf_20khz``: the multi-rate loop (plant, friction, encoders and the joint-level inner PD at
+  20 kHz, the computed-torque model terms and the supervisor at 1 kHz).
+* ``rtf_full_loop``: the training loop (``diagrams/training_session.yaml``, shipped models) in
+  the practice phase at its session rate.
+* ``demo_cpu_s``: ``iras demo --no-serve`` as a subprocess, user + system CPU seconds.
+* ``meanshift_vs_sklearn_same_seeds`` / ``_bin_seeding`` and ``meanshift_modes``; ``gmr_means_vs_
+  gmr_predict``: see ``benchmarks/learning.py`` (same functions, same data).
+* ``estimator_vs_numpy_rescoring`` / ``estimator_vs_hmmlearn``: see ``benchmarks/recognition.py``,
+  here on the shipped recogniser and a trial of the synthetic trainee cohort.
+* ``cohort_sessions_per_hour``: ``iras cohort``'s sessions (``--cohort-trainees`` trainees,
+  trials cut to ``--cohort-trial-s``) on a LocalCluster of 1 and of 2 workers, workers warm.
+* ``load_average_1min``: the mean of the 1-minute load average read before each measurement (the
+  machine is shared: figures taken under load are pessimistic).
+
+Last line: one JSON object with exactly these keys. Usage: ``python benchmarks/speed.py
+[--speed-duration S] [--repeats N] [--no-demo] [--no-cohort]`` (about 10-20 minutes).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+
+_loads: list[float] = []
+
+
+def _log(msg: str) -> None:
+    _loads.append(os.getloadavg()[0])
+    print(f"[speed] {msg} (load {_loads[-1]:.1f})", file=sys.stderr, flush=True)
+
+
+def multirate_scenario(duration_s: float | None = None):
+    """The 3.4.1 scenario of ``benchmarks/tracking.py`` as the multi-rate loop: plant at 20 kHz,
+    the inner PD at the plant's rate, model terms and supervisor at 1 kHz."""
+    import tracking
+
+    sc = tracking.mismatched()
+    sc.name = "tracking_multirate"
+    sc.plant.time_step_s = 1.0 / 20000.0
+    sc.controller.rate_hz = 1000.0
+    sc.controller.inner_pd = True
+    if duration_s is not None:
+        sc.trajectory.duration_s = duration_s
+    return sc
+
+
+def rtf_multirate(duration: float) -> float:
+    """Real-time factor of the multi-rate loop without a user."""
+    from tracking import timed_rtf
+
+    from iras_drake.diagram import build_diagram
+
+    sc = multirate_scenario()
+    sc.hand.mode = "none"
+    built = build_diagram(sc)
+    return timed_rtf(built.diagram, built.create_context(), duration)
+
+
+def rtf_training_loop(trial_s: float) -> float:
+    """Real-time factor of the training Diagram in the practice phase (shipped models)."""
+    from iras_drake.config import load_yaml
+    from iras_drake.data.trial import TrialMeta
+    from iras_drake.diagram import build_diagram
+    from iras_drake.experiments.session import SUBTASKS, TASK, SessionConfig, run_trial, trainee_plan
+    from iras_drake.scenario import Scenario, scenarios_dir
+
+    built = build_diagram(load_yaml(Scenario, scenarios_dir() / "training_session.yaml"))
+    plan = trainee_plan(SessionConfig(out=tempfile.mkdtemp(), trainee_skill=0.3, report=False), 3)
+    meta = TrialMeta(subject="trainee", skill_level="trainee", task=TASK, trial_number=3, rate_hz=42.0,
+                     subtask_names=SUBTASKS, extra={"phase": "practice"})
+    path = Path(tempfile.mkdtemp(prefix="iras-speed-")) / "practice.h5"
+    return float(run_trial(built, "practice", plan, path, meta, None, lambda m: None, trial_s)["rtf"])
+
+
+def demo_cpu_seconds() -> float | None:
+    """CPU seconds (user + system, the process and its children) of ``iras demo --no-serve``."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    out = tempfile.mkdtemp(prefix="iras-speed-demo-")
+    proc = subprocess.run([sys.executable, "-m", "iras_drake.cli", "demo", "--no-serve", "--out", out],
+                          stdin=subprocess.DEVNULL, capture_output=True, text=True)
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if proc.returncode != 0:
+        print(proc.stderr[-3000:], file=sys.stderr)
+        return None
+    return (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+
+
+def learning_baselines() -> dict:
+    """Mean shift and GMR against sklearn and gmr, as ``benchmarks/learning.py`` measures them."""
+    from learning import gmr_baselines, latent_rows, meanshift_baselines
+
+    from iras_drake.data.synthetic import cohort
+    from iras_drake.learning.bandwidth import normal_reference_bandwidth
+    from iras_drake.learning.pipeline import LearningConfig, SkillLearner
+
+    trials = cohort("tissue_division")
+    learner = SkillLearner(LearningConfig()).fit(trials)
+    z = latent_rows(learner)
+    ms = meanshift_baselines(z, normal_reference_bandwidth(z), _log)
+    ms["meanshift_modes"]["true"] = int(trials[0].meta.extra["n_primitives_true"]["left"])
+    model = learner.model_
+    g = gmr_baselines(model.arms["left"], np.linspace(0, model.duration_s, 10_000), _log)
+    return {**ms, **g}
+
+
+def estimator_figures() -> dict:
+    """The online estimator against batched numpy rescoring and hmmlearn (shipped recogniser)."""
+    from recognition import estimator_baselines
+
+    from iras_drake.data.synthetic import cohort
+    from iras_drake.experiments.session import default_recognizer_path
+    from iras_drake.recognition.stacked import StackedHMM
+
+    model = StackedHMM.load(default_recognizer_path())
+    tf = model.prepare([cohort("cholecystectomy_trainees")[0]])[0]
+    return estimator_baselines(model, tf, 600)
+
+
+def cohort_rates(trainees: int, trial_s: float) -> dict:
+    """Sessions per hour of the same cohort on a LocalCluster of 1 and of 2 workers."""
+    from iras_drake.experiments.cohort import CohortConfig, run_cohort
+
+    out = {}
+    for k in (1, 2):
+        folder = tempfile.mkdtemp(prefix=f"iras-speed-cohort-{k}-")
+        cfg = CohortConfig(out=folder, trainees=trainees, seed=1, max_trial_s=trial_s, report=False)
+        res = run_cohort(cfg, workers=k, progress=False)
+        out[f"{k}_worker" if k == 1 else f"{k}_workers"] = res.figures["sessions_per_hour"]
+        _log(f"cohort of {trainees} on {k} worker(s): {res.figures['sessions_wall_s']:.1f} s")
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--speed-duration", type=float, default=5.0, help="simulated s per 1 kHz measurement")
+    ap.add_argument("--repeats", type=int, default=3, help="measurements to take the best of")
+    ap.add_argument("--trial-s", type=float, default=20.0, help="simulated s of the training-loop run")
+    ap.add_argument("--cohort-trainees", type=int, default=4, help="trainees of the cohort measurement")
+    ap.add_argument("--cohort-trial-s", type=float, default=3.0, help="trials cut to this many s")
+    ap.add_argument("--no-demo", action="store_true", help="skip timing `iras demo` (demo_cpu_s null)")
+    ap.add_argument("--no-cohort", action="store_true", help="skip the cohort (its key null)")
+    args = ap.parse_args()
+
+    from tracking import cpp_rtf, ours_rtf
+
+    d, reps = args.speed_duration, args.repeats
+    _log("the 3.4.1 loop at 1 kHz, and with Drake's C++ InverseDynamicsController")
+    rtf_1k = max(ours_rtf(1000.0, d) for _ in range(reps))
+    rtf_cpp = max(cpp_rtf(d) for _ in range(reps))
+    _log(f"rtf 1 kHz {rtf_1k:.2f}, C++ reference {rtf_cpp:.2f}; the multi-rate 20 kHz loop")
+    rtf_20k = max(rtf_multirate(d / 5) for _ in range(max(1, reps - 1)))
+    _log(f"rtf 20 kHz {rtf_20k:.2f}; the training loop")
+    rtf_full = max(rtf_training_loop(args.trial_s) for _ in range(max(1, reps - 1)))
+    _log(f"rtf full loop {rtf_full:.2f}; learning baselines")
+    learn = learning_baselines()
+    _log("estimator baselines")
+    est = estimator_figures()
+    demo = None
+    if not args.no_demo:
+        _log("iras demo --no-serve")
+        demo = demo_cpu_seconds()
+    cohort = None
+    if not args.no_cohort:
+        _log("cohorts on Dask")
+        cohort = cohort_rates(args.cohort_trainees, args.cohort_trial_s)
+    _log("done")
+    out = {
+        "us_per_step_1khz": 1e3 / rtf_1k,
+        "rtf_1khz": rtf_1k,
+        "rtf_cpp_reference_1khz": rtf_cpp,
+        "rtf_vs_cpp": rtf_1k / rtf_cpp,
+        "rtf_20khz": rtf_20k,
+        "rtf_full_loop": rtf_full,
+        "demo_cpu_s": demo,
+        "meanshift_vs_sklearn_same_seeds": learn["meanshift_vs_sklearn_same_seeds"],
+        "meanshift_vs_sklearn_bin_seeding": learn["meanshift_vs_sklearn_bin_seeding"],
+        "meanshift_modes": learn["meanshift_modes"],
+        "estimator_vs_numpy_rescoring": est["estimator_vs_numpy_rescoring"],
+        "estimator_vs_hmmlearn": est["estimator_vs_hmmlearn"],
+        "gmr_means_vs_gmr_predict": learn["gmr_means_vs_gmr_predict"],
+        "cohort_sessions_per_hour": cohort,
+        "load_average_1min": float(np.mean(_loads)),
+    }
+    print(json.dumps(out))
+
+
+if __name__ == "__main__":
+    main()

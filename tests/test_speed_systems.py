@@ -1,0 +1,107 @@
+"""The per-step systems written for speed compute what their pure laws say: the computed-torque
+controller equals eq 3.9 built from the model's mass matrix and bias terms, friction equals
+eq 3.17, encoders and force sensors equal their sensor models."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from iras_drake.control.computed_torque import ComputedTorqueConfig, computed_torque, pid_acceleration
+from iras_drake.conventions import N_JOINTS, default_urdf
+from iras_drake.trainer.friction import JointFriction, stribeck_force
+
+
+def _fixed_step(system, inputs: dict, t: float):
+    from pydrake.systems.analysis import Simulator
+
+    sim = Simulator(system)
+    ctx = sim.get_mutable_context()
+    for name, value in inputs.items():
+        system.GetInputPort(name).FixValue(ctx, value)
+    sim.AdvanceTo(t)
+    return ctx
+
+
+@pytest.mark.parametrize("inner_pd", [False, True])
+def test_computed_torque_system_equals_eq39(inner_pd):
+    """The loop's one implementation (Drake's C++ inverse dynamics on the model) against eq 3.9
+    assembled from D(q), C(q, v) v, g(q), joint damping and the friction estimate."""
+    from iras_drake.systems.computed_torque import ComputedTorqueController, make_model_plant
+
+    cfg = ComputedTorqueConfig(inertia_scale=1.1, friction_scale=0.8, inner_pd=inner_pd, ki=0.0)
+    law = JointFriction(tuple(p.scaled(0.8) for p in JointFriction().axes[:5]))
+    law.bands = np.full(10, 5e-4)
+    ctrl = ComputedTorqueController(default_urdf(), cfg, law)
+    rng = np.random.default_rng(1)
+    xm = np.r_[rng.uniform(-0.3, 0.3, N_JOINTS), rng.uniform(-0.2, 0.2, N_JOINTS)]
+    xm[[3, 8]] = [0.12, 0.2]
+    xd = xm + rng.normal(0.0, 0.01, 2 * N_JOINTS)
+    ad = rng.normal(0.0, 0.5, N_JOINTS)
+    ctx = _fixed_step(ctrl, {"measured_state": xm, "desired_state": xd, "desired_acceleration": ad}, 0.0005)
+    got = ctrl.GetOutputPort("actuation").Eval(ctx)
+
+    plant, pctx, perm, limits = make_model_plant(default_urdf(), 1.1)
+    plant.SetPositionsAndVelocities(pctx, np.r_[perm.T @ xm[:N_JOINTS], perm.T @ xm[N_JOINTS:]])
+    D = perm @ plant.CalcMassMatrix(pctx) @ perm.T
+    damping = np.array([plant.get_joint(plant.GetJointByName(n).index()).default_damping()
+                        for n in _joint_names()])
+    bias = perm @ plant.CalcBiasTerm(pctx) - perm @ plant.CalcGravityGeneralizedForces(pctx) \
+        + damping * xm[N_JOINTS:]
+    kp, kd, ki = cfg.gains()
+    if inner_pd:
+        kp, kd = 0.0 * kp, 0.0 * kd
+    u = pid_acceleration(xm[:N_JOINTS], xm[N_JOINTS:], xd[:N_JOINTS], xd[N_JOINTS:], ad, 0.0, kp, kd, ki)
+    want = np.clip(computed_torque(D, bias, u, -law.torque(xd[N_JOINTS:])), -limits, limits)
+    np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(ctrl.GetOutputPort("gravity_hold").Eval(ctx),
+                               -perm @ plant.CalcGravityGeneralizedForces(pctx), atol=1e-12)
+
+
+def _joint_names():
+    from iras_drake.conventions import JOINT_NAMES
+
+    return JOINT_NAMES
+
+
+def test_friction_in_place_equals_eq317():
+    law = JointFriction()
+    law.bands = np.linspace(1e-4, 2e-3, 10)
+    rng = np.random.default_rng(0)
+    out = np.empty(10)
+    for f_des in (None, np.zeros(10), rng.normal(0.0, 3.0, 10)):
+        v = rng.normal(0.0, 0.3, 10)
+        v[0] = 0.0
+        vr = v * law.radius
+        f = 0.0 if f_des is None else f_des
+        ref = -stribeck_force(vr, f, law.mu_e, law.a2, law.a1, law.a0, law.v_s,
+                              sign=np.clip(vr / law.bands, -1, 1)) * law.radius
+        np.testing.assert_allclose(law.torque_into(v, f_des, out), ref, rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(law.torque(v, f_des), ref, rtol=1e-12, atol=1e-15)
+
+
+def test_encoders_and_force_sensors_equal_their_models():
+    from pydrake.systems.framework import DiagramBuilder
+
+    from iras_drake.conventions import ENCODER_RESOLUTION
+    from iras_drake.systems.encoder import Encoders
+    from iras_drake.systems.force_sensor import ForceSensors, noise_vector
+    from iras_drake.trainer.sensors import force_sensor_reading, quantise
+
+    b = DiagramBuilder()
+    enc = b.AddSystem(Encoders(True))
+    fs = b.AddSystem(ForceSensors(1000.0, noise_vector(0.0125, 6e-5), seed=4))
+    b.ExportInput(enc.get_input_port(), "x")
+    b.ExportInput(fs.get_input_port(), "w")
+    d = b.Build()
+    ctx = d.CreateDefaultContext()
+    rng = np.random.default_rng(2)
+    x, w = rng.normal(0.0, 0.5, 20), rng.normal(0.0, 2.0, 12)
+    d.get_input_port(0).FixValue(ctx, x)
+    d.get_input_port(1).FixValue(ctx, w)
+    ctx.SetTime(0.0123)
+    got = enc.get_output_port().Eval(enc.GetMyContextFromRoot(ctx))
+    np.testing.assert_array_equal(got[:10], quantise(x[:10], ENCODER_RESOLUTION))
+    np.testing.assert_array_equal(got[10:], x[10:])
+    reading = fs.get_output_port().Eval(fs.GetMyContextFromRoot(ctx))
+    np.testing.assert_array_equal(reading, force_sensor_reading(w, fs._noise[12]))
