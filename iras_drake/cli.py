@@ -38,7 +38,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of the ``iras`` console script; returns the exit code."""
+    """Entry point of the ``iras`` console script; returns the exit code.
+
+    Exit 0 on success, 2 for input the commands cannot use (the :class:`~iras_drake.errors.IrasError`
+    family, reported as one line naming file, field and value, and argparse's own usage errors);
+    any other exception is a bug and propagates with its traceback (exit 1).
+    """
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "_run", None):
@@ -46,9 +51,16 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         return int(args._run(args) or 0)
-    except (IrasError, ValueError, FileNotFoundError, KeyError) as exc:
-        print(f"iras {args.command}: error: {exc}", file=sys.stderr)
+    except IrasError as exc:  # bad input: one line; anything else is a bug and shows its traceback
+        print(f"iras {args.command}: error: {_one_line(str(exc))}", file=sys.stderr)
         return 2
+
+
+def _one_line(text: str, limit: int = 2000) -> str:
+    """The message on one line (control characters from file contents shown escaped)."""
+    text = " ".join(text.split())
+    text = "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 if __name__ == "__main__":

@@ -4,6 +4,10 @@
 ``tuple[...]``, ``dict[str, ...]``, ``X | None``, ``Literal[...]``) and raises
 :class:`ConfigError` naming the dotted field path and the offending value. Range checks belong in
 each dataclass' ``__post_init__``; raise :class:`ConfigError` there too (use :func:`check`).
+
+Files are read by :func:`read_yaml` as YAML 1.2 (ruamel.yaml in safe mode: ``1e-3`` is a number,
+``yes``/``no`` are strings, no Python tags), duplicate keys refused, and a binary, non-UTF-8 or
+oversized file refused naming the file.
 """
 
 from __future__ import annotations
@@ -14,12 +18,50 @@ import types
 from pathlib import Path
 from typing import Any, Literal, TypeVar, Union, get_args, get_origin, get_type_hints
 
-import yaml
+from ruamel.yaml import YAML
+from ruamel.yaml.error import YAMLError
 
-from iras_drake.errors import ConfigError  # re-exported: the error family lives in errors
+from iras_drake.errors import ConfigError, IrasError  # re-exported: the error family lives in errors
 
 T = TypeVar("T")
 
+#: The largest YAML file read (bytes): scenarios and sheets are a few kB.
+MAX_YAML_BYTES = 4 << 20
+
+
+def read_yaml(path: str | Path, error: type[IrasError] = ConfigError) -> Any:
+    """Parse a YAML 1.2 file safely; refuse duplicate keys, binary and non-UTF-8 content.
+
+    Every refusal is ``error`` naming the file (and the line for a YAML error).
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise error("file does not exist", file=path)
+    size = path.stat().st_size
+    if size > MAX_YAML_BYTES:
+        raise error(f"{size} bytes: too large for a YAML file (at most {MAX_YAML_BYTES})", file=path)
+    raw = path.read_bytes()
+    nul = raw.find(b"\x00")
+    if nul >= 0:
+        raise error(f"binary file (NUL byte at offset {nul}), not YAML text", file=path)
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise error(f"not UTF-8 text (byte 0x{raw[exc.start]:02x} at offset {exc.start})",
+                    file=path) from None
+    yaml = YAML(typ="safe", pure=True)
+    yaml.allow_duplicate_keys = False
+    try:
+        return yaml.load(text)
+    except YAMLError as exc:
+        problem, mark = getattr(exc, "problem", None), getattr(exc, "problem_mark", None)
+        if problem and mark is not None:
+            text = f"line {mark.line + 1}, column {mark.column + 1}: {problem}"
+        else:
+            text = " ".join(str(exc).split())
+        raise error(f"not valid YAML 1.2: {text[:300]}", file=path) from None
+    except RecursionError:
+        raise error("YAML nested too deeply", file=path) from None
 
 
 
@@ -39,6 +81,13 @@ def check_nonneg(field: str, value: float) -> None:
     """``value`` must be a finite number >= 0."""
     check(isinstance(value, int | float) and math.isfinite(value) and value >= 0, field, value,
           "must be a finite number >= 0")
+
+
+def check_range(field: str, value: float, lo: float, hi: float, unit: str = "") -> None:
+    """``value`` must be a finite number in ``[lo, hi]`` (the field's physical range)."""
+    ok = isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value) \
+        and lo <= value <= hi
+    check(ok, field, value, f"must be a number in [{lo:g}, {hi:g}]{' ' + unit if unit else ''}")
 
 
 def _convert(tp: Any, value: Any, path: str) -> Any:
@@ -138,24 +187,29 @@ def to_dict(obj: Any) -> Any:
 def load_yaml(cls: type[T], path: str | Path) -> T:
     """Load dataclass ``cls`` from a YAML file; a missing file or bad content is a clear error."""
     path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"scenario file {str(path)!r} does not exist")
-    try:
-        data = yaml.safe_load(path.read_text()) or {}
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{path}: not valid YAML: {exc}") from None
+    data = read_yaml(path)
+    if data is None:
+        data = {}
     try:
         return from_dict(cls, data)
     except ConfigError as exc:
         raise ConfigError(f"{path}: {exc}") from None
+    except RecursionError:
+        raise ConfigError("nested too deeply", file=path) from None
 
 
 def dump_yaml(obj: Any, path: str | Path) -> None:
     """Write a dataclass (tree) to a YAML file."""
-    Path(path).write_text(yaml.safe_dump(to_dict(obj), sort_keys=False))
+    import io
+
+    yaml = YAML(typ="safe", pure=True)
+    yaml.default_flow_style = False
+    buf = io.StringIO()
+    yaml.dump(to_dict(obj), buf)
+    Path(path).write_text(buf.getvalue())
 
 
 __all__ = [
     "ConfigError", "check", "check_positive", "check_nonneg", "from_dict", "to_dict",
-    "load_yaml", "dump_yaml",
+    "load_yaml", "dump_yaml", "read_yaml", "check_range",
 ]

@@ -11,7 +11,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
 
-from iras_drake.config import check, check_positive, load_yaml
+from iras_drake.budget import check_cost
+from iras_drake.config import check, check_range, load_yaml
 from iras_drake.control.computed_torque import ComputedTorqueConfig
 from iras_drake.control.config import (
     CompensationConfig,
@@ -43,8 +44,10 @@ class TrajectoryConfig:
 
     def __post_init__(self) -> None:
         if self.source != "skill_model":
-            check_positive("trajectory.duration_s", self.duration_s)
-        check_positive("trajectory.rate_hz", self.rate_hz)
+            check_range("trajectory.duration_s", self.duration_s, 1e-3, 86400.0, "s")
+        else:
+            check_range("trajectory.duration_s", self.duration_s, -1.0, 86400.0, "s")
+        check_cost("trajectory.rate_hz", self.rate_hz, 0.1, 1e5, "Hz")
         if self.source != "builtin":
             check(bool(self.path), "trajectory.path", self.path, f"required for source {self.source!r}")
 
@@ -57,7 +60,7 @@ class VisualizerConfig:
     publish_period_s: float = 1.0 / 30.0
 
     def __post_init__(self) -> None:
-        check_positive("visualizer.publish_period_s", self.publish_period_s)
+        check_range("visualizer.publish_period_s", self.publish_period_s, 1e-3, 10.0, "s")
 
 
 @dataclass
@@ -67,7 +70,7 @@ class LoggingConfig:
     rate_hz: float = 100.0
 
     def __post_init__(self) -> None:
-        check_positive("logging.rate_hz", self.rate_hz)
+        check_cost("logging.rate_hz", self.rate_hz, 0.1, 1e5, "Hz")
 
 
 @dataclass
@@ -81,7 +84,7 @@ class RecorderConfig:
     rate_hz: float = 100.0
 
     def __post_init__(self) -> None:
-        check_positive("recorder.rate_hz", self.rate_hz)
+        check_cost("recorder.rate_hz", self.rate_hz, 0.1, 1e4, "Hz")
 
 
 Mode = Literal["complete_guidance", "passive", "haptic_cue", "friction_id", "training", "acquisition"]
@@ -127,7 +130,9 @@ class TrainingConfig:
               "required unless training.force_subtask is set")
         check(0.0 <= self.min_confidence <= 1.0, "training.min_confidence", self.min_confidence,
               "must be in [0, 1]")
-        check_positive("training.estimator_rate_hz", self.estimator_rate_hz)
+        check_cost("training.estimator_rate_hz", self.estimator_rate_hz, 0.1, 1000.0, "Hz")
+        check(isinstance(self.force_subtask, int) and -1 <= self.force_subtask <= 1000,
+              "training.force_subtask", self.force_subtask, "must be an integer in [-1, 1000]")
 
 
 @dataclass

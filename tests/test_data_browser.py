@@ -6,7 +6,6 @@ import json
 
 import numpy as np
 import pytest
-from pydrake.geometry import Meshcat, MeshcatParams
 
 from iras_drake.cli import main
 from iras_drake.data.dataset import Dataset
@@ -20,6 +19,7 @@ from iras_drake.operator.browser_teleop import (
     slider_specs,
     sliders_to_q,
     sliders_to_tools,
+    teleop_channel,
     tool_slider_name,
 )
 
@@ -78,21 +78,17 @@ def test_session_start_stop_quit():
     assert s.footswitch is True
 
 
-@pytest.fixture(scope="module")
-def meshcat():
-    return Meshcat(MeshcatParams(host="localhost", port=0))
-
-
-def test_headless_session_records_the_plant_moved_by_the_sliders(meshcat, tmp_path):
+def test_headless_session_records_the_plant_moved_by_the_sliders(tmp_path):
     ds = Dataset(tmp_path / "d", create=True)
+    channel = teleop_channel()
 
-    def script(t, m):  # the "person": set slider values through the Meshcat API
-        m.SetSliderValue(joint_slider_name(1), min(20.0, 20.0 * t))  # left yaw to 20 deg in 1 s
-        m.SetSliderValue(joint_slider_name(8), 120.0 + 30.0 * min(t, 1.0))  # right insertion +30 mm
+    def script(t, c):  # the "person": set slider values on the control channel
+        c.set(joint_slider_name(1), min(20.0, 20.0 * t))  # left yaw to 20 deg in 1 s
+        c.set(joint_slider_name(8), 120.0 + 30.0 * min(t, 1.0))  # right insertion +30 mm
         if t > 1.0:
-            m.SetSliderValue(tool_slider_name("right"), 3.0)
+            c.set(tool_slider_name("right"), 3.0)
 
-    paths = run_browser_session(meshcat, ds, "P7", realtime=False, auto_start=True, max_trials=1,
+    paths = run_browser_session(channel, ds, "P7", realtime=False, auto_start=True, max_trials=1,
                                 max_trial_s=2.5, script=script, log=lambda *_: None)
     assert len(paths) == 1 and len(ds) == 1 and ds.entries[0]["subject"] == "P7"
     t = load_trial(paths[0])
@@ -104,7 +100,7 @@ def test_headless_session_records_the_plant_moved_by_the_sliders(meshcat, tmp_pa
     # the recorder saw the plant, which lags the slider (hand spring, friction, inertia)
     i = int(np.searchsorted(t.time, 0.5))
     assert 0.0 < np.rad2deg(t.measured_js[i, 1]) < 10.0
-    assert meshcat.GetSliderNames() == []  # controls removed at the end
+    assert channel.snapshot()["status"]["done"] is True
 
 
 def test_record_command_browser_headless(tmp_path, capsys):

@@ -229,7 +229,7 @@ def test_nan_command_is_not_passed_and_raises_the_fault_flag():
 
 
 def test_soft_wall_pushes_back_before_the_limit():
-    cfg = SupervisorConfig()
+    cfg = SupervisorConfig(soft_limit_fraction=0.005)  # the wall region, outside the soft limits
     law = SupervisorLaw(cfg, mode="passive")
     q = MID.copy()
     q[0] = JOINT_UPPER[0] - 0.5 * cfg.wall_width[0]

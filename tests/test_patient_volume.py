@@ -113,7 +113,7 @@ def test_bad_volumes_are_refused(tmp_path):
     (tmp_path / "junk.nii").write_text("not a volume")
     with pytest.raises(ConfigError, match="junk.nii"):
         scene_from_volume(tmp_path / "junk.nii")
-    with pytest.raises(FileNotFoundError, match="missing.nii"):
+    with pytest.raises(ConfigError, match="missing.nii"):
         scene_from_volume(tmp_path / "missing.nii")
 
 

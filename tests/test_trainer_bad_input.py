@@ -38,7 +38,7 @@ def test_unknown_mode_is_named(tmp_path):
 
 
 def test_missing_scenario_file(tmp_path):
-    with pytest.raises(FileNotFoundError, match="nope.yaml"):
+    with pytest.raises(ConfigError, match="nope.yaml"):
         load_scenario(tmp_path / "nope.yaml")
 
 
@@ -46,7 +46,7 @@ def test_missing_urdf_refused_before_simulation(tmp_path):
     from iras_drake.diagram import build_diagram
 
     sc = load_scenario(write(tmp_path, f"plant:\n  urdf: {tmp_path / 'missing.urdf'}\n"))
-    with pytest.raises(FileNotFoundError, match=r"plant\.urdf = .*missing\.urdf"):
+    with pytest.raises(ConfigError, match=r"plant\.urdf = .*missing\.urdf"):
         build_diagram(sc)
 
 

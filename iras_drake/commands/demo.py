@@ -32,6 +32,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "settings built in)")
     p.add_argument("--no-serve", action="store_true", help="do not keep serving Meshcat; exit when done")
     p.add_argument("--no-meshcat", action="store_true", help="do not start Meshcat at all")
+    p.add_argument("--host", default=None,
+                   help="Meshcat host (default 127.0.0.1; another host is reachable from other machines)")
     p.add_argument("--part", choices=("all", "tracking", "session"), default="all",
                    help="run only the tracking experiment or only the short session (default: all)")
     p.add_argument("--trainee-skill", type=float, default=0.5,
@@ -85,9 +87,9 @@ def run(args: argparse.Namespace) -> int:
 
     meshcat = None
     if not args.no_meshcat:
-        from pydrake.geometry import Meshcat, MeshcatParams
+        from iras_drake.diagram.visualizer import local_meshcat
 
-        meshcat = Meshcat(MeshcatParams(host="localhost", port=None))
+        meshcat = local_meshcat(host=args.host)
         print(f"Meshcat: {meshcat.web_url()}", file=sys.stderr, flush=True)
     figs: dict = {"files": {}}
     if args.part in ("all", "tracking"):

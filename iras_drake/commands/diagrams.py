@@ -6,6 +6,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from iras_drake.errors import ConfigError
+
 NAME = "diagrams"
 HELP = "render each scenario's Drake Diagram (diagrams/*.yaml) to SVG beside it"
 DESCRIPTION = (
@@ -30,7 +32,7 @@ def render_svg(diagram, path: Path, depth: int = 1) -> Path:
     import pydot
 
     if shutil.which("dot") is None:
-        raise FileNotFoundError("Graphviz `dot` not found: install it (apt-get install graphviz)")
+        raise ConfigError("Graphviz `dot` not found: install it (apt-get install graphviz)")
     graph = pydot.graph_from_dot_data(diagram.GetGraphvizString(max_depth=depth))[0]
     path.write_bytes(graph.create_svg())
     return path
@@ -38,11 +40,12 @@ def render_svg(diagram, path: Path, depth: int = 1) -> Path:
 
 def run(args: argparse.Namespace) -> int:
     from iras_drake.diagram import build_diagram
+    from iras_drake.errors import ConfigError
     from iras_drake.scenario import load_scenario
 
     files = sorted(args.folder.glob("*.yaml"))
     if not files:
-        raise FileNotFoundError(f"folder = {str(args.folder)!r}: no scenario files (*.yaml)")
+        raise ConfigError(f"folder = {str(args.folder)!r}: no scenario files (*.yaml)")
     for i, f in enumerate(files, 1):
         print(f"[{i}/{len(files)}] {f.name}", file=sys.stderr, flush=True)
         built = build_diagram(load_scenario(f))

@@ -34,6 +34,7 @@ def run(args: argparse.Namespace) -> int:
     from iras_drake.data.dataset import Dataset
     from iras_drake.data.format import load_trial, trial_filename
     from iras_drake.data.progress import Counter
+    from iras_drake.errors import DatasetError
 
     trials = []
     for s in args.source:
@@ -43,9 +44,13 @@ def run(args: argparse.Namespace) -> int:
         elif p.is_file():
             trials.append(load_trial(p))
         else:
-            raise FileNotFoundError(f"{p}: no such dataset folder or trial file")
+            raise DatasetError("no such dataset folder or trial file", file=p)
     if not trials:
-        raise ValueError(f"source = {args.source}: no trials found")
+        raise DatasetError("no trials found", field="source", value=args.source)
+    for t in trials:
+        if t.n_frames < 2:
+            raise DatasetError(f"has {t.n_frames} frame(s); an exported trial needs at least 2",
+                               file=f"trial {t.meta.subject!r} #{t.meta.trial_number}", field="n_frames")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     written = []

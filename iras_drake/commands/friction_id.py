@@ -7,6 +7,8 @@ import dataclasses
 import json
 from pathlib import Path
 
+from iras_drake.errors import ConfigError
+
 NAME = "friction-id"
 HELP = "Identify the pitch/yaw friction (eq 3.17) and measure the residual with each compensation method."
 DESCRIPTION = """\
@@ -49,7 +51,7 @@ def _config(args):
     path = Path(args.scenario) if args.scenario else scenarios_dir() / "friction_identification.yaml"
     scenario = load_scenario(path)
     if scenario.mode != "friction_id":
-        raise ValueError(f"scenario {str(path)!r}: mode = {scenario.mode!r}: need 'friction_id'")
+        raise ConfigError(f"scenario {str(path)!r}: mode = {scenario.mode!r}: need 'friction_id'")
     cfg = scenario.friction_id or FrictionIdConfig()
     kw = {}
     if args.reps is not None:

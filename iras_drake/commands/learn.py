@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from iras_drake.errors import ConfigError, DatasetError
+
 NAME = "learn"
 HELP = "learn a skill model (DTW, PCA, adaptive mean shift, GMM, GMR) from demonstrations"
 DESCRIPTION = (
@@ -46,7 +48,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def load_demonstrations(dataset: str | None, builtin: str | None, task: str | None, subject: str | None):
     """Trials from a dataset folder or a built-in cohort, filtered by task and subject."""
     if (dataset is None) == (builtin is None):
-        raise ValueError("give either DATASET (a folder) or --builtin COHORT, not both / neither")
+        raise ConfigError("give either DATASET (a folder) or --builtin COHORT, not both / neither")
     if builtin is not None:
         from iras_drake.data.synthetic import cohort
 
@@ -66,8 +68,8 @@ def load_demonstrations(dataset: str | None, builtin: str | None, task: str | No
     if subject:
         trials = [t for t in trials if t.meta.subject == subject]
     if not trials:
-        raise ValueError(f"no demonstrations found (dataset={dataset!r}, builtin={builtin!r}, task={task!r}, "
-                         f"subject={subject!r})")
+        raise DatasetError(f"no demonstrations found (dataset={dataset!r}, builtin={builtin!r}, "
+                           f"task={task!r}, subject={subject!r})")
     return trials
 
 

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from iras_drake.errors import ConfigError
+
 NAME = "learning-study"
 HELP = "chapter 4 experiments: table4-1, table4-2 (RMS, deg / mm), fig4-3, fig4-5, fig4-6 (PNG)"
 DESCRIPTION = (
@@ -59,7 +61,7 @@ def run(args: argparse.Namespace) -> int:
     trials = load_demonstrations(args.dataset, builtin, args.task, args.subject)
     if args.max_demos is not None:
         if args.max_demos < 2:
-            raise ValueError(f"--max-demos = {args.max_demos}: need at least 2")
+            raise ConfigError(f"--max-demos = {args.max_demos}: need at least 2")
         trials = trials[:args.max_demos]
     cfg = LearningConfig(cluster_features=args.cluster_features, split_in_time=args.split_in_time)
     if args.experiment == "table4-1":

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from iras_drake.errors import ConfigError
+
 NAME = "rate"
 HELP = "rating sheets: GOALS 5 items (1-5), the 10-item checklist (0/1); aggregate as Tables 6-5/6-6"
 DESCRIPTION = """\
@@ -74,4 +76,4 @@ def run(args: argparse.Namespace) -> int:
         else:
             print(format_aggregate(agg), end="")
         return 0
-    raise ValueError("action: give one of template, check, aggregate (see iras rate --help)")
+    raise ConfigError("action: give one of template, check, aggregate (see iras rate --help)")

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from iras_drake.errors import ConfigError
+
 NAME = "recognition-study"
 HELP = "run one intention-recognition study of thesis 5.3.2 (table + plot)"
 DESCRIPTION = (
@@ -63,7 +65,7 @@ def run(args: argparse.Namespace) -> int:
     from iras_drake.recognition.study import plot_study, run_study, split_trials
 
     if args.n_jobs < 1:
-        raise ValueError(f"--n-jobs = {args.n_jobs}: must be >= 1")
+        raise ConfigError(f"--n-jobs = {args.n_jobs}: must be >= 1")
     base = RecognitionConfig(domain=args.domain, n_primitives=args.n_hmms, subtask_stride=args.stride,
                              subtask_states=args.subtask_states, subtask_mix=args.subtask_mix,
                              n_iter=args.n_iter, seed=args.seed)

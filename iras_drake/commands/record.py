@@ -6,7 +6,11 @@ import argparse
 import json
 import sys
 
+from iras_drake.errors import ConfigError
+
 NAME = "record"
+MAX_RATE_HZ = 1000.0  # recording faster than the plant's 1 kHz step only repeats samples
+MAX_DURATION_S = 3600.0
 HELP = "record demonstrations (acquisition mode) from a synthetic surgeon or a person in the browser"
 DESCRIPTION = (
     "Acquisition mode (thesis 1.2, 3.2.5): the trainer is passive (no guidance), an operator moves "
@@ -15,7 +19,9 @@ DESCRIPTION = (
     "(one HDF5 trial per demonstration + index.json). --operator synthetic: a synthetic surgeon "
     "(iras_drake.data.synthetic) of --skill performs --task; its hand (a spring-damper at the "
     "handle) pulls the instruments along its plan through the plant's dynamics and friction. "
-    "--operator browser: a person drives both instruments from the Meshcat page (printed URL): "
+    "--operator browser: a person drives both instruments from the project's control page (the URL "
+    "printed once, with the run's key; a page without the key can watch, not drive; the trainer is "
+    "shown in Meshcat, view only): "
     "one slider per joint (deg; translation mm), keys W/S A/D Q/E R/F Z/X for the left arm and "
     "I/K J/L U/O Y/H N/M for the right (pitch, yaw, roll, translation, grasp), tool sliders, "
     "Space toggles the footswitch, buttons start/stop a trial and quit. Runs in real time."
@@ -46,7 +52,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "friction compensation, supervisor; about 5x slower than real time on 2 busy "
                         "cores), 'fast' = unpowered, gravity held perfectly (acquisition.hold)")
     b = parser.add_argument_group("browser operator")
-    b.add_argument("--port", type=int, default=7000, help="browser: Meshcat port (default 7000)")
+    b.add_argument("--port", type=int, default=7000, help="browser: Meshcat port (view only; default 7000)")
+    b.add_argument("--control-port", type=int, default=0,
+                   help="browser: port of the control page (default: any free port; the URL with the "
+                        "run's key is printed once)")
+    b.add_argument("--host", default=None,
+                   help="browser: host of Meshcat and the control page (default 127.0.0.1; another host is "
+                        "reachable from other machines and is printed with a warning)")
     b.add_argument("--trial-seconds", type=float, default=None, help="browser: end each trial after s")
     b.add_argument("--session-seconds", type=float, default=None, help="browser: end the session after s")
     b.add_argument("--auto-start", action="store_true", help="browser: start the first trial at once")
@@ -58,12 +70,25 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Record."""
+    import math
+
     from iras_drake.data.dataset import Dataset
 
-    if not args.rate > 0:
-        raise ValueError(f"--rate = {args.rate!r}: must be > 0 Hz")
-    if args.trials is not None and args.trials < 1:
-        raise ValueError(f"--trials = {args.trials!r}: must be >= 1")
+    if not (math.isfinite(args.rate) and 0 < args.rate <= MAX_RATE_HZ):
+        raise ConfigError(f"must be a number in (0, {MAX_RATE_HZ:g}] Hz (the plant steps at 1 kHz)",
+                          field="--rate", value=args.rate)
+    if args.trials is not None and not 1 <= args.trials <= 10000:
+        raise ConfigError("must be in [1, 10000]", field="--trials", value=args.trials)
+    for name in ("duration", "trial_seconds", "session_seconds"):
+        v = getattr(args, name)
+        if v is not None and not (math.isfinite(v) and 0 < v <= MAX_DURATION_S):
+            raise ConfigError(f"must be a number in (0, {MAX_DURATION_S:g}] s",
+                              field="--" + name.replace("_", "-"), value=v)
+    for name in ("port", "control_port"):
+        v = getattr(args, name)
+        if not 0 <= v <= 65535:
+            raise ConfigError("must be a port number in [0, 65535]", field="--" + name.replace("_", "-"),
+                              value=v)
     ds = Dataset(args.out, create=True)
     if args.operator == "synthetic":
         written = _synthetic(args, ds)
@@ -85,9 +110,9 @@ def _synthetic(args, ds) -> list:
 
     args.task = args.task or "tissue_division"
     if args.task not in TASKS:
-        raise ValueError(f"--task = {args.task!r}: the synthetic surgeon knows {sorted(TASKS)}")
+        raise ConfigError(f"--task = {args.task!r}: the synthetic surgeon knows {sorted(TASKS)}")
     if not 0.0 <= args.skill <= 1.0:
-        raise ValueError(f"--skill = {args.skill!r}: must be in [0, 1]")
+        raise ConfigError(f"--skill = {args.skill!r}: must be in [0, 1]")
     prof = make_profile(args.subject or "S", args.skill, args.seed)
     base = None
     if args.scenario:
@@ -100,6 +125,7 @@ def _synthetic(args, ds) -> list:
     args.trials = args.trials or 1
     for i in range(args.trials):
         plan = generate_trial(args.task, prof, i, 100.0)
+        plan.meta.trial_number = ds.next_trial_number(plan.meta.subject, plan.meta.task)
         path = ds.path_for(plan.meta)
         path.parent.mkdir(parents=True, exist_ok=True)
 
@@ -114,13 +140,20 @@ def _synthetic(args, ds) -> list:
 
 
 def _browser(args, ds) -> list:
-    from pydrake.geometry import Meshcat, MeshcatParams
-
+    from iras_drake.diagram.visualizer import local_meshcat
     from iras_drake.experiments.browser import run_browser_session
+    from iras_drake.operator.browser_teleop import teleop_channel
+    from iras_drake.web.control import ControlServer
 
-    meshcat = Meshcat(MeshcatParams(host="localhost", port=args.port))
-    return run_browser_session(meshcat, ds, args.subject or "P1", task=args.task or "free",
-                               skill_level=args.skill_level, rate_hz=args.rate, max_trials=args.trials,
-                               max_trial_s=args.trial_seconds, session_s=args.session_seconds,
-                               auto_start=args.auto_start, realtime=not args.no_realtime,
-                               log=lambda m: print(m, file=sys.stderr))
+    meshcat = local_meshcat(args.port, args.host)
+    channel = teleop_channel()
+    with ControlServer(channel, host=args.host, port=args.control_port, title="iras record") as server:
+        # the only place the run's secret appears: the terminal, once
+        print(f"drive the instruments from {server.url()}", file=sys.stderr, flush=True)
+        print(f"(view only, no key: {server.base_url()} ; the trainer in Meshcat: {meshcat.web_url()})",
+              file=sys.stderr, flush=True)
+        return run_browser_session(channel, ds, args.subject or "P1", task=args.task or "free",
+                                   skill_level=args.skill_level, rate_hz=args.rate, max_trials=args.trials,
+                                   max_trial_s=args.trial_seconds, session_s=args.session_seconds,
+                                   auto_start=args.auto_start, realtime=not args.no_realtime,
+                                   log=lambda m: print(m, file=sys.stderr), meshcat=meshcat)

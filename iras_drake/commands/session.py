@@ -53,6 +53,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--recognizer", help="a stacked-HMM folder instead of training one")
     p.add_argument("--scenario", help="a training scenario YAML (default: diagrams/training_session.yaml)")
     p.add_argument("--meshcat", action="store_true", help="show the trials in Meshcat and write replay.html")
+    p.add_argument("--host", default=None,
+                   help="Meshcat host (default 127.0.0.1; another host is reachable from other machines)")
     p.add_argument("--stop-after", type=int, default=None, help="stop after this many trials (resume later)")
     p.add_argument("--json", action="store_true", help="print the figures as one JSON object")
 
@@ -71,7 +73,12 @@ def run(args: argparse.Namespace) -> int:
     cfg = from_dict(SessionConfig, {**to_dict(base), **over})
     if args.trainee:
         return _run_trainee(args, cfg)
-    result = run_session(cfg, stop_after=args.stop_after)
+    meshcat = None
+    if cfg.meshcat:
+        from iras_drake.diagram.visualizer import local_meshcat
+
+        meshcat = local_meshcat(host=args.host)
+    result = run_session(cfg, stop_after=args.stop_after, meshcat=meshcat)
     if args.stop_after is not None and len(result.trials) < len(cfg.curriculum()):
         print(f"stopped after {len(result.trials)} of {len(cfg.curriculum())} trials; run the same "
               f"command without --stop-after to resume ({Path(cfg.out) / 'session.json'})")
@@ -82,10 +89,12 @@ def run(args: argparse.Namespace) -> int:
         return 0
     print(f"session of {cfg.trainee} (skill {cfg.trainee_skill}): {figs['trials']} trials in "
           f"{figs['session_s']:.0f} s")
-    for phase, dev in figs["deviation_mm"].items():
+    for phase, dev in figs.get("deviation_mm", {}).items():
         print(f"  mean tip deviation from the expert model, {phase}: {dev:.1f} mm")
-    print(f"  largest cue force: {figs['max_cue_force_n']:.2f} N")
-    print(f"report: {figs['report']}")
+    if "max_cue_force_n" in figs:
+        print(f"  largest cue force: {figs['max_cue_force_n']:.2f} N")
+    if figs.get("report"):
+        print(f"report: {figs['report']}")
     print(f"trials: {Path(cfg.out) / 'trials'}", file=sys.stderr)
     return 0
 

@@ -6,6 +6,8 @@ import argparse
 import json
 import sys
 
+from iras_drake.errors import ConfigError
+
 NAME = "synth"
 HELP = "write the thesis' synthetic cohorts (tissue division, clip deployment, cholecystectomy)"
 DESCRIPTION = (
@@ -65,9 +67,9 @@ def run(args: argparse.Namespace) -> int:
     from iras_drake.data.synthetic import COHORTS, cohort_profiles, generate_trial
 
     if args.rate is not None and not args.rate > 0:
-        raise ValueError(f"--rate = {args.rate!r}: must be > 0 Hz")
+        raise ConfigError(f"--rate = {args.rate!r}: must be > 0 Hz")
     if args.limit is not None and args.limit < 1:
-        raise ValueError(f"--limit = {args.limit!r}: must be >= 1")
+        raise ConfigError(f"--limit = {args.limit!r}: must be >= 1")
     from iras_drake.data.cohorts import LAYOUT_COHORTS
 
     if args.cohort in LAYOUT_COHORTS:

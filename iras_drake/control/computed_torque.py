@@ -17,7 +17,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from iras_drake.config import check, check_nonneg, check_positive
+from iras_drake.budget import check_cost
+from iras_drake.config import check, check_positive, check_range
 
 
 @dataclass
@@ -48,7 +49,8 @@ class ComputedTorqueConfig:
     inner_pd: bool = False
 
     def __post_init__(self) -> None:
-        check_positive("controller.rate_hz", self.rate_hz)
+        # 10 Hz .. 100 kHz (the thesis' controller ran at 20 kHz)
+        check_cost("controller.rate_hz", self.rate_hz, 10.0, 1e5, "Hz")
         known = ("pitch", "yaw", "roll", "translation", "grasp")
         for k, v in self.omega.items():
             check(k in known, "controller.omega", k, f"unknown joint; known: {list(known)}")
@@ -56,11 +58,12 @@ class ComputedTorqueConfig:
             check(v / self.rate_hz < 0.5, f"controller.omega.{k}", v,
                   f"too high for a {self.rate_hz} Hz loop (need omega / rate < 0.5)")
         self.omega = {k: float(self.omega.get(k, 120.0)) for k in known}
-        check_positive("controller.zeta", self.zeta)
-        check_nonneg("controller.ki", self.ki)
-        check_nonneg("controller.integral_limit", self.integral_limit)
-        check_positive("controller.inertia_scale", self.inertia_scale)
-        check_nonneg("controller.friction_scale", self.friction_scale)
+        check_range("controller.zeta", self.zeta, 0.05, 10.0)
+        # ki (1/s^3): stable below about omega^3 / zeta; 1e300 let the grasp run to 1.8 rad
+        check_range("controller.ki", self.ki, 0.0, 1e7, "1/s^3")
+        check_range("controller.integral_limit", self.integral_limit, 0.0, 1.0, "rad*s")
+        check_range("controller.inertia_scale", self.inertia_scale, 0.1, 10.0)
+        check_range("controller.friction_scale", self.friction_scale, 0.0, 5.0)
         check(self.friction_velocity in ("desired", "measured"), "controller.friction_velocity",
               self.friction_velocity, "must be 'desired' or 'measured'")
 

@@ -182,6 +182,11 @@ class SupervisorConfig:
     natural frequency ``1 / hold_time_constant_s``; the hold engages at the latest ``brake_max_s``
     after the stop (a hand still on the handle can keep it creeping). ``overspeed_time_constant_s``:
     the braking of a joint faster than ``max_velocity``.
+
+    Travel and speed faults (whatever the controller does): ``soft_limit_fraction`` (-, in
+    [0.005, 0.2]; default 0.02 = 2 % of each joint's range inside each end) places the soft
+    limits; a joint beyond one, or faster than ``fault_speed_factor`` x ``max_velocity`` (-, in
+    [1, 10]), latches a fault and its arm holds, so no gain carries a joint to its hard travel.
     """
 
     max_effort: tuple[float, ...] = (5.0, 5.0, 0.5, 20.0, 1.0)
@@ -194,6 +199,9 @@ class SupervisorConfig:
     brake_max_s: float = 0.02
     overspeed_time_constant_s: float = 0.02
     period_s: float = 0.001
+    soft_limit_fraction: float = 0.02
+    fault_speed_factor: float = 2.0
+    grasp_closed_is_rest: bool = True
 
     def __post_init__(self) -> None:
         _check_tuple("supervisor.max_effort", self.max_effort, 0.0, 100.0)
@@ -206,6 +214,8 @@ class SupervisorConfig:
         _check_range("supervisor.brake_max_s", self.brake_max_s, 0.0, 10.0)
         _check_range("supervisor.overspeed_time_constant_s", self.overspeed_time_constant_s, 1e-4, 1.0)
         _check_range("supervisor.period_s", self.period_s, 1e-5, 0.05)
+        _check_range("supervisor.soft_limit_fraction", self.soft_limit_fraction, 0.005, 0.2)
+        _check_range("supervisor.fault_speed_factor", self.fault_speed_factor, 1.0, 10.0)
         check(self.hold_time_constant_s >= self.period_s, "supervisor.hold_time_constant_s",
               self.hold_time_constant_s, f"must be >= period_s = {self.period_s} (stable braking)")
 

@@ -7,8 +7,20 @@ may reach the motors plus flags. In order:
 
 1. Non-finite inputs never pass: a NaN/inf command entry stops its arm (as below); a non-finite
    state sample is replaced by the last finite one and the arm's output is the last finite
-   gravity hold; a non-finite presence or e-stop reads as "hand gone" / "stop". The ``fault``
-   flag is raised for every period with a non-finite input.
+   gravity hold; a non-finite presence or e-stop reads as "hand gone" / "stop". A ``health``
+   input (any monitored model or estimator output, e.g. the intention estimator's fault) that
+   is non-finite or > 0.5 stops both arms. The ``fault`` flag is raised for every period with a
+   non-finite input, and the first occurrence of each kind is reported in :attr:`SupervisorLaw.faults`.
+1b. Travel and speed (whatever the controller's gains): a joint past its soft limit
+   (``soft_limit_fraction`` of its range inside each end, default 2 %) or faster than
+   ``fault_speed_factor`` x ``max_velocity`` latches a limit fault on its arm: the arm stops
+   and holds as in 2. (in both modes), the ``fault`` and ``limit_fault`` flags stay raised, and
+   only :meth:`SupervisorLaw.clear_fault` (or :meth:`reset`) releases it. The hold pose is
+   clamped inside the soft limits, so the hold pulls the joint back from its hard travel.
+   Exception (``grasp_closed_is_rest``, default on): the grasp's closed end (jaws shut, 0 rad)
+   is where a grasper rests during normal use (recorded experts hold it there for much of a
+   trial), so its soft limit lies the same margin *beyond* that end: closing the jaws is normal,
+   being driven past the closed stop faults.
 2. Stop (hand off the handle, or e-stop for both arms): in the ``active`` mode the arm brakes with
    ``-M v / hold_time_constant_s`` on top of the gravity hold until every joint is slower than
    ``rest_speed`` (or for at most ``brake_max_s``, when a hand still pushes); then it holds the
@@ -20,7 +32,7 @@ may reach the motors plus flags. In order:
 5. Every output is clipped to ``max_effort``.
 
 Flags (:data:`FLAG_NAMES`): fault, estop, stop_left, stop_right, holding_left, holding_right,
-saturated, overspeed, in_wall (1.0 or 0.0).
+saturated, overspeed, in_wall, limit_fault (1.0 or 0.0).
 """
 
 from __future__ import annotations
@@ -33,7 +45,8 @@ from iras_drake.control.config import SupervisorConfig
 from iras_drake.conventions import JOINT_LOWER, JOINT_UPPER, N_ARM_JOINTS, N_JOINTS
 
 FLAG_NAMES = ("fault", "estop", "stop_left", "stop_right", "holding_left", "holding_right",
-              "saturated", "overspeed", "in_wall")
+              "saturated", "overspeed", "in_wall", "limit_fault")
+_MAX_FAULT_REPORTS = 32
 
 
 def _ten(t) -> np.ndarray:
@@ -77,6 +90,18 @@ class SupervisorLaw:
                                 else np.asarray(default_inertia, dtype=float))
         self._wall_lo = self.lower + self.wall_width
         self._wall_hi = self.upper - self.wall_width
+        margin = cfg.soft_limit_fraction * (self.upper - self.lower)
+        self.soft_lower = self.lower + margin
+        self.soft_upper = self.upper - margin
+        if cfg.grasp_closed_is_rest:  # jaws closed is where a grasper rests, not a runaway
+            g = np.arange(N_ARM_JOINTS - 1, N_JOINTS, N_ARM_JOINTS)
+            self.soft_lower[g] = self.lower[g] - margin[g]
+        self.fault_speed = cfg.fault_speed_factor * self.max_velocity
+        # the fast path needs no limit logic strictly inside both the walls and the soft limits
+        self._fast_lo = np.maximum(self._wall_lo, self.soft_lower)
+        self._fast_hi = np.minimum(self._wall_hi, self.soft_upper)
+        self._fast_v = np.minimum(self.max_velocity, self.fault_speed)
+        self.faults: list[str] = []
         self.reset()
 
     def reset(self) -> None:
@@ -87,15 +112,31 @@ class SupervisorLaw:
         self._holding = np.zeros(2, dtype=bool)
         self._q_hold = np.zeros(N_JOINTS)
         self._brake_t = np.zeros(2)
+        self._latched = np.zeros(2, dtype=bool)
         self.flags = np.zeros(len(FLAG_NAMES))
+        self.faults = []
 
-    STATE_SIZE = 1 + 10 + 10 + 10 + 2 + 10 + 2
+    def clear_fault(self) -> None:
+        """Release a latched limit fault (an operator's acknowledgement); the arms run again."""
+        self._latched[:] = False
+
+    @property
+    def limit_fault(self) -> np.ndarray:
+        """Per arm: a latched travel/speed fault holds it (2,) bool."""
+        return self._latched.copy()
+
+    def _report(self, text: str) -> None:
+        if text not in self.faults and len(self.faults) < _MAX_FAULT_REPORTS:
+            self.faults.append(text)
+
+    STATE_SIZE = 1 + 10 + 10 + 10 + 2 + 10 + 2 + 2
 
     def get_state(self) -> np.ndarray:
-        """``[init, q_last, v_last, bias_last, holding (2), q_hold, braking time (2)]`` (45,)."""
+        """``[init, q_last, v_last, bias_last, holding (2), q_hold, braking time (2), latched (2)]`` (47,)."""
         q = np.zeros(N_JOINTS) if self._q is None else self._q
         return np.concatenate([[0.0 if self._q is None else 1.0], q, self._v, self._bias,
-                               self._holding.astype(float), self._q_hold, self._brake_t])
+                               self._holding.astype(float), self._q_hold, self._brake_t,
+                               self._latched.astype(float)])
 
     def set_state(self, x) -> None:
         """Restore :meth:`get_state`'s vector."""
@@ -106,16 +147,31 @@ class SupervisorLaw:
         self._holding = x[31:33] > 0.5
         self._q_hold = x[33:43].copy()
         self._brake_t = x[43:45].copy()
+        self._latched = x[45:47] > 0.5
 
-    def step(self, command, q, v, presence=(1.0, 1.0), estop=0.0, bias=None, inertia=None) -> np.ndarray:
+    def step(self, command, q, v, presence=(1.0, 1.0), estop=0.0, bias=None, inertia=None,
+             health=None) -> np.ndarray:
         """Safe actuation (10,), N*m / N; also sets :attr:`flags`. ``inertia``: the mass-matrix
-        diagonal (10,) for braking, or a function returning it (called only when needed)."""
+        diagonal (10,) for braking, or a function returning it (called only when needed).
+        ``health``: monitored values (any length; non-finite or > 0.5 is a fault), or None."""
         with np.errstate(all="ignore"):  # overflow of absurd inputs is caught below, not warned
-            return self._step(command, q, v, presence, estop, bias, inertia)
+            if health is not None:
+                h = np.asarray(health, dtype=float)
+                if h.size and not (np.isfinite(h).all() and (h <= 0.5).all()):
+                    self._report("a monitored model/estimator output is non-finite or faulted "
+                                 f"({h.ravel()[:4].tolist()})")
+                    estop, health = 1.0, True
+                else:
+                    health = None
+            out = self._step(command, q, v, presence, estop, bias, inertia)
+            if health is not None:
+                self.flags[0] = 1.0
+                self.flags[1] = 0.0  # not an operator's e-stop
+            return out
 
     def _fast(self, command, q, v, presence, estop, bias):
         """The common case in a few array operations: all finite, hands on, no e-stop, no limit near."""
-        if self._q is None or self._holding.any() or bias is None:
+        if self._q is None or self._holding.any() or self._latched.any() or bias is None:
             return None
         c = np.asarray(command, dtype=float)
         q = np.asarray(q, dtype=float)
@@ -129,7 +185,7 @@ class SupervisorLaw:
         finite = all(np.isfinite(a).all() for a in (c, q, v, b))
         if not (finite and p[0] > 0.5 and p[1] > 0.5 and e <= 0.5):
             return None
-        if np.any(np.abs(v) > self.max_velocity) or np.any(q < self._wall_lo) or np.any(q > self._wall_hi):
+        if np.any(np.abs(v) > self._fast_v) or np.any(q < self._fast_lo) or np.any(q > self._fast_hi):
             return None
         self._q, self._v, self._bias = q.copy(), v.copy(), b.copy()
         out = np.minimum(np.maximum(c, -self.max_effort), self.max_effort)
@@ -162,6 +218,12 @@ class SupervisorLaw:
         bias_bad = ~np.isfinite(bias_in)
         fault = bool(cmd_bad.any() or state_bad.any() or pres_bad.any() or not np.isfinite(estop)
                      or bias_bad.any() or not np.all(np.isfinite(m)))
+        if fault:
+            kinds = (("actuation command", cmd_bad.any()), ("measured state", state_bad.any()),
+                     ("presence", pres_bad.any()), ("estop", not np.isfinite(estop)),
+                     ("gravity hold", bias_bad.any()), ("inertia", not np.all(np.isfinite(m))))
+            parts = [n for n, bad in kinds if bad]
+            self._report(f"non-finite {', '.join(parts)}")
         if self._q is None:
             self._q = np.where(state_bad, 0.5 * (self.lower + self.upper), q)
         q_use = np.where(state_bad, self._q, q)
@@ -176,9 +238,21 @@ class SupervisorLaw:
         out = np.where(cmd_bad, 0.0, command).astype(float)
         tc = cfg.hold_time_constant_s
         w = 1.0 / tc
+        beyond = (q_use < self.soft_lower) | (q_use > self.soft_upper)
+        too_fast = np.abs(v_use) > self.fault_speed
         for a in range(2):
             sl = slice(a * N_ARM_JOINTS, (a + 1) * N_ARM_JOINTS)
-            stop = e_stop or not present[a] or bool(cmd_bad[sl].any())
+            if not self._latched[a] and (beyond[sl].any() or too_fast[sl].any()):
+                self._latched[a] = True
+                self._holding[a] = False
+                self._brake_t[a] = 0.0
+                j = int(np.flatnonzero(beyond[sl] | too_fast[sl])[0]) + a * N_ARM_JOINTS
+                what = (f"position {q_use[j]:.4g} outside its soft limits [{self.soft_lower[j]:.4g}, "
+                        f"{self.soft_upper[j]:.4g}]" if beyond[j]
+                        else f"speed {v_use[j]:.4g} above {self.fault_speed[j]:.4g}")
+                self._report(f"joint {j}: {what}: the arm holds")
+            latched = bool(self._latched[a])
+            stop = e_stop or not present[a] or bool(cmd_bad[sl].any()) or latched
             flags[2 + a] = float(stop)
             if bool(state_bad[sl].any()):
                 out[sl] = bias_use[sl]
@@ -187,7 +261,7 @@ class SupervisorLaw:
                 self._holding[a] = False
                 self._brake_t[a] = 0.0
                 continue
-            if self.mode == "passive":
+            if self.mode == "passive" and not latched:
                 out[sl] = bias_use[sl]
                 self._holding[a] = False
                 continue
@@ -195,6 +269,8 @@ class SupervisorLaw:
             if not self._holding[a] and (at_rest or self._brake_t[a] >= cfg.brake_max_s):
                 self._holding[a] = True
                 self._q_hold[sl] = q_use[sl]
+                if latched:  # hold inside the soft limits: pull back from the hard travel
+                    self._q_hold[sl] = np.clip(q_use[sl], self.soft_lower[sl], self.soft_upper[sl])
             self._brake_t[a] += self.dt
             if self._holding[a]:
                 pd = w * w * (self._q_hold[sl] - q_use[sl]) - 2.0 * w * v_use[sl]
@@ -216,6 +292,9 @@ class SupervisorLaw:
         flags[6] = float(np.any(clipped != out))
         flags[7] = float(over.any())
         flags[8] = float(np.any(wall != 0.0))
+        flags[9] = float(self._latched.any())
+        if self._latched.any():
+            flags[0] = 1.0
         self.flags = flags
         return clipped
 

@@ -115,7 +115,7 @@ def read_csv(path: str | Path, meta: TrialMeta | None = None) -> Trial:
     """Read a trial CSV (and its sidecar if present); missing optional columns get defaults."""
     path = Path(path)
     if not path.is_file():
-        raise FileNotFoundError(f"{path}: no such CSV file")
+        raise TrialFormatError("no such CSV file", file=path)
     side = path.with_suffix(".json")
     events: list[Event] = []
     if side.is_file():

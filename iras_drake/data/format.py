@@ -44,7 +44,7 @@ import numpy as np
 from h5py import h5s
 
 from iras_drake.data.trial import TOOLS, Event, Trial, TrialMeta
-from iras_drake.errors import FileFormatError, IrasError
+from iras_drake.errors import DatasetError, FileFormatError, IrasError
 from iras_drake.trainer.kinematics import tip_pose_world
 
 SCHEMA_VERSION = 2
@@ -81,6 +81,22 @@ OPTIONAL_FIELDS.update(V2_FIELDS)
 LABEL_FIELDS: dict[str, str] = {"subtask": "subtask_names", "primitive": "primitive_names",
                                 "primitive_frame": "primitive_names"}
 EXTRA_PREFIX = "extra:"
+#: Largest plausible magnitude per field (SI). Recorded data are not held to the trainer's travel
+#: (an unwrapped roll of 40 rad or a gripper angle of -1.3 rad is valid); these bounds only refuse
+#: values no instrument produces (1e308, overflowed integers).
+PLAUSIBLE: dict[str, float] = {
+    "time": 1e7,            # s (115 days)
+    "measured_js": 1e4,     # rad (unwrapped roll), m
+    "setpoint_js": 1e4,
+    "measured_jv": 1e5,     # rad/s, m/s
+    "measured_cp": 1e3,     # m; quaternion entries
+    "measured_cf": 1e6,     # N, N*m
+    "footswitch": 1.0,
+    "tool_id": 1e3,
+    "subtask": 1e6,
+    "primitive": 1e6,
+    "extra": 1e9,           # any extra array
+}
 _EVENT_DTYPE = np.dtype([("time", "f8"), ("kind", "S32"), ("arm", "S16"), ("position", "f8", (3,)),
                          ("info", "S1024")])
 
@@ -91,6 +107,10 @@ _BROKEN: list = []  # h5py files whose write failed (closing them can crash HDF5
 
 class TrialFormatError(FileFormatError):
     """A trial file (or in-memory trial) that cannot be used; the message names file and field."""
+
+
+class TrialExistsError(DatasetError, FileExistsError):
+    """A trial file already exists where a new one would be written (never overwritten)."""
 
 
 class RecordingError(IrasError, OSError):
@@ -120,12 +140,42 @@ def meta_from_dict(d: dict, where: str = "meta") -> TrialMeta:
         if req not in d:
             raise TrialFormatError(f"{where}: missing field {req!r}")
     d = dict(d)
+    _check_meta_types(d, where)
     d["subtask_names"] = tuple(d.get("subtask_names", ()))
     d["primitive_names"] = tuple(d.get("primitive_names", ()))
     try:
         return TrialMeta(**d)
     except TypeError as exc:
         raise TrialFormatError(f"{where}: {exc}") from None
+
+
+def _is_int(v) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def _check_meta_types(d: dict, where: str) -> None:
+    """Types and ranges of the metadata fields; names the field and the value."""
+    def bad(name: str, why: str) -> TrialFormatError:
+        return TrialFormatError(why, file=where, field=name, value=d[name])
+
+    for name in ("subject", "skill_level", "task"):
+        if not isinstance(d[name], str) or not d[name].strip() or len(d[name]) > 200:
+            raise bad(name, "must be a non-empty string of at most 200 characters")
+    if not _is_int(d["trial_number"]) or not 0 <= d["trial_number"] < 10**6:
+        raise bad("trial_number", "must be an integer in [0, 1e6)")
+    r = d["rate_hz"]
+    if not (isinstance(r, int | float) and not isinstance(r, bool) and np.isfinite(r) and 0 < r <= 1e5):
+        raise bad("rate_hz", "must be a number in (0, 1e5] Hz")
+    for name in ("subtask_names", "primitive_names"):
+        if name in d and (not isinstance(d[name], list | tuple)
+                          or not all(isinstance(x, str) for x in d[name])):
+            raise bad(name, "must be a list of strings")
+    if "landmarks" in d and (not isinstance(d["landmarks"], dict)
+                             or not all(_is_int(v) and v >= 0 for v in d["landmarks"].values())):
+        raise bad("landmarks", "must map names to frame indices (integers >= 0)")
+    for name in ("units", "extra"):
+        if name in d and not isinstance(d[name], dict):
+            raise bad(name, "must be a JSON object")
 
 
 def _json_default(o):
@@ -179,6 +229,12 @@ def validate_arrays(arrays: dict[str, np.ndarray], meta: TrialMeta | None, where
             if i is not None:
                 raise TrialFormatError(f"{where}: field {name!r} has a non-finite value (NaN or inf) at "
                                        f"frame {start_frame + i}")
+            lim = PLAUSIBLE.get(name, PLAUSIBLE["extra"])
+            big = (np.abs(a.reshape(n, -1)) > lim).any(axis=1) if n else np.zeros(0, bool)
+            i = _first_bad(big)
+            if i is not None:
+                raise TrialFormatError(f"{where}: field {name!r} = {a[i].ravel().tolist()[:10]} at frame "
+                                       f"{start_frame + i} is implausible (|value| > {lim:g})")
     specs_dt = {k: v[1] for k, v in specs.items()}
     for name, a in arrays.items():
         a = np.asarray(a)
@@ -266,9 +322,9 @@ class TrialWriter:
                                  f"known {sorted(OPTIONAL_FIELDS)}")
         self.path = Path(path)
         if self.path.exists() and not overwrite:
-            raise FileExistsError(f"{self.path}: exists; refusing to overwrite a recording")
+            raise TrialExistsError("exists; refusing to overwrite a recording", file=self.path)
         if not self.path.parent.is_dir():
-            raise FileNotFoundError(f"{self.path.parent}: folder does not exist")
+            raise DatasetError("folder does not exist", file=self.path.parent)
         self.meta = meta
         self.flush_interval_s = float(flush_interval_s)
         self.min_free_bytes = int(min_free_bytes)
@@ -624,7 +680,7 @@ def save_trial(trial: Trial, path: str | Path, overwrite: bool = False,
     path = Path(path)
     validate_trial(trial, str(path))
     if path.exists() and not overwrite:
-        raise FileExistsError(f"{path}: exists; refusing to overwrite a trial")
+        raise TrialExistsError("exists; refusing to overwrite a trial", file=path)
     part = path.with_name(path.name + ".part")
     optional = tuple(n for n in OPTIONAL_FIELDS if getattr(trial, n) is not None)
     extra = {k: np.asarray(v).shape[1:] for k, v in trial.extra_arrays.items()}
@@ -675,29 +731,90 @@ def _trial_from_arrays(arrays: dict[str, np.ndarray], meta: TrialMeta, events: l
     return Trial(meta=meta, events=events, extra_arrays=extra, **kw)
 
 
-def _open_read(path: Path) -> h5py.File:
+def _stored_eof(path: Path) -> tuple[int, int] | None:
+    """(end-of-file address stored in the HDF5 superblock, actual size); None if not readable.
+
+    Reads superblock versions 2/3 (what ``libver="latest"`` writes) and 0/1 at offset 0.
+    """
     try:
-        return h5py.File(path, "r", libver="latest", swmr=True)
+        with open(path, "rb") as fh:
+            head = fh.read(128)
+            size = os.fstat(fh.fileno()).st_size
     except OSError:
+        return None
+    if len(head) < 9 or head[:8] != b"\x89HDF\r\n\x1a\n":
+        return None
+    ver = head[8]
+    if ver in (2, 3) and len(head) >= 12:
+        so = head[9]
+        off = 12 + 2 * so
+    elif ver in (0, 1) and len(head) >= 16:
+        so = head[13]
+        off = 24 + (4 if ver == 1 else 0) + 2 * so
+    else:
+        return None
+    if so not in (2, 4, 8) or len(head) < off + so:
+        return None
+    return int.from_bytes(head[off: off + so], "little"), size
+
+
+def _open_read(path: Path, wait_s: float = 2.0) -> h5py.File:
+    """Open for reading without SWMR first (fails at once on a truncated file); SWMR only for a
+    file that is being written (or was killed while written), after checking that the file's
+    end is where its superblock says, so the open cannot hang."""
+    try:
         return h5py.File(path, "r")
+    except OSError as exc:
+        first = exc
+    if "truncated" in str(first):
+        raise TrialFormatError(f"truncated HDF5 file ({str(first).splitlines()[0]})", file=path)
+    deadline = _time.monotonic() + wait_s
+    while True:  # a file being written catches up within a flush interval; a cut file never does
+        eof = _stored_eof(path)
+        if eof is None:
+            raise TrialFormatError(f"not a readable HDF5 trial file ({str(first).splitlines()[0]})",
+                                   file=path)
+        if eof[0] <= eof[1]:
+            break
+        if _time.monotonic() > deadline:
+            raise TrialFormatError(f"truncated HDF5 file: {eof[1]} bytes, its superblock says "
+                                   f"{eof[0]}", file=path)
+        _time.sleep(0.05)
+    return h5py.File(path, "r", libver="latest", swmr=True)
 
 
 def _open_trial(path: Path) -> h5py.File:
     """Open a trial file for reading; a missing or unreadable file is a clear error."""
     if not path.is_file():
-        raise FileNotFoundError(f"{path}: no such trial file")
+        raise TrialFormatError("no such trial file", file=path)
     try:
         return _open_read(path)
     except OSError as exc:
         raise TrialFormatError(f"{path}: not a readable HDF5 trial file ({exc})") from None
 
 
+_H5_ERRORS = (OSError, RuntimeError, KeyError, TypeError, ValueError, IndexError)
+
+
 def read_header(path: str | Path) -> dict:
     """Schema version, metadata, frame count and completeness of a trial file, without the frames."""
     path = Path(path)
-    f = _open_trial(path)
-    with f:
+    return _guarded(_read_header, path)
+
+
+def _read_header(path: Path) -> dict:
+    with _open_trial(path) as f:
         return _header(f, path)
+
+
+def _guarded(fn, path: Path, *args):
+    """``fn(path, *args)`` with HDF5's own exceptions for damaged internals turned into the family."""
+    try:
+        return fn(path, *args)
+    except IrasError:
+        raise
+    except _H5_ERRORS as exc:  # HDF5 internals damaged beyond the structure checks
+        raise TrialFormatError(f"damaged HDF5 content ({type(exc).__name__}: {exc})", file=path) from None
 
 
 def _header(f: h5py.File, path: Path) -> dict:
@@ -707,6 +824,11 @@ def _header(f: h5py.File, path: Path) -> dict:
     ver = f.attrs.get("schema_version")
     if ver is None:
         raise TrialFormatError(f"{path}: missing attribute 'schema_version'")
+    if isinstance(ver, np.ndarray) and ver.shape == ():
+        ver = ver[()]
+    if isinstance(ver, bool | np.bool_) or not isinstance(ver, int | np.integer) or ver < 1:
+        raise TrialFormatError("must be an integer >= 1", file=path, field="schema_version",
+                               value=ver.tolist() if isinstance(ver, np.ndarray) else ver)
     ver = int(ver)
     if ver > SCHEMA_VERSION:
         raise TrialFormatError(f"{path}: schema_version {ver} is newer than this code supports "
@@ -721,8 +843,33 @@ def _header(f: h5py.File, path: Path) -> dict:
     for ds in ("frames", "events", "status"):
         if ds not in f:
             raise TrialFormatError(f"{path}: missing dataset {ds!r}")
-    complete = bool(f["status"][0] == 1)
-    n = int(f["frames"].shape[0])
+        if not isinstance(f[ds], h5py.Dataset):
+            raise TrialFormatError("must be a dataset, not a group", file=path, field=ds)
+    status = f["status"]
+    if status.shape != (1,) or status.dtype.kind not in "iu":
+        raise TrialFormatError("must be one integer (0 recording, 1 closed)", file=path, field="status",
+                               value=f"shape {status.shape}, dtype {status.dtype}")
+    st = int(status[0])
+    if st not in (0, 1):
+        raise TrialFormatError("must be 0 (recording) or 1 (closed)", file=path, field="status", value=st)
+    complete = st == 1
+    frames = f["frames"]
+    if frames.ndim != 2 or frames.dtype.kind not in "fiu":
+        raise TrialFormatError("must be a 2-D numeric table", file=path, field="frames",
+                               value=f"shape {frames.shape}, dtype {frames.dtype}")
+    ev = f["events"]
+    missing = [k for k in _EVENT_DTYPE.names if ev.dtype.names is None or k not in ev.dtype.names]
+    if ev.ndim != 1 or missing:
+        raise TrialFormatError(f"must be a 1-D table with fields {list(_EVENT_DTYPE.names)}", file=path,
+                               field="events", value=f"shape {ev.shape}, dtype {ev.dtype}")
+    for k in ("time", "position"):
+        if ev.dtype[k].base.kind != "f" or ev.dtype[k].shape != _EVENT_DTYPE[k].shape:
+            raise TrialFormatError("wrong dtype", file=path, field=f"events.{k}", value=str(ev.dtype[k]))
+    for k in ("kind", "arm", "info"):
+        if ev.dtype[k].kind != "S" or ev.dtype[k].shape != ():
+            raise TrialFormatError("must be a byte string", file=path, field=f"events.{k}",
+                                   value=str(ev.dtype[k]))
+    n = int(frames.shape[0])
     if not complete and n:
         n -= _unwritten_tail(f["frames"][()])
     return {"schema_version": ver, "meta": meta, "n_frames": n, "complete": complete}
@@ -737,7 +884,24 @@ def _unwritten_tail(table: np.ndarray) -> int:
 def load_trial(path: str | Path, allow_incomplete: bool = True) -> Trial:
     """Read and validate a trial file. An unfinished recording (killed or still running) loads its
     flushed frames with ``meta.extra["complete"] = False`` unless ``allow_incomplete`` is False."""
-    path = Path(path)
+    return _guarded(_load_trial, Path(path), allow_incomplete)
+
+
+def _check_columns(columns, path: Path) -> None:
+    if not isinstance(columns, dict) or not columns:
+        raise TrialFormatError("must be a JSON object of fields", file=path, field="columns",
+                               value=columns)
+    for name, c in columns.items():
+        ok = (isinstance(c, dict) and _is_int(c.get("start")) and _is_int(c.get("stop"))
+              and 0 <= c["start"] < c["stop"] <= 10**5 and isinstance(c.get("shape", []), list)
+              and all(_is_int(x) and 0 < x <= 10**4 for x in c.get("shape", []))
+              and c.get("dtype", "f8") in ("f8", "u1", "i2", "i4"))
+        if not ok:
+            raise TrialFormatError("must be {start, stop, shape, dtype} with 0 <= start < stop",
+                                   file=path, field=f"columns.{name}", value=c)
+
+
+def _load_trial(path: Path, allow_incomplete: bool) -> Trial:
     f = _open_trial(path)
     with f:
         h = _header(f, path)
@@ -750,6 +914,7 @@ def load_trial(path: str | Path, allow_incomplete: bool = True) -> Trial:
             columns = json.loads(f.attrs["columns"])
         except (json.JSONDecodeError, TypeError) as exc:
             raise TrialFormatError(f"{path}: attribute 'columns' is not valid JSON ({exc})") from None
+        _check_columns(columns, path)
         for name in REQUIRED_FIELDS:
             if name not in columns:
                 raise TrialFormatError(f"{path}: missing field {name!r}")
@@ -784,12 +949,16 @@ def load_trial(path: str | Path, allow_incomplete: bool = True) -> Trial:
     for e in ev:
         try:
             info = json.loads(e["info"].decode() or "{}")
-        except json.JSONDecodeError:
-            raise TrialFormatError(f"{path}: field 'events.info' is not valid JSON") from None
-        events.append(Event(float(e["time"]), e["kind"].decode(), e["arm"].decode(),
+            kind, arm = e["kind"].decode(), e["arm"].decode()
+        except (json.JSONDecodeError, UnicodeDecodeError):
+            raise TrialFormatError(f"{path}: field 'events' holds text that is not UTF-8 JSON") from None
+        if not isinstance(info, dict):
+            raise TrialFormatError("must be a JSON object", file=path, field="events.info", value=info)
+        events.append(Event(float(e["time"]), kind, arm,
                             tuple(float(x) for x in e["position"]), info))
-    if not np.all(np.isfinite([e.time for e in events])):
-        raise TrialFormatError(f"{path}: field 'events.time' has a non-finite value")
+    if not np.all(np.isfinite([e.time for e in events])) or not np.all(
+            np.isfinite([e.position for e in events])):
+        raise TrialFormatError(f"{path}: field 'events' has a non-finite time or position")
     meta.extra = dict(meta.extra)
     meta.extra["complete"] = h["complete"]
     del trimmed

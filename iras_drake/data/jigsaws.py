@@ -408,7 +408,7 @@ def export_jigsaws(trials: list[Trial], out_dir: str | Path, task_name: str | No
     and any GRS in ``meta.extra`` (``NA`` when unknown).
     """
     if not trials:
-        raise ValueError("trials: nothing to export")
+        raise DatasetError("nothing to export", field="trials")
     task = task_name or "".join(w.capitalize() for w in re.split(r"[_\W]+", trials[0].meta.task) if w)
     root = Path(out_dir) / task
     (root / "kinematics" / "AllGestures").mkdir(parents=True, exist_ok=True)

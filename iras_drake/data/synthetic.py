@@ -46,6 +46,7 @@ import numpy as np
 from iras_drake.conventions import ARMS, JOINT_LOWER, JOINT_UPPER, N_ARM_JOINTS
 from iras_drake.data.landmarks import Landmarks, default_landmarks
 from iras_drake.data.trial import TOOLS, Event, Trial, TrialMeta
+from iras_drake.errors import ConfigError
 from iras_drake.trainer.kinematics import joints_from_tip_world, tip_pose_world
 
 OPEN = 0.70  # rad, jaws/handle open (limit 60 deg = 1.047 rad)
@@ -299,11 +300,11 @@ def skill_level_of(skill: float) -> str:
 def make_profile(subject: str, skill: float, seed: int, skill_level: str | None = None) -> SurgeonProfile:
     """A subject whose style parameters derive deterministically from ``seed`` and ``skill``."""
     if not isinstance(subject, str) or not subject:
-        raise ValueError(f"subject = {subject!r}: must be a non-empty string")
+        raise ConfigError(f"subject = {subject!r}: must be a non-empty string")
     if not (isinstance(skill, int | float) and 0.0 <= float(skill) <= 1.0):
-        raise ValueError(f"skill = {skill!r}: must be a number in [0, 1]")
+        raise ConfigError(f"skill = {skill!r}: must be a number in [0, 1]")
     if not isinstance(seed, int | np.integer) or seed < 0:
-        raise ValueError(f"seed = {seed!r}: must be a non-negative integer")
+        raise ConfigError(f"seed = {seed!r}: must be a non-negative integer")
     skill = float(skill)
     u = 1.0 - skill
     r = np.random.default_rng([int(seed), 7919])
@@ -530,11 +531,11 @@ def generate_trial(task: str, profile: SurgeonProfile, trial_number: int, rate_h
     if task not in TASKS:
         raise KeyError(f"task = {task!r}: unknown; known: {sorted(TASKS)}")
     if not isinstance(trial_number, int | np.integer) or trial_number < 0:
-        raise ValueError(f"trial_number = {trial_number!r}: must be a non-negative integer")
+        raise ConfigError(f"trial_number = {trial_number!r}: must be a non-negative integer")
     spec = TASKS[task]
     rate = float(spec.rate_hz if rate_hz is None else rate_hz)
     if not (np.isfinite(rate) and rate > 0):
-        raise ValueError(f"rate_hz = {rate_hz!r}: must be a finite number > 0")
+        raise ConfigError(f"rate_hz = {rate_hz!r}: must be a finite number > 0")
     lm = landmarks or default_landmarks()
     rng = _seed_for(profile, task, int(trial_number))
     plans, phase_t, segments, events = _plan_trial(spec, profile, rng, lm)

@@ -25,6 +25,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import Diagram, DiagramBuilder, OutputPort
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, PassThrough
 
+from iras_drake.budget import check_budget
 from iras_drake.control.force_control import axis_radii
 from iras_drake.conventions import N_JOINTS
 from iras_drake.diagram.control import (
@@ -51,6 +52,7 @@ from iras_drake.diagram.sources import (
 )
 from iras_drake.diagram.station import SimulatedStation, StationHandles, add_station
 from iras_drake.diagram.visualizer import VisualizerHandles, add_visualizer, local_meshcat
+from iras_drake.errors import ConfigError, ModelError
 from iras_drake.scenario import Scenario
 from iras_drake.systems.trial_player import TrialPlan
 from iras_drake.trainer.trajectory import JointTrajectory
@@ -273,7 +275,7 @@ def _passive_chain(builder, sc: Scenario, p: Parts, estop, f_des: OutputPort) ->
 def _haptic(builder, sc: Scenario, p: Parts, estop, operator=None) -> _Wired:
     mode = sc.mode
     if p.hand.intended_state is None and mode == "friction_id":
-        raise ValueError(f"hand.mode = {sc.hand.mode!r}: the friction_id mode needs 'intent' "
+        raise ConfigError(f"hand.mode = {sc.hand.mode!r}: the friction_id mode needs 'intent' "
                          "(the simulated user pushes the handle)")
     log: dict[str, OutputPort] = {}
     if mode == "passive":
@@ -313,7 +315,7 @@ def _haptic(builder, sc: Scenario, p: Parts, estop, operator=None) -> _Wired:
 
 def _acquisition(builder, sc: Scenario, p: Parts, estop, operator=None) -> _Wired:
     if p.hand.intended_state is None:
-        raise ValueError(f"hand.mode = {sc.hand.mode!r}: acquisition needs the 'intent' mode")
+        raise ConfigError(f"hand.mode = {sc.hand.mode!r}: acquisition needs the 'intent' mode")
     _intent_from_plan(builder, p, TrialPlan.still(np.zeros(N_JOINTS)), operator)
     if sc.acquisition.hold == "gravity_off":  # the unpowered trainer, gravity perfectly compensated
         return _Wired(None, None)
@@ -328,17 +330,17 @@ def _training(builder, sc: Scenario, p: Parts, estop, operator=None) -> _Wired:
 
     cfg = sc.training
     if cfg is None:
-        raise ValueError("mode = 'training' needs a training: section (skill_model, recognizer)")
+        raise ConfigError("mode = 'training' needs a training: section (skill_model, recognizer)")
     if p.hand.intended_state is None:
-        raise ValueError(f"hand.mode = {sc.hand.mode!r}: the training loop needs 'intent' "
+        raise ConfigError(f"hand.mode = {sc.hand.mode!r}: the training loop needs 'intent' "
                          "(the simulated trainee's hand)")
     skill_path = resolve_path(cfg.skill_model)
     if not skill_path.exists():
-        raise FileNotFoundError(f"training.skill_model = {cfg.skill_model!r}: no model folder there")
+        raise ModelError(f"training.skill_model = {cfg.skill_model!r}: no model folder there")
     model = SkillModel.load(skill_path)
     names = tuple(model.meta.get("subtask_names") or model.subtasks.keys())
     if not model.subtasks:
-        raise ValueError(f"training.skill_model = {cfg.skill_model!r}: the model has no subtasks "
+        raise ModelError(f"training.skill_model = {cfg.skill_model!r}: the model has no subtasks "
                          f"(task {model.task!r}); the training loop needs one model per subtask")
     st = p.station
     # guided replay: GMR reference -> computed torque -> active supervisor
@@ -398,11 +400,12 @@ def build_diagram(scenario: Scenario, meshcat=None, operator=None) -> BuiltDiagr
     """
     sc = scenario
     if sc.mode not in COMPOSERS:
-        raise ValueError(f"scenario.mode = {sc.mode!r}: must be one of {sorted(COMPOSERS)}")
+        raise ConfigError(f"scenario.mode = {sc.mode!r}: must be one of {sorted(COMPOSERS)}")
     if sc.mode == "friction_id" and sc.friction_id is None:
         from iras_drake.control.config import FrictionIdConfig
 
         sc = dataclasses.replace(sc, friction_id=FrictionIdConfig())
+    check_budget(sc)  # steps and memory of the run, before anything is built
     builder = DiagramBuilder()
     plant_cfg = sc.plant
     if sc.mode == "acquisition" and sc.acquisition.hold == "gravity_off":

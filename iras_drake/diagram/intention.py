@@ -12,6 +12,7 @@ from pydrake.systems.primitives import ConstantVectorSource
 from iras_drake.control.config import HapticCueConfig
 from iras_drake.control.intent_cue import IntentAwareCueLaw, subtask_paths
 from iras_drake.diagram.station import StationHandles
+from iras_drake.errors import ModelError
 from iras_drake.systems.gating import gated
 from iras_drake.systems.intent_cue import IntentAwareCue
 
@@ -51,7 +52,7 @@ def add_estimator_and_cue(builder: DiagramBuilder, config, cue_config: HapticCue
 
         rec_path = resolve_path(config.recognizer)
         if not model_exists(rec_path):
-            raise FileNotFoundError(f"training.recognizer = {config.recognizer!r}: no saved model there")
+            raise ModelError(f"training.recognizer = {config.recognizer!r}: no saved model there")
         estimator = builder.AddNamedSystem("intention_estimator", IntentionEstimator(
             StackedHMM.load(rec_path), config.estimator_rate_hz))
         builder.Connect(station.state, estimator.GetInputPort("state"))

@@ -9,6 +9,7 @@ from pydrake.systems.framework import DiagramBuilder, OutputPort
 from pydrake.systems.primitives import Demultiplexer, TrajectorySource
 
 from iras_drake.conventions import N_JOINTS
+from iras_drake.errors import ModelError
 from iras_drake.systems.trial_player import SIGNALS, TrialPlan, TrialPlayer, joint_spline
 from iras_drake.trainer.trajectory import JointTrajectory, builtin_trajectory, load_trajectory_csv
 
@@ -28,7 +29,7 @@ def reference_trajectory(config) -> JointTrajectory:
 
     path = resolve_path(config.path)
     if not path.exists():
-        raise FileNotFoundError(f"trajectory.path = {config.path!r}: no skill model there")
+        raise ModelError(f"trajectory.path = {config.path!r}: no skill model there")
     gmr = GmrTrajectory(SkillModel.load(path), config.duration_s if config.duration_s > 0 else None)
     t = np.arange(0.0, gmr.duration_s + 0.5 / config.rate_hz, 1.0 / config.rate_hz)
     q = np.array([gmr.evaluate(min(ti, gmr.duration_s))[0] for ti in t])

@@ -18,10 +18,19 @@ class VisualizerHandles:
     visualizer: MeshcatVisualizer
 
 
-def local_meshcat(port: int | None = None) -> Meshcat:
-    """A Meshcat bound to localhost only (Meshcat has no authentication)."""
-    return Meshcat(MeshcatParams(host="localhost", port=port) if port is not None
-                   else MeshcatParams(host="localhost"))
+def local_meshcat(port: int | None = None, host: str | None = None) -> Meshcat:
+    """The one way the project opens Meshcat: on ``127.0.0.1`` unless ``host`` is given (a host
+    reachable from other machines is warned about on stderr). Drake's own default listens on every
+    interface while printing ``localhost``; Meshcat has no authentication and no origin check, so
+    it is view-only here (control goes through :mod:`iras_drake.web.control`). ``port`` None:
+    Drake's first free port from 7000; 0: any free port."""
+    from iras_drake.web.security import bind_host
+
+    params = MeshcatParams()
+    params.host = bind_host(host, what="Meshcat")
+    if port is not None:
+        params.port = int(port)
+    return Meshcat(params)
 
 
 def add_visualizer(builder: DiagramBuilder, config, station: StationHandles,

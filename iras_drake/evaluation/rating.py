@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from iras_drake.errors import FileFormatError
 from iras_drake.evaluation.stats import mean_sd
 
 SCHEMA = "iras-rating/1"
@@ -104,37 +105,37 @@ def validate(sheet: RatingSheet, where: str = "") -> None:
     pre = f"{where}: " if where else ""
     for name, v in (("reviewer", sheet.reviewer), ("subject", sheet.subject)):
         if not isinstance(v, str) or not v:
-            raise ValueError(f"{pre}{name} = {v!r}: must be a non-empty string")
+            raise FileFormatError(f"{pre}{name} = {v!r}: must be a non-empty string")
     if not isinstance(sheet.goals, dict):
-        raise ValueError(f"{pre}goals = {sheet.goals!r}: must be a mapping of the five GOALS items")
+        raise FileFormatError(f"{pre}goals = {sheet.goals!r}: must be a mapping of the five GOALS items")
     for k in sheet.goals:
         if k not in GOALS_ITEMS:
-            raise ValueError(f"{pre}goals.{k}: unknown GOALS item; known: {list(GOALS_ITEMS)}")
+            raise FileFormatError(f"{pre}goals.{k}: unknown GOALS item; known: {list(GOALS_ITEMS)}")
     for k in GOALS_ITEMS:
         if k not in sheet.goals or sheet.goals[k] is None:
-            raise ValueError(f"{pre}goals.{k}: missing (score 1-5)")
+            raise FileFormatError(f"{pre}goals.{k}: missing (score 1-5)")
         v = sheet.goals[k]
         if not (isinstance(v, int) and not isinstance(v, bool) and 1 <= v <= 5):
-            raise ValueError(f"{pre}goals.{k} = {v!r}: must be an integer 1-5")
+            raise FileFormatError(f"{pre}goals.{k} = {v!r}: must be an integer 1-5")
     if not isinstance(sheet.checklist, dict):
-        raise ValueError(f"{pre}checklist = {sheet.checklist!r}: must map items 1-10 to 0 or 1")
+        raise FileFormatError(f"{pre}checklist = {sheet.checklist!r}: must map items 1-10 to 0 or 1")
     items = {}
     for k, v in sheet.checklist.items():
         try:
             i = int(k)
         except (TypeError, ValueError):
-            raise ValueError(f"{pre}checklist.{k}: unknown item; items are 1-10") from None
+            raise FileFormatError(f"{pre}checklist.{k}: unknown item; items are 1-10") from None
         if not 1 <= i <= len(CHECKLIST_ITEMS):
-            raise ValueError(f"{pre}checklist.{k}: unknown item; items are 1-10")
+            raise FileFormatError(f"{pre}checklist.{k}: unknown item; items are 1-10")
         items[i] = v
     for i in range(1, len(CHECKLIST_ITEMS) + 1):
         if i not in items or items[i] is None:
-            raise ValueError(
+            raise FileFormatError(
                 f"{pre}checklist.{i}: missing (1 = done, 0 = not done: {CHECKLIST_ITEMS[i - 1]})"
             )
         v = items[i]
         if not (isinstance(v, int) and not isinstance(v, bool) and v in (0, 1)):
-            raise ValueError(f"{pre}checklist.{i} = {v!r}: must be 0 (not done) or 1 (done)")
+            raise FileFormatError(f"{pre}checklist.{i} = {v!r}: must be 0 (not done) or 1 (done)")
     sheet.checklist = items
 
 
@@ -142,15 +143,15 @@ def sheet_from_dict(d: dict, where: str = "") -> RatingSheet:
     """A sheet from file data; unknown keys, a wrong schema or bad scores are errors naming them."""
     pre = f"{where}: " if where else ""
     if not isinstance(d, dict):
-        raise ValueError(f"{pre}not a mapping")
+        raise FileFormatError(f"{pre}not a mapping")
     for k in d:
         if k not in _KEYS:
-            raise ValueError(f"{pre}{k}: unknown key (known: {sorted(_KEYS)})")
+            raise FileFormatError(f"{pre}{k}: unknown key (known: {sorted(_KEYS)})")
     if d.get("schema") != SCHEMA:
-        raise ValueError(f"{pre}schema = {d.get('schema')!r}: expected {SCHEMA!r}")
+        raise FileFormatError(f"{pre}schema = {d.get('schema')!r}: expected {SCHEMA!r}")
     for k in ("reviewer", "subject", "goals", "checklist"):
         if k not in d:
-            raise ValueError(f"{pre}{k}: missing")
+            raise FileFormatError(f"{pre}{k}: missing")
     sheet = RatingSheet.__new__(RatingSheet)
     sheet.reviewer, sheet.subject = d["reviewer"], str(d["subject"])
     sheet.goals, sheet.checklist = d["goals"], d["checklist"]
@@ -163,14 +164,10 @@ def sheet_from_dict(d: dict, where: str = "") -> RatingSheet:
 
 def load_sheet(path: str | Path) -> RatingSheet:
     """Read one rating sheet (YAML)."""
+    from iras_drake.config import read_yaml
+
     path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"rating sheet {str(path)!r} does not exist")
-    try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        raise ValueError(f"{path}: not valid YAML: {exc}") from None
-    return sheet_from_dict(data, str(path))
+    return sheet_from_dict(read_yaml(path, FileFormatError), str(path))
 
 
 def save_sheet(sheet: RatingSheet, path: str | Path) -> Path:
@@ -199,12 +196,12 @@ def template_yaml(reviewer: str = "", subject: str = "", trial: int | None = Non
 
 def load_groups(path: str | Path) -> dict[str, str]:
     """A YAML mapping subject -> group (e.g. ``T01: A``)."""
+    from iras_drake.config import read_yaml
+
     path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"groups file {str(path)!r} does not exist")
-    d = yaml.safe_load(path.read_text())
+    d = read_yaml(path, FileFormatError)
     if not isinstance(d, dict):
-        raise ValueError(f"{path}: must map subject -> group")
+        raise FileFormatError(f"{path}: must map subject -> group")
     return {str(k): str(v) for k, v in d.items()}
 
 
@@ -217,13 +214,13 @@ def aggregate(sheets: list[RatingSheet], groups: dict[str, str] | None = None) -
     "groups": [...]}`` with ``rows[item][reviewer or "average"][group] = (mean, sd, n)``.
     """
     if not sheets:
-        raise ValueError("sheets = []: nothing to aggregate")
+        raise FileFormatError("sheets = []: nothing to aggregate")
     groups = groups or {}
     tagged = []
     for s in sheets:
         g = groups.get(s.subject, s.group)
         if g is None:
-            raise ValueError(
+            raise FileFormatError(
                 f"sheet of reviewer {s.reviewer!r}, subject {s.subject!r}: no group (give a "
                 "groups file or a 'group' key)"
             )

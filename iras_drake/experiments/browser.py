@@ -1,8 +1,11 @@
 """Acquisition with a person at the browser (1.2): the acquisition Diagram with the
 :class:`~iras_drake.systems.browser_teleop.BrowserTeleop` operator driving the hand, the recorder and
-the Meshcat visualizer; the buttons start and stop trials (each one saved into the dataset as it
-ends) and quit. ``script(t, meshcat)`` lets a test (or a scripted demo) move sliders and press
-buttons programmatically; the command line passes none.
+(optionally) the Meshcat visualizer, view only. The person drives through a
+:class:`~iras_drake.web.control.ControlChannel` (served by
+:class:`~iras_drake.web.control.ControlServer`: loopback, the run's secret, origin check); its
+buttons start and stop trials (each one saved into the dataset as it ends) and quit.
+``script(t, channel)`` lets a test (or a scripted demo) move sliders and press buttons in-process;
+the command line passes none.
 """
 
 from __future__ import annotations
@@ -16,12 +19,15 @@ from iras_drake.operator.browser_teleop import BUTTON_QUIT, BUTTON_START, BUTTON
 from iras_drake.systems.browser_teleop import BrowserTeleop
 
 
-def run_browser_session(meshcat, dataset, subject: str, task: str = "free", skill_level: str = "unknown",
+def run_browser_session(channel, dataset, subject: str, task: str = "free", skill_level: str = "unknown",
                         rate_hz: float = 100.0, max_trials: int | None = None,
                         max_trial_s: float | None = None, session_s: float | None = None,
                         realtime: bool = True, auto_start: bool = False, script: Callable | None = None,
-                        step_s: float = 0.05, log=print) -> list[Path]:
+                        step_s: float = 0.05, log=print, meshcat=None) -> list[Path]:
     """Acquisition with a person at the browser; returns the trial files written (see module doc).
+
+    ``channel``: what the person's page drives
+    (:func:`~iras_drake.operator.browser_teleop.teleop_channel`); ``meshcat``: a view, or None.
 
     ``max_trials`` / ``max_trial_s`` end trials automatically, ``session_s`` ends the session (s of
     simulated time); ``auto_start`` starts the first trial without a click; ``realtime`` paces the
@@ -33,7 +39,7 @@ def run_browser_session(meshcat, dataset, subject: str, task: str = "free", skil
     from iras_drake.diagram import build_diagram
     from iras_drake.experiments.acquisition import acquisition_scenario
 
-    teleop = BrowserTeleop(meshcat)
+    teleop = BrowserTeleop(channel)
     acq = build_diagram(acquisition_scenario(rate_hz), meshcat=meshcat, operator=teleop)
     ctx = acq.create_context(q0=np.asarray(teleop.start_q, float))
     sim = Simulator(acq.diagram, ctx)
@@ -42,13 +48,13 @@ def run_browser_session(meshcat, dataset, subject: str, task: str = "free", skil
     sim.Initialize()
     session = Session()
     written: list[Path] = []
-    number = len(dataset.select(subject=subject, task=task)) if len(dataset) else 0
+    number = dataset.next_trial_number(subject, task)
     t_start = 0.0
-    log(f"browser teleoperation: open {meshcat.web_url()} ; buttons '{BUTTON_START}', '{BUTTON_STOP}', "
-        f"'{BUTTON_QUIT}'")
+    log(f"browser teleoperation: buttons '{BUTTON_START}', '{BUTTON_STOP}', '{BUTTON_QUIT}' on the "
+        "control page" + (f"; the trainer is shown at {meshcat.web_url()}" if meshcat is not None else ""))
 
     def clicks(name: str) -> int:
-        return meshcat.GetButtonClicks(name)
+        return channel.clicks(name)
 
     def begin():
         nonlocal number, t_start
@@ -73,7 +79,7 @@ def run_browser_session(meshcat, dataset, subject: str, task: str = "free", skil
         while True:
             t = sim.get_context().get_time()
             if script is not None:
-                script(t, meshcat)
+                script(t, channel)
             actions = session.update(clicks(BUTTON_START), clicks(BUTTON_STOP), clicks(BUTTON_QUIT))
             if pending_auto:
                 session.recording, pending_auto = True, False
@@ -97,11 +103,12 @@ def run_browser_session(meshcat, dataset, subject: str, task: str = "free", skil
                 done = True
             if session_s is not None and t >= session_s - 1e-9:
                 done = True
+            channel.publish(recording=acq.recorder.writer is not None, t=round(t, 3), trials=len(written))
             if done:
                 break
             sim.AdvanceTo(t + step_s)
     finally:
         if acq.recorder.writer is not None:
             end()
-        teleop.delete_controls()
+        channel.publish(recording=False, done=True)
     return written

@@ -34,7 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from iras_drake.config import check
-from iras_drake.errors import ConfigError
+from iras_drake.errors import ConfigError, ModelError
 
 COHORT_VERSION = 1
 
@@ -90,7 +90,7 @@ def pack_folder(path: str | Path) -> dict[str, bytes]:
         return {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()}
     files = sorted(root.parent.glob(root.name + ".*"))
     if not files:
-        raise FileNotFoundError(f"{root}: no model folder or model files there")
+        raise ModelError("no model folder or model files there", file=root)
     return {"../" + p.name: p.read_bytes() for p in files}
 
 

@@ -79,7 +79,7 @@ class SessionConfig:
         for name in ("expert_dataset", "trainee_dataset", "skill_model", "recognizer", "scenario"):
             v = getattr(self, name)
             if v and not model_exists(v):
-                raise FileNotFoundError(f"{name} = {v!r}: does not exist")
+                raise ConfigError("does not exist", field=name, value=v)
 
     def curriculum(self) -> list[str]:
         """The phases in order (6.1.2)."""

@@ -1,8 +1,10 @@
 """Browser teleoperation, the pure parts: slider layout, keyboard bindings, slider -> joint mapping and
-the record/stop/quit session logic (no Drake; the Meshcat adapter is
+the record/stop/quit session logic (no Drake; the simulation adapter is
 :mod:`iras_drake.systems.browser_teleop`).
 
-A person drives both instruments from the Meshcat page: one slider per joint in display units
+A person drives both instruments from the project's control page
+(:mod:`iras_drake.web.control`: loopback, the run's secret, origin check; Meshcat only shows the
+trainer): one slider per joint in display units
 (deg for pitch, yaw, roll and grasp; mm for the translation), each also moved by two keys (the
 ``decrement``/``increment`` codes below, JavaScript ``KeyboardEvent.code`` names), a slider per arm
 for the instrument (an index into :data:`iras_drake.data.trial.TOOLS`), a footswitch button
@@ -176,5 +178,15 @@ class Session:
         return actions
 
 
-__all__ = ["SliderSpec", "slider_specs", "sliders_to_q", "sliders_to_tools", "TargetFilter", "Session",
-           "KEYS", "JOINT_NAMES"]
+def teleop_channel(start_q=None, tools=(0, 4)):
+    """The :class:`~iras_drake.web.control.ControlChannel` of browser teleoperation: the twelve
+    sliders of :func:`slider_specs` and the four buttons."""
+    from iras_drake.web.control import Control, ControlChannel
+
+    controls = [Control(s.name, s.lower, s.upper, s.step, s.value, s.decrement_key, s.increment_key)
+                for s in slider_specs(start_q, tools)]
+    return ControlChannel(controls, [BUTTON_START, BUTTON_STOP, BUTTON_QUIT, BUTTON_FOOTSWITCH])
+
+
+__all__ = ["SliderSpec", "slider_specs", "teleop_channel", "sliders_to_q", "sliders_to_tools", "TargetFilter",
+           "Session", "KEYS", "JOINT_NAMES"]

@@ -23,7 +23,8 @@ from typing import Literal
 
 import numpy as np
 
-from iras_drake.config import check, check_nonneg, check_positive
+from iras_drake.budget import check_cost
+from iras_drake.config import check, check_range
 
 #: Distance from the tip to the point where the hand holds the instrument, m (URDF handle).
 HANDLE_OFFSET_M = 0.43
@@ -54,12 +55,18 @@ class HandConfig:
     return_at_s: float | None = None
 
     def __post_init__(self) -> None:
-        for name in ("stiffness", "damping", "roll_stiffness", "roll_damping", "grasp_stiffness",
-                     "grasp_damping"):
-            check_nonneg(f"hand.{name}", getattr(self, name))
-        check_positive("hand.lag_s", self.lag_s)
-        check_positive("hand.rate_hz", self.rate_hz)
-        check_positive("hand.handle_offset_m", self.handle_offset_m)
+        # physical ranges: a human arm is 0-5 kN/m and up to ~100 N*s/m at the hand; beyond them
+        # the explicit spring-damper at rate_hz is unstable (hand.damping 1e12 gave NaN forces)
+        for name, hi, unit in (("stiffness", 5000.0, "N/m"), ("damping", 100.0, "N*s/m"),
+                               ("roll_stiffness", 10.0, "N*m/rad"), ("roll_damping", 1.0, "N*m*s/rad"),
+                               ("grasp_stiffness", 10.0, "N*m/rad"), ("grasp_damping", 1.0, "N*m*s/rad")):
+            check_range(f"hand.{name}", getattr(self, name), 0.0, hi, unit)
+        check_range("hand.lag_s", self.lag_s, 1e-3, 10.0, "s")
+        check_cost("hand.rate_hz", self.rate_hz, 10.0, 1e5, "Hz")
+        check_range("hand.handle_offset_m", self.handle_offset_m, 0.05, 1.0, "m")
+        for name in ("leave_at_s", "return_at_s"):
+            if getattr(self, name) is not None:
+                check_range(f"hand.{name}", getattr(self, name), 0.0, 1e5, "s")
         if self.leave_at_s is not None and self.return_at_s is not None:
             check(self.return_at_s > self.leave_at_s, "hand.return_at_s", self.return_at_s,
                   "must be after hand.leave_at_s")

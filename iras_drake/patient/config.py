@@ -6,7 +6,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Literal
 
-from iras_drake.config import check, check_nonneg, check_positive
+from iras_drake.config import check, check_nonneg, check_positive, check_range
 from iras_drake.data.trial import TOOLS
 
 
@@ -77,6 +77,13 @@ class PatientConfig:
             check_positive(name, getattr(self, name))
         check(self.update_period_s <= 0.01, "update_period_s", self.update_period_s,
               "must be <= 0.01 s (a haptic loop needs at least 100 Hz)")
+        # physical ranges (upper bounds): beyond them the value describes no tissue or tool
+        for name, lo, hi in (("update_period_s", 1e-5, 0.01), ("scene_period_s", 1e-3, 10.0),
+                             ("force_limit_n", 1e-3, 100.0), ("grasp_bite_m", 0.0, 0.05),
+                             ("duct_capture_m", 0.0, 0.05), ("slip_m", 0.0, 1.0),
+                             ("collision_depth_m", 0.0, 0.1), ("blunt_collision_depth_m", 0.0, 0.1),
+                             ("pressure_threshold_pa", 1.0, 1e8)):
+            check_range(name, getattr(self, name), lo, hi)
         check(self.grasp_close_rad < self.release_open_rad, "grasp_close_rad", self.grasp_close_rad,
               f"must be below release_open_rad = {self.release_open_rad}")
         check(self.handle_open_threshold_rad <= math.radians(60.0), "handle_open_threshold_rad",

@@ -69,7 +69,7 @@ def load_label_volume(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
 
     path = Path(path)
     if not path.is_file():
-        raise FileNotFoundError(f"volume {str(path)!r}: file does not exist")
+        raise ConfigError(f"volume {str(path)!r}: file does not exist")
     try:
         img = nib.load(str(path))
         data = np.asanyarray(img.dataobj)

@@ -37,7 +37,9 @@ def resolve_urdf(path: str | Path | None) -> Path:
     """The URDF to load: ``path`` or the shipped model; a missing file is a clear error."""
     p = Path(path) if path else default_urdf()
     if not p.is_file():
-        raise FileNotFoundError(f"plant.urdf = {str(p)!r}: file does not exist")
+        raise ConfigError("file does not exist", field="plant.urdf", value=str(p))
+    if p.suffix.lower() != ".urdf":
+        raise ConfigError("must be a .urdf file", field="plant.urdf", value=str(p))
     return p
 
 
@@ -45,7 +47,12 @@ def load_trainer_model(plant: MultibodyPlant, urdf: str | Path | None = None) ->
     """Parse the trainer URDF into ``plant`` (not finalised)."""
     parser = Parser(plant)
     parser.package_map().Add("iras_drake_models", str(models_dir() / "urdf"))
-    parser.AddModels(str(resolve_urdf(urdf)))
+    path = resolve_urdf(urdf)
+    try:
+        parser.AddModels(str(path))
+    except RuntimeError as exc:  # Drake's parser reports a bad model as RuntimeError
+        raise ConfigError(f"cannot be parsed as a URDF: {str(exc).splitlines()[0][:300]}",
+                          field="plant.urdf", value=str(path)) from None
 
 
 def joint_permutation(plant: MultibodyPlant) -> np.ndarray:

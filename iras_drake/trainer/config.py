@@ -4,7 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from iras_drake.config import check, check_nonneg, check_positive
+from iras_drake.budget import check_cost
+from iras_drake.config import check, check_range
 from iras_drake.trainer.friction import StribeckParams, default_axes
 
 
@@ -53,7 +54,7 @@ class FrictionConfig:
                 a.params()
             except ValueError as exc:
                 raise type(exc)(f"friction.axes.{n}.{exc}") from None
-        check_positive("friction.f_des_max_n", self.f_des_max_n)
+        check_range("friction.f_des_max_n", self.f_des_max_n, 1e-3, 50.0, "N")
 
     def per_arm(self) -> tuple[StribeckParams, ...]:
         """The five axes in joint order."""
@@ -70,8 +71,8 @@ class PlantConfig:
     friction: FrictionConfig = field(default_factory=FrictionConfig)
 
     def __post_init__(self) -> None:
-        check_positive("plant.time_step_s", self.time_step_s)
-        check(self.time_step_s <= 0.01, "plant.time_step_s", self.time_step_s, "must be <= 0.01 s")
+        # 10 us .. 10 ms: finer steps cost minutes per simulated second, coarser ones are unstable
+        check_cost("plant.time_step_s", self.time_step_s, 1e-5, 0.01, "s")
 
 
 @dataclass
@@ -89,5 +90,7 @@ class SensorConfig:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        check_nonneg("sensors.force_noise_std_n", self.force_noise_std_n)
-        check_nonneg("sensors.torque_noise_std_nm", self.torque_noise_std_nm)
+        check_range("sensors.force_noise_std_n", self.force_noise_std_n, 0.0, 10.0, "N")
+        check_range("sensors.torque_noise_std_nm", self.torque_noise_std_nm, 0.0, 1.0, "N*m")
+        check(isinstance(self.seed, int) and not isinstance(self.seed, bool) and 0 <= self.seed < 2**63,
+              "sensors.seed", self.seed, "must be an integer in [0, 2**63)")
