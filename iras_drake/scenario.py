@@ -24,6 +24,7 @@ from iras_drake.control.config import (
 from iras_drake.operator.hand import HandConfig
 from iras_drake.patient.config import PatientConfig
 from iras_drake.trainer.config import PlantConfig, SensorConfig
+from iras_drake.view.scope import LaparoscopeConfig
 
 
 @dataclass
@@ -145,7 +146,9 @@ class Scenario:
     experiment) -- these three are wired by :mod:`iras_drake.systems.haptics_wiring` -- or
     ``training`` (the whole loop of issue 9: both controllers behind a phase switch, the
     intention estimator, the intention-aware cue; needs the ``training`` section).
-    ``patient`` (optional) adds the virtual patient; ``recorder`` (optional) the trial recorder.
+    ``patient`` (optional) adds the virtual patient; ``recorder`` (optional) the trial recorder;
+    ``laparoscope`` (optional) the camera the trainee watches and its video
+    (:class:`~iras_drake.view.scope.LaparoscopeConfig`).
     """
 
     name: str = "complete_guidance"
@@ -166,6 +169,7 @@ class Scenario:
     patient: PatientConfig | None = None
     recorder: RecorderConfig | None = None
     training: TrainingConfig | None = None
+    laparoscope: LaparoscopeConfig | None = None
     acquisition: AcquisitionConfig = field(default_factory=AcquisitionConfig)
 
 

@@ -16,7 +16,6 @@ drawn.
 
 from __future__ import annotations
 
-import colorsys
 import os
 import shutil
 import signal
@@ -25,6 +24,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
+from iras_drake.view.pixels import colour_mask  # hue and saturation: shading changes only brightness
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 pytestmark = pytest.mark.timeout(240)
@@ -37,27 +38,6 @@ SIM_S = 0.3  # simulated time before the screenshot, s
 
 LEFT_RGB = (0.10, 0.35, 0.95)  # models/urdf/iras_trainer.urdf, material left_colour
 RIGHT_RGB = (0.95, 0.50, 0.05)  # material right_colour
-
-
-def _hue_sat(rgb) -> tuple[float, float]:
-    h, s, _ = colorsys.rgb_to_hsv(*rgb)
-    return h * 360.0, s
-
-
-def colour_mask(img: np.ndarray, rgb, hue_tol_deg: float = 12.0, min_sat: float = 0.45,
-                min_val: float = 0.08) -> np.ndarray:
-    """Pixels of ``img`` (H, W, 3 floats in [0, 1]) with the hue of ``rgb`` (shading changes
-    brightness, not hue): hue within ``hue_tol_deg``, saturation >= ``min_sat``."""
-    r, g, b = img[..., 0], img[..., 1], img[..., 2]
-    mx, mn = img.max(axis=-1), img.min(axis=-1)
-    c = mx - mn
-    sat = np.where(mx > 0, c / np.maximum(mx, 1e-9), 0.0)
-    safe = np.maximum(c, 1e-9)
-    hue = np.where(mx == r, ((g - b) / safe) % 6.0,
-                   np.where(mx == g, (b - r) / safe + 2.0, (r - g) / safe + 4.0)) * 60.0
-    h0, _ = _hue_sat(rgb)
-    dh = np.abs((hue - h0 + 180.0) % 360.0 - 180.0)
-    return (dh <= hue_tol_deg) & (sat >= min_sat) & (mx >= min_val) & (c > 0)
 
 
 def project(points: np.ndarray) -> np.ndarray:

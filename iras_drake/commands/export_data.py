@@ -13,7 +13,8 @@ DESCRIPTION = (
     "and events. --format jigsaws writes <out>/<Task>/kinematics/AllGestures/*.txt (76 columns at "
     "30 Hz: tool-tip position m, rotation matrix, velocities m/s and rad/s, gripper angle rad, the "
     "trainer's handle serving as master and slave), transcriptions/*.txt from the right arm's "
-    "primitive labels, and meta_file_<Task>.txt (skill code; GRS when known, else NA)."
+    "primitive labels, and meta_file_<Task>.txt (skill code; GRS when known, else NA); a trial "
+    "with a laparoscope video beside its file gets video/<Task>_<Subject><NNN>_capture1.mp4 at 30 Hz."
 )
 
 
@@ -36,13 +37,17 @@ def run(args: argparse.Namespace) -> int:
     from iras_drake.data.progress import Counter
     from iras_drake.errors import DatasetError
 
-    trials = []
+    trials, paths = [], []
     for s in args.source:
         p = Path(s)
         if p.is_dir():
-            trials.extend(Dataset(p))
+            ds = Dataset(p)
+            for e in ds.entries:
+                trials.append(ds.load(e))
+                paths.append(ds.root / e["file"])
         elif p.is_file():
             trials.append(load_trial(p))
+            paths.append(p)
         else:
             raise DatasetError("no such dataset folder or trial file", file=p)
     if not trials:
@@ -68,7 +73,13 @@ def run(args: argparse.Namespace) -> int:
         for task in tasks:
             group = [t for t in trials if t.meta.task == task]
             name = args.task_name if len(tasks) == 1 else None
-            written.append(str(export_jigsaws(group, out, name)))
+            root = export_jigsaws(group, out, name)
+            written.append(str(root))
+            # the laparoscope's video beside the kinematics, where the trial has one
+            from iras_drake.view.video import export_trial_videos
+
+            pairs = [(t, src) for t, src in zip(trials, paths, strict=True) if t.meta.task == task]
+            written += [str(v) for v in export_trial_videos(pairs, root)]
     if args.json:
         print(json.dumps({"format": args.format, "trials": len(trials), "written": written}))
     else:

@@ -77,6 +77,7 @@ class Parts:
     intention: IntentionHandles | None = None
     recorder: RecorderHandles | None = None
     visualizer: VisualizerHandles | None = None
+    laparoscope: object | None = None  # LaparoscopePart (iras_drake.diagram.laparoscope), if any
     haptic_source: object | None = None  # the passive modes' constant f_des source (N per axis)
     operator: object | None = None
 
@@ -454,6 +455,11 @@ def build_diagram(scenario: Scenario, meshcat=None, operator=None) -> BuiltDiagr
             builder.Connect(p.operator.GetOutputPort("footswitch"), rec.GetInputPort("footswitch"))
     if meshcat is not None:
         p.visualizer = add_visualizer(builder, sc.visualizer, station, meshcat)
+    if sc.laparoscope is not None:
+        from iras_drake.diagram.laparoscope import add_laparoscope_part
+
+        p.laparoscope = add_laparoscope_part(builder, sc.laparoscope, station, p.patient, meshcat,
+                                             sc.visualizer.publish_period_s)
 
     exports = {"state": station.state, "measured_state": station.measured_state,
                "handle_wrench": station.handle_wrench, "presence": hand.presence}

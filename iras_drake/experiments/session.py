@@ -275,6 +275,11 @@ def run_trial(built, phase: str, plan, path: Path, meta, reference=None, progres
     ctx = built.create_context(trial_plan, phase, q0)
     rec = built.recorder
     rec.start(path, meta, labels=True)
+    video = built.parts.laparoscope.video if built.parts.laparoscope is not None else None
+    if video is not None:  # the laparoscope's video beside the trial file (docs/architecture.md)
+        from iras_drake.view.video import video_path_for
+
+        video.start(video_path_for(path, built.scenario.laparoscope.video.codec), ctx.get_time())
     record_view = built.visualizer is not None and phase == "guided"
     if record_view:
         built.visualizer.StartRecording()
@@ -288,8 +293,12 @@ def run_trial(built, phase: str, plan, path: Path, meta, reference=None, progres
             progress(f"{phase}: {duration * k / steps:6.1f} / {duration:.1f} s simulated")
     except BaseException:
         rec.abort()
+        if video is not None:
+            video.abort()
         raise
     rec.stop()
+    if video is not None:
+        video.stop(duration)
     wall = time.perf_counter() - wall0
     if record_view:
         built.visualizer.StopRecording()
@@ -298,7 +307,9 @@ def run_trial(built, phase: str, plan, path: Path, meta, reference=None, progres
     cue = logs["cue_force"].FindLog(ctx).data().T.reshape(-1, 2, 3)
     return {"phase": phase, "file": str(path), "duration_s": float(duration), "wall_s": wall,
             "rtf": float(duration / wall) if wall > 0 else float("inf"),
-            "max_cue_force_n": float(np.linalg.norm(cue, axis=-1).max()) if cue.size else 0.0}
+            "max_cue_force_n": float(np.linalg.norm(cue, axis=-1).max()) if cue.size else 0.0,
+            **({"video_frame_ms": 1e3 * float(np.median(video.frame_cost_s))} if video is not None
+               and video.frame_cost_s else {})}
 
 
 def deviation_from_model(trial, model, rate_hz: float = 50.0) -> float:
@@ -397,10 +408,21 @@ def run_session(cfg: SessionConfig, stop_after: int | None = None, progress=_pro
             result.trials.append(fig)
             ran += 1
         if built.meshcat is not None:
+            lap = built.parts.laparoscope
+            if lap is not None:  # the replay opens on the laparoscope; a second file from outside
+                from iras_drake.systems.laparoscope import set_outside_view, set_scope_view_opaque
+
+                set_scope_view_opaque(built.meshcat, lap.camera.config)
             (out / "replay.html").write_text(built.meshcat.StaticHtml())
             result.figures["replay_html"] = str(out / "replay.html")
+            if lap is not None:
+                set_outside_view(built.meshcat, lap.anatomy)
+                (out / "replay_outside.html").write_text(built.meshcat.StaticHtml())
+                result.figures["replay_outside_html"] = str(out / "replay_outside.html")
+                set_scope_view_opaque(built.meshcat, lap.camera.config)
     if not cfg.report:
-        result.figures = {"trials": len(result.trials), "session_s": time.perf_counter() - t_start}
+        result.figures = {**result.figures, "trials": len(result.trials),
+                          "session_s": time.perf_counter() - t_start}
         return result
     # evaluation of the tests against the expert
     from iras_drake.evaluation.pipeline import evaluate

@@ -298,19 +298,29 @@ def set_scope_view(meshcat: Meshcat, config: LaparoscopeConfig, t: float = 0.0) 
     meshcat.SetCameraPose(eye, target)
 
 
-def set_outside_view(meshcat: Meshcat, anatomy: Anatomy, fov_deg: float = 45.0) -> None:
-    """A camera outside the cavity (above and to the patient's right foot side) framing the whole
-    scene: the cavity, the organs, the ports and the instruments' handles above them."""
+def set_outside_view(meshcat: Meshcat, anatomy: Anatomy, prefix: str = "patient",
+                     fov_deg: float = 45.0) -> None:
+    """A camera outside the patient (above, towards the patient's right foot) framing the whole
+    scene: the organs, the ports, the instruments up to their handles, and the cavity, drawn
+    see-through (``/<prefix>/cavity`` at 20 % opacity) so it does not hide what is inside."""
     pts = np.concatenate([m.vertices for m in anatomy.meshes()])
     lo, hi = pts.min(axis=0), pts.max(axis=0)
     hi = np.maximum(hi, [0.0, 0.0, 0.45])  # the instruments' handles stand above the ports
     centre = 0.5 * (lo + hi)
     radius = 0.5 * float(np.linalg.norm(hi - lo))
-    direction = np.array([0.55, -0.75, 0.45])
+    direction = np.array([0.55, -0.75, 0.40])
     direction /= np.linalg.norm(direction)
-    dist = 1.15 * radius / np.sin(np.radians(fov_deg) / 2.0)
+    dist = 0.95 * radius / np.sin(np.radians(fov_deg) / 2.0)
     meshcat.SetCamera(Meshcat.PerspectiveCamera(fov=fov_deg, aspect=1.6, near=0.01, far=10.0))
     meshcat.SetCameraPose(centre + dist * direction, centre)
+    meshcat.SetProperty(f"/{prefix}/cavity", "modulated_opacity", 0.2)
+
+
+def set_scope_view_opaque(meshcat: Meshcat, config: LaparoscopeConfig, t: float = 0.0,
+                          prefix: str = "patient") -> None:
+    """:func:`set_scope_view` with the cavity opaque again (after :func:`set_outside_view`)."""
+    meshcat.SetProperty(f"/{prefix}/cavity", "modulated_opacity", 1.0)
+    set_scope_view(meshcat, config, t)
 
 
 class MeshcatScopeCamera(LeafSystem):
@@ -341,7 +351,7 @@ class MeshcatScopeCamera(LeafSystem):
             if self.outside:
                 set_outside_view(self._mc, self._anatomy)
             else:
-                set_scope_view(self._mc, self._cfg, context.get_time())
+                set_scope_view_opaque(self._mc, self._cfg, context.get_time())
         if self.outside or not self._cfg.schedule:
             return
         t = context.get_time()

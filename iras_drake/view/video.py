@@ -221,3 +221,32 @@ class VideoReader:
     def close(self) -> None:
         """Release the decoded frames."""
         self._frames = []
+
+
+def resample_video(src: str | Path, dst: str | Path, rate_hz: float, codec: str = "h264") -> Path:
+    """Rewrite a video at another frame rate (frame at time t = the source's frame showing t)."""
+    r = VideoReader(src)
+    n = int(round(r.duration_s * rate_hz))
+    w = VideoWriter(dst, rate_hz, r.width, r.height, codec)
+    for k in range(n):
+        w.add(k, r.frame_at(k / rate_hz))
+    return w.close()
+
+
+def export_trial_videos(trials_and_paths, task_root: str | Path, rate_hz: float = 30.0) -> list[Path]:
+    """Beside a JIGSAWS-layout export in ``task_root`` (``<out>/<Task>``), write each trial's
+    video (found beside its trial file) as ``video/<Task>_<Subject><NNN>_capture1.mp4`` at
+    ``rate_hz`` (JIGSAWS' 30 Hz), named like the kinematics files; trials without video are
+    skipped. ``trials_and_paths``: (trial, trial file path) pairs."""
+    import re
+
+    root = Path(task_root)
+    out = []
+    for trial, path in trials_and_paths:
+        video = find_video(path)
+        if video is None:
+            continue
+        subj = re.sub(r"[^A-Za-z0-9]", "", trial.meta.subject) or "X"
+        name = f"{root.name}_{subj}{int(trial.meta.trial_number):03d}_capture1.mp4"
+        out.append(resample_video(video, root / "video" / name, rate_hz))
+    return out
