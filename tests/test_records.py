@@ -8,7 +8,6 @@ import os
 import signal
 import subprocess
 import sys
-import textwrap
 import threading
 import time
 from pathlib import Path
@@ -162,27 +161,11 @@ def test_rules_are_configurable_and_checked(tmp_path):
         load_rules(str(p))
 
 
-WRITER = textwrap.dedent("""
-    import sys
-    from iras_drake.records.store import Store
-    url, name, k, n, per = sys.argv[1], sys.argv[2], int(sys.argv[3]), int(sys.argv[4]), int(sys.argv[5])
-    s = Store(url, log=lambda m: None)
-    t, _ = s.ensure_trainee(name)
-    sid = s.start_session(t["id"], "/nowhere", {{}})
-    print("ready", flush=True)
-    for i in range(n):
-        rows = [("", f"m{{j}}", k * 1e6 + i * 1e3 + j, "s") for j in range(per)]
-        s.add_trial(sid, t["id"], i, "test", f"/nowhere/{{name}}_{{i}}.h5", "0" * 64, 1.0, rows)
-        print("committed", i, flush=True)
-    s.finish_session(sid)
-    print("done", flush=True)
-""")
-
-
 def _writer(url, name, k, n, per):
+    """A writer process (iras_drake.records.stress): one transaction per trial."""
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     return subprocess.Popen(
-        [sys.executable, "-c", WRITER.format(), url, name, str(k), str(n), str(per)],
+        [sys.executable, "-m", "iras_drake.records.stress", url, name, str(k), str(n), str(per)],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -191,15 +174,12 @@ def _writer(url, name, k, n, per):
 
 
 def _check_rows(store, name, k, n, per):
+    from iras_drake.records.stress import check_rows
+
     t = store.trainee(name)
-    trials = store.trials(t["id"])
-    assert [x["number"] for x in trials] == list(range(n))
-    vals = store.values(t["id"])
-    assert len(vals) == n * per
-    by_id = {x["id"]: x["number"] for x in trials}
-    for trial_id, _ex, name_, v, _u in vals:  # every value is this trainee's, of this trial
-        j = int(name_[1:])
-        assert v == k * 1e6 + by_id[trial_id] * 1e3 + j
+    assert [x["number"] for x in store.trials(t["id"])] == list(range(n))
+    assert len(store.values(t["id"])) == n * per
+    assert check_rows(store, name, k, n, per) == 0  # every value is this trainee's, of this trial
 
 
 def test_two_concurrent_sessions_leave_every_row(db_url):  # noqa: F811

@@ -49,9 +49,9 @@ def import_sessions(store: Store, root: str | Path, log: Callable[[str], None] =
             trainee["id"], out, {"imported_from": str(state_path), "session_config": state["config"]}
         )
         for c in completed:
-            path = Path(c["file"])
-            if not path.is_absolute() and not path.is_file():
-                path = out / "trials" / path.name
+            path = out / "trials" / Path(c["file"]).name  # the folder's own copy first (it may have moved)
+            if not path.is_file():
+                path = Path(c["file"])
             if not path.is_file():
                 log(f"records: {state_path}: trial file {c['file']} is missing: skipped")
                 continue

@@ -631,12 +631,7 @@ class Store:
 
     def curves(self, trainee_id: int, metric: str) -> list[dict]:
         """The trainee's trials in order (``seq`` from 1) with ``values``: exercise -> ``metric``."""
-        vals: dict[int, dict[str, float]] = {}
-        for tid, ex, _n, v, _u in self.values(trainee_id, [metric]):
-            vals.setdefault(tid, {})[ex] = v
-        return [
-            dict(t, seq=i + 1, values=vals.get(t["id"], {})) for i, t in enumerate(self.trials(trainee_id))
-        ]
+        return curve_rows(self.trials(trainee_id), self.values(trainee_id, [metric]), metric)
 
     def group_values(self, metric: str, phase: str = "test") -> list[tuple]:
         """``(pseudonym, group, cohort, session id, trial number, exercise, value)`` of every trainee's
@@ -792,6 +787,15 @@ class Store:
         finally:
             copy.close()
         return dest
+
+
+def curve_rows(trials: list[dict], values: list[tuple], metric: str) -> list[dict]:
+    """:meth:`Store.curves` from the trainee's :meth:`Store.trials` and :meth:`Store.values`."""
+    vals: dict[int, dict[str, float]] = {}
+    for tid, ex, name, v, _u in values:
+        if name == metric:
+            vals.setdefault(tid, {})[ex] = v
+    return [dict(t, seq=i + 1, values=vals.get(t["id"], {})) for i, t in enumerate(trials)]
 
 
 def _iso(t: datetime | None) -> str | None:

@@ -33,7 +33,7 @@ from starlette.templating import Jinja2Templates
 
 from iras_drake.evaluation.metrics import METRIC_UNITS
 from iras_drake.records.rules import LEVELS, ProficiencyRules, Reference, threshold
-from iras_drake.records.store import Store
+from iras_drake.records.store import Store, curve_rows
 from iras_drake.web.security import RunSecret, origin_allowed
 
 TEMPLATES = Path(__file__).resolve().parents[1] / "resources" / "templates" / "dashboard"
@@ -266,9 +266,9 @@ def create_app(
             raise HTTPException(404, "no such metric")
         return metric
 
-    def _refs(t: dict, metric: str) -> dict[str, Reference]:
-        s = store.sessions(t["id"])
-        cfg = s[-1]["config"] if s else {}
+    def _refs(sessions: list[dict], metric: str) -> dict[str, Reference]:
+        """The expert references of the trainee's latest session's expert model."""
+        cfg = sessions[-1]["config"] if sessions else {}
         if cfg.get("expert_model"):
             return store.references(metric, cfg["expert_model"], cfg.get("expert_model_version"))
         return store.references(metric)
@@ -276,15 +276,15 @@ def create_app(
     async def trainee(request: Request) -> Response:
         t = trainee_or_404(request.path_params["name"])
         metric = _metric(request)
-        rows = store.curves(t["id"], metric)
-        refs = _refs(t, metric)
-        figs = curve_figures(rows, metric, list(rules.exercises) + [""], refs, rules)
         sessions = store.sessions(t["id"])
+        values = store.values(t["id"])
+        rows = curve_rows(store.trials(t["id"]), values, metric)
+        figs = curve_figures(rows, metric, list(rules.exercises) + [""], _refs(sessions, metric), rules)
         for s in sessions:
             out = Path(s["out_dir"])
             s["report"] = (out / "report" / "index.html").is_file()
             s["replay"] = (out / "replay.html").is_file()
-        names = list(METRIC_UNITS) + sorted({n for _, _, n, _, u in store.values(t["id"]) if u == ""})
+        names = list(METRIC_UNITS) + sorted({n for _, _, n, _, u in values if u == ""})
         return page(
             request,
             "trainee.html",
@@ -303,7 +303,7 @@ def create_app(
         t = trainee_or_404(request.path_params["name"])
         metric = _metric(request)
         rows = store.curves(t["id"], metric)
-        refs = _refs(t, metric)
+        refs = _refs(store.sessions(t["id"]), metric)
         return JSONResponse(
             {
                 "trainee": t["pseudonym"],
