@@ -65,81 +65,111 @@ def synthetic_trials(k: int, n_trials: int, rng: np.random.Generator) -> list[tu
 
 
 def fill(store, n_trainees: int, n_trials: int, timed: int, seed: int = 0) -> float:
-    """Fill the database; returns trials per second of the timed per-trial writes."""
-    from sqlalchemy import insert
+    """Fill the database; returns trials per second of the timed per-trial writes.
+
+    Trainees, sessions and the untimed trials go in bulk (one transaction per trainee, SQLAlchemy
+    Core on the store's engine); the last ``timed`` trials through ``Store.add_trial``."""
+    from sqlalchemy import insert, update
 
     from iras_drake.records import models as m
     from iras_drake.records.rules import ProficiencyRules, Reference, SessionRecord, TrialRecord, statuses
 
-    rules = ProficiencyRules()
+    rules = ProficiencyRules(metric="task_time")
     refs = {e: Reference(v, 0.1 * v, 10) for e, v in EXPERT.items()}
     store.put_references("synthetic", "bench", {(e, "task_time"): r for e, r in refs.items()})
     rng = np.random.default_rng(seed)
-    per_trainee = [synthetic_trials(k, n_trials, rng) for k in range(n_trainees)]
     total = n_trainees * n_trials
     timed = total if timed <= 0 else min(timed, total)
     first_timed = total - timed
-    cfg = {"expert_model": "synthetic", "expert_model_version": "bench"}
+    cfg = json.dumps({"expert_model": "synthetic", "expert_model_version": "bench"})
     t_timed, done = 0.0, 0
-    for k, trials in enumerate(per_trainee):
-        tid = store.add_trainee(f"t{k:04d}", group="AB"[k % 2], cohort=f"c{k % 5}")["id"]
-        sids = [
-            store.start_session(
-                tid,
-                f"/bench/t{k:04d}/s{s}",
-                cfg,
-                exercise="dissection",
-                level="cued_practice" if s == 0 else "unguided_test",
-            )
-            for s in range(n_trials // 10 + 1)
-        ]
-        bulk = [(i, tr) for i, tr in enumerate(trials) if done + i < first_timed]
-        if bulk:
-            now = m.utcnow()
-            with store._write() as c:
-                for i, (s, phase, rows) in bulk:
-                    trial_id = c.execute(
-                        insert(m.Trial)
-                        .values(
-                            session_id=sids[s],
-                            trainee_id=tid,
-                            number=i,
-                            phase=phase,
-                            file=f"/bench/{k}/{i}.h5",
-                            checksum="0" * 64,
-                            duration_s=rows[-2][2],
-                            recorded_at=now,
-                        )
-                        .returning(m.Trial.id)
-                    ).scalar_one()
-                    c.execute(
-                        insert(m.Metric),
-                        [
-                            {"trial_id": trial_id, "exercise": e, "name": nm, "value": v, "unit": u}
-                            for e, nm, v, u in rows
-                        ],
-                    )
-        t0 = time.perf_counter()
-        for i, (s, phase, rows) in enumerate(trials):
-            if done + i >= first_timed:
-                store.add_trial(sids[s], tid, i, phase, f"/bench/{k}/{i}.h5", "0" * 64, rows[-2][2], rows)
-        t_timed += time.perf_counter() - t0
-        done += len(trials)
+    for k in range(n_trainees):
+        trials = synthetic_trials(k, n_trials, rng)
+        n_sessions = (n_trials + 9) // 10
         history = [
             SessionRecord(
                 "dissection",
-                "unguided_test",
+                "cued_practice" if s == 0 else "unguided_test",
                 [
                     TrialRecord(ph, {e: v for e, nm, v, _ in rows if nm == "task_time"})
                     for s2, ph, rows in trials
                     if s2 == s
                 ],
             )
-            for s in range(len(sids))
+            for s in range(n_sessions)
         ]
-        for sid in sids[:-1]:
-            store.finish_session(sid)
-        store.finish_session(sids[-1], statuses(history, refs, rules))
+        now = m.utcnow()
+        with store._write() as c:
+            tid = c.execute(
+                insert(m.Trainee)
+                .values(pseudonym=f"t{k:04d}", group="AB"[k % 2], cohort=f"c{k % 5}", created_at=now)
+                .returning(m.Trainee.id)
+            ).scalar_one()
+            sids = [
+                c.execute(
+                    insert(m.Session)
+                    .values(
+                        trainee_id=tid,
+                        exercise=h.exercise,
+                        level=h.level,
+                        out_dir=f"/bench/t{k:04d}/s{s}",
+                        status="complete",
+                        config=cfg,
+                        started_at=now,
+                        finished_at=now,
+                    )
+                    .returning(m.Session.id)
+                ).scalar_one()
+                for s, h in enumerate(history)
+            ]
+            for i, (s, phase, rows) in enumerate(trials):
+                if done + i >= first_timed:
+                    continue
+                trial_id = c.execute(
+                    insert(m.Trial)
+                    .values(
+                        session_id=sids[s],
+                        trainee_id=tid,
+                        number=i,
+                        phase=phase,
+                        file=f"/bench/{k}/{i}.h5",
+                        checksum="0" * 64,
+                        duration_s=rows[-2][2],
+                        recorded_at=now,
+                    )
+                    .returning(m.Trial.id)
+                ).scalar_one()
+                c.execute(
+                    insert(m.Metric),
+                    [
+                        {"trial_id": trial_id, "exercise": e, "name": nm, "value": v, "unit": u}
+                        for e, nm, v, u in rows
+                    ],
+                )
+            if done + n_trials > first_timed:  # sessions that get timed trials are still open
+                c.execute(update(m.Session).where(m.Session.trainee_id == tid).values(status="running"))
+        t0 = time.perf_counter()
+        for i, (s, phase, rows) in enumerate(trials):
+            if done + i >= first_timed:
+                store.add_trial(sids[s], tid, i, phase, f"/bench/{k}/{i}.h5", "0" * 64, rows[-2][2], rows)
+        t_timed += time.perf_counter() - t0
+        done += len(trials)
+        with store._write() as c:
+            c.execute(
+                insert(m.Proficiency),
+                [
+                    {
+                        "trainee_id": tid,
+                        "exercise": x.exercise,
+                        "status": x.status,
+                        "level": x.level,
+                        "consecutive_passes": x.consecutive_passes,
+                        "tests": x.tests,
+                        "updated_at": now,
+                    }
+                    for x in statuses(history, {e: refs[e] for e in EXERCISES}, rules)
+                ],
+            )
         if (k + 1) % 100 == 0:
             print(f"  {k + 1}/{n_trainees} trainees", file=sys.stderr, flush=True)
     return timed / t_timed if t_timed > 0 else float("nan")
@@ -248,7 +278,10 @@ def run_backend(name: str, url: str, make_url, args) -> dict:
     print(
         f"[{name}] filled in {time.perf_counter() - t0:.0f} s; {store.counts()}", file=sys.stderr, flush=True
     )
-    with DashboardServer(store) as srv, httpx.Client(base_url=srv.url, timeout=60) as client:
+    from iras_drake.records.rules import ProficiencyRules
+
+    rules = ProficiencyRules(metric="task_time")
+    with DashboardServer(store, rules=rules) as srv, httpx.Client(base_url=srv.url, timeout=60) as client:
         list_ms = median_ms(client, "/", args.requests)
         curve_ms = median_ms(client, f"/trainee/t{args.trainees // 2:04d}", args.requests)
     print(

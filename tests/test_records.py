@@ -74,7 +74,7 @@ def _close(store, sid, tid, refs, rules):
 
 
 def test_curriculum_moves_a_synthetic_trainee_through_the_exercises(db_url):  # noqa: F811
-    rules = ProficiencyRules()
+    rules = ProficiencyRules(metric="task_time")
     store = Store(db_url, log=_quiet)
     store.put_references("expert", "v1", {(e, "task_time"): Reference(30.0, 3.0, 10) for e in EXERCISES})
     refs = store.references("task_time", "expert", "v1")
@@ -150,9 +150,11 @@ def test_rules_are_configurable_and_checked(tmp_path):
     from iras_drake.records.rules import passes
 
     assert passes(-3.5, ref, r) and not passes(-3.6, ref, r)  # at least mean - 0.5 sd
-    assert passes(33.0, Reference(30, 3), ProficiencyRules()) and not passes(
-        33.01, Reference(30, 3), ProficiencyRules()
-    )
+    times = ProficiencyRules(metric="task_time")  # time-like: at most mean + 1 sd
+    assert passes(33.0, Reference(30, 3), times) and not passes(33.01, Reference(30, 3), times)
+    default = ProficiencyRules()  # the composite: at least mean - 1 sd
+    assert default.metric == "composite" and not default.lower_is_better()
+    assert passes(-0.5, Reference(0.5, 1.0), default) and not passes(-0.51, Reference(0.5, 1.0), default)
     p.write_text("metric: mean_speed_left\n")
     with pytest.raises(ConfigError, match="mean_speed_left"):
         load_rules(str(p))

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 from records_helpers import db_url, pg_server  # noqa: F401 - fixtures
 
-from iras_drake.records.rules import Reference
+from iras_drake.records.rules import ProficiencyRules, Reference
 from iras_drake.records.store import Store
 from iras_drake.web.dashboard import BAND_RGB, CURVE_RGB, DashboardServer
 
@@ -52,7 +52,7 @@ def populate(store: Store) -> dict[str, list[float]]:
 def served(db_url):  # noqa: F811
     store = Store(db_url, log=lambda m: None)
     tests = populate(store)
-    with DashboardServer(store) as srv:
+    with DashboardServer(store, rules=ProficiencyRules(metric="task_time")) as srv:
         yield srv, store, tests
     store.close()
 

@@ -19,9 +19,14 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_a_trainee_session_is_recorded_stopped_resumed_and_imported(tmp_path):
+    from iras_drake.experiments.session import (
+        SessionConfig,
+        default_recognizer_path,
+        expert_trials,
+        run_session,
+    )
     from iras_drake.records.importer import import_sessions
     from iras_drake.records.training import run_for_trainee
-    from iras_drake.session import SessionConfig, default_recognizer_path, expert_trials, run_session
 
     said = []
     store = Store(f"sqlite:///{tmp_path / 'root' / 'records.sqlite'}", log=said.append)
@@ -57,6 +62,7 @@ def test_a_trainee_session_is_recorded_stopped_resumed_and_imported(tmp_path):
         assert Path(t["file"]).parent == Path(cfg.out).resolve() / "trials"
     names = {(ex, n) for _, ex, n, _, _ in store.values(tid)}
     assert ("", "task_time") in names and ("dissection", "path_length_left") in names
+    assert ("dissection", "composite") in names  # the default proficiency metric, a score
     assert store.sessions(tid)[0]["status"] == "complete"
     assert {s.exercise: s.level for s in st}["dissection"] == "cued_practice"
     assert store.proficiency(tid)["dissection"]["level"] == "cued_practice"
@@ -78,3 +84,30 @@ def test_a_trainee_session_is_recorded_stopped_resumed_and_imported(tmp_path):
     assert all(Path(x["file"]).is_relative_to(old) for x in other.trials(t["id"]))
     assert import_sessions(other, tmp_path / "old", log=lambda m: None)["skipped"] == 1
     other.close()
+
+
+def test_the_composite_ranks_a_skilled_trainee_above_a_novice_per_exercise():
+    """The default proficiency metric on the built-in cohorts: the expert's reference (each expert
+    trial on the scale of the others), a skilled and a novice synthetic trainee's composite."""
+    import numpy as np
+
+    from iras_drake.data.synthetic import cohort, generate_trial, make_profile
+    from iras_drake.records.training import COMPOSITE, composite_scores, expert_references
+
+    experts = cohort("cholecystectomy_expert")
+    table = expert_references(experts)
+    exercises = ProficiencyRules().exercises
+    for ex in exercises:
+        ref = table[(ex, COMPOSITE)]
+        assert ref.n == len(experts) and ref.sd > 0 and abs(ref.mean) < 1.0
+    by_skill = {}
+    for skill in (0.1, 0.9):
+        vals = {}
+        for k in range(4):
+            trial = generate_trial("cholecystectomy", make_profile(f"s{skill}", skill, 11 + k), k)
+            for ex, name, v in composite_scores(trial, table):
+                assert name == COMPOSITE
+                vals.setdefault(ex, []).append(v)
+        by_skill[skill] = {ex: float(np.mean(v)) for ex, v in vals.items()}
+    for ex in ("", *exercises):
+        assert by_skill[0.9][ex] > by_skill[0.1][ex], (ex, by_skill)

@@ -24,9 +24,14 @@ YAML file of :class:`ProficiencyRules` fields, ``iras session --rules FILE``):
    cycles, tests) is ``complete_guidance`` / ``cued_practice`` / ``unguided_test``. When every
    exercise is proficient the curriculum is complete and further sessions are unguided tests.
 
-The default metric is the subtask's task time (s): the trial duration is the baseline score that
-separates skill well on real recordings (docs/architecture.md, "Evaluation"), and every session
-computes it. Any metric or score name in the record can be chosen instead (``metric``).
+The default metric is the composite skill score (``composite``, higher is better): the
+composite of :mod:`iras_drake.evaluation.composite` at its equal-weight prior, on its motion
+features (task time, path length, smoothness, economy, bimanual coordination, gripper and roll
+travel, each with its fixed direction), standardised on the expert cohort per exercise; the
+expert cohort's own mean and sd of it come from leave-one-trial-out scoring
+(:func:`iras_drake.records.training.expert_references`; docs/architecture.md, "Trainee
+records"). Any metric or score name in the record can be chosen instead (``metric``), e.g.
+``task_time`` (s, lower is better).
 """
 
 from __future__ import annotations
@@ -86,7 +91,7 @@ class ProficiencyRules:
     """The documented, configurable rules of the module docstring."""
 
     exercises: tuple[str, ...] = DEFAULT_EXERCISES
-    metric: str = "task_time"
+    metric: str = "composite"
     direction: Literal["auto", "higher", "lower"] = "auto"
     band_sd: float = 1.0
     consecutive_tests: int = 2

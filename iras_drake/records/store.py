@@ -477,16 +477,6 @@ class Store:
             with self._write() as c:
                 c.execute(insert(m.Score), rows)
 
-    def has_scores(self, trial_id: int) -> bool:
-        """Whether the trial has any score."""
-        with self._read() as c:
-            return (
-                c.execute(
-                    select(func.count()).select_from(m.Score).where(m.Score.trial_id == trial_id)
-                ).scalar_one()
-                > 0
-            )
-
     def finish_session(self, session_id: int, statuses: Iterable = (), status: str = "complete") -> None:
         """Mark the session finished and store the trainee's proficiency per exercise (one transaction)."""
         now = m.utcnow()
@@ -708,6 +698,15 @@ class Store:
             if version is not None:
                 q = q.where(m.ExpertReference.expert_model_version == version)
             return {r.exercise: Reference(r.mean, r.sd, r.n) for r in c.execute(q)}
+
+    def reference_table(self, expert_model: str, version: str) -> dict[tuple[str, str], Reference]:
+        """Every stored reference of that expert model version: ``(exercise, metric) -> Reference``."""
+        with self._read() as c:
+            q = select(m.ExpertReference.__table__).where(
+                m.ExpertReference.expert_model == expert_model,
+                m.ExpertReference.expert_model_version == version,
+            )
+            return {(r.exercise, r.metric): Reference(r.mean, r.sd, r.n) for r in c.execute(q)}
 
     def has_references(self, expert_model: str, version: str) -> bool:
         """Whether references of that expert model version are stored."""

@@ -69,16 +69,104 @@ def trial_figures(trial) -> list[tuple[str, str, float, str]]:
     return [r for r in out if math.isfinite(r[2])]
 
 
+#: The default proficiency metric (a score per exercise, higher = more skilled).
+COMPOSITE = "composite"
+#: Reference rows of the composite's features: ``composite_feature:<name>`` (expert mean, sd).
+FEATURE_PREFIX = "composite_feature:"
+
+
+def _span(trial, index: int):
+    """The trial cut to the frames from the first to the last labelled ``index`` (None if < 4)."""
+    import dataclasses
+
+    idx = np.flatnonzero(np.asarray(trial.subtask) == index)
+    if idx.size < 4:
+        return None
+    a, b, n = int(idx[0]), int(idx[-1]) + 1, trial.n_frames
+    cut = {}
+    for f in dataclasses.fields(trial):
+        v = getattr(trial, f.name)
+        if isinstance(v, np.ndarray) and v.shape[:1] == (n,):
+            cut[f.name] = v[a:b]
+    cut["extra_arrays"] = {
+        k: v[a:b] if isinstance(v, np.ndarray) and v.shape[:1] == (n,) else v
+        for k, v in trial.extra_arrays.items()
+    }
+    t0, t1 = float(trial.time[a]), float(trial.time[b - 1])
+    cut["events"] = [e for e in trial.events if t0 <= e.time <= t1]
+    return dataclasses.replace(trial, **cut)
+
+
+def exercise_features(trial) -> dict[str, dict[str, float]]:
+    """The composite's motion features (iras_drake.evaluation.composite) for the whole trial
+    (``""``) and for the span of each labelled subtask."""
+    from iras_drake.evaluation.composite import motion_features
+
+    out = {WHOLE: motion_features(trial)}
+    if trial.subtask is not None:
+        for i, name in enumerate(trial.meta.subtask_names):
+            part = _span(trial, i)
+            if part is not None:
+                out[name] = motion_features(part)
+    return out
+
+
+def composite_value(features: dict[str, float], ref: dict[str, Reference]) -> float:
+    """The composite at its equal-weight prior on the expert cohort's scale: the mean over
+    features of ``dir * (x - expert mean) / expert sd`` (features with a finite value and an
+    expert sd > 0; NaN if none)."""
+    from iras_drake.evaluation.composite import FEATURES
+
+    z = [
+        FEATURES[f][0] * (x - ref[f].mean) / ref[f].sd
+        for f, x in features.items()
+        if f in ref and ref[f].sd > 0 and math.isfinite(x)
+    ]
+    return float(np.mean(z)) if z else math.nan
+
+
+def _ref(v: list[float]) -> Reference:
+    return Reference(float(np.mean(v)), float(np.std(v, ddof=1)) if len(v) > 1 else 0.0, len(v))
+
+
 def expert_references(trials) -> dict[tuple[str, str], Reference]:
-    """Mean and sample sd (ddof 1) of every metric per exercise over the expert's trials."""
+    """Per exercise: mean and sample sd (ddof 1) over the expert's trials of every metric, of the
+    composite's features, and of the composite itself, each expert trial scored on the scale of
+    the other expert trials (leave-one-trial-out: the built-in cohort is one expert subject, so
+    leaving the subject out is not possible)."""
     vals: dict[tuple[str, str], list[float]] = {}
     for t in trials:
         for ex, name, v, _unit in trial_figures(t):
             vals.setdefault((ex, name), []).append(v)
-    return {
-        k: Reference(float(np.mean(v)), float(np.std(v, ddof=1)) if len(v) > 1 else 0.0, len(v))
-        for k, v in vals.items()
-    }
+    out = {k: _ref(v) for k, v in vals.items()}
+    feats = [exercise_features(t) for t in trials]
+    for ex in sorted({e for f in feats for e in f}):
+        rows = [f[ex] for f in feats if ex in f]
+        names = [n for n in rows[0] if all(math.isfinite(r.get(n, math.nan)) for r in rows)]
+        for n in names:
+            out[(ex, FEATURE_PREFIX + n)] = _ref([r[n] for r in rows])
+        if len(rows) >= 3:
+            loo = [
+                composite_value(r, {n: _ref([o[n] for j, o in enumerate(rows) if j != i]) for n in names})
+                for i, r in enumerate(rows)
+            ]
+            out[(ex, COMPOSITE)] = _ref([v for v in loo if math.isfinite(v)])
+    return out
+
+
+def composite_scores(trial, table: dict[tuple[str, str], Reference]) -> list[tuple[str, str, float]]:
+    """``(exercise, "composite", value)`` of a trial, on the expert features stored in ``table``."""
+    out = []
+    for ex, feats in exercise_features(trial).items():
+        ref = {
+            k[len(FEATURE_PREFIX) :]: r
+            for (e, k), r in table.items()
+            if e == ex and k.startswith(FEATURE_PREFIX)
+        }
+        v = composite_value(feats, ref)
+        if math.isfinite(v):
+            out.append((ex, COMPOSITE, v))
+    return out
 
 
 def prepare(
@@ -187,14 +275,18 @@ def record(
     completed = json.loads(state_path.read_text()).get("completed", [])
     have = {t["number"]: t for t in store.trials(ts.trainee["id"], ts.session_id)}
     scores = _scores(ts.out)
+    table = store.reference_table(ts.expert_model, ts.expert_version)
     tid = ts.trainee["id"]
+    scored = {(t, n) for t, _e, n, _v, u in store.values(tid) if u == ""}
     for c in completed:
         path = Path(c["file"])
         tr = load_trial(path)
         number = int(tr.meta.trial_number)
-        if number in have:
-            if scores.get(number) and not store.has_scores(have[number]["id"]):
-                store.add_scores(have[number]["id"], scores[number], ts.expert_model, ts.expert_version)
+        if number in have:  # recorded before the report existed: add the evaluation's scores
+            trial_id = have[number]["id"]
+            new = [r for r in scores.get(number, ()) if (trial_id, r[1]) not in scored]
+            if new:
+                store.add_scores(trial_id, new, ts.expert_model, ts.expert_version)
             continue
         store.add_trial(
             ts.session_id,
@@ -205,7 +297,7 @@ def record(
             file_checksum(path),
             tr.duration_s,
             trial_figures(tr),
-            scores.get(number, ()),
+            [*composite_scores(tr, table), *scores.get(number, ())],
             ts.expert_model,
             ts.expert_version,
         )
