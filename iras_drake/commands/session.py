@@ -105,9 +105,9 @@ def _say(msg: str) -> None:
 
 def _run_trainee(args: argparse.Namespace, cfg) -> int:
     """``--trainee NAME``: the session the trainee's record calls for (iras_drake.records.training)."""
+    from iras_drake.experiments.session import expert_trials, run_session
     from iras_drake.records import load_rules, open_store
     from iras_drake.records.training import run_for_trainee
-    from iras_drake.experiments.session import expert_trials, run_session
 
     fixed = [f"--{n.replace('_', '-')}" for n in ("familiarisation", "cycles", "tests")
              if getattr(args, n, None) is not None]
