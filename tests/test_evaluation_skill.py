@@ -77,6 +77,12 @@ def test_no_score_comes_from_a_model_of_the_scored_user(evaluated):
             assert t["model_subjects"] == sorted({"E1", "E2", "E3"} - {t["subject"]})
         else:
             assert t["model_subjects"] == ["E1", "E2", "E3"]  # asymmetric: all experts
+    for t in ev.trials:  # every score that uses a model or a fit: the subjects behind it
+        by = t["model_subjects_by_score"]
+        assert set(by) == {"eq6_1", "megali", "eq6_1_orientation", "composite"}
+        for name, members in by.items():
+            assert members and t["subject"] not in members, (name, t["subject"])
+        assert by["eq6_1_orientation"] == by["eq6_1"]
     for f in ev.composite["folds"]:  # the composite: standardisation, weights and HMM features
         assert f["held_out"] not in f["train_subjects"] and f["held_out"] not in f["hmm_model_subjects"]
     assert any("Asymmetric" in n for n in ev.notes)
@@ -262,8 +268,17 @@ def test_report_lists_comparisons_statement_and_composite(evaluated, tmp_path):
 def test_bad_input_is_named_before_fitting(cohort):
     with pytest.raises(DatasetError, match="expert_subjects = 'Z9'"):
         evaluate_skill(cohort, SkillConfig(("E1", "Z9"), model=SMALL))
-    with pytest.raises(DatasetError, match="labels = 'subtask'.*has no subtask labels"):
+    with pytest.raises(DatasetError, match="labels = 'subtask': no trial of the data has subtask labels"):
         evaluate_skill(cohort, SkillConfig(("E1",), "subtask", model=SMALL))
+
+
+def test_trials_without_the_layer_are_left_out_and_reported(cohort):
+    trials = copy.deepcopy([t for t in cohort if t.meta.subject in ("E1", "E2", "N1")])
+    trials[-1].primitive = None  # N1 #2: a trial whose transcription is missing
+    cfg = SkillConfig(("E1", "E2"), "auto", model=SMALL, n_boot=100, orientation_scores=False)
+    ev = evaluate_skill(trials, cfg)
+    assert ev.layer == "primitive" and len(ev.trials) == 8
+    assert any("1 trial(s) without primitive labels are left out: N1 #2" in n for n in ev.notes)
 
 
 def test_iras_evaluate_on_a_jigsaws_folder(cohort, tmp_path, capsys):

@@ -88,7 +88,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--plan-power",
         type=float,
         default=None,
-        help="report the trainees per group needed for this power (e.g. 0.8)",
+        help="report the trainees per group needed for this power (e.g. 0.8; --study: 0.8 by default)",
     )
     parser.add_argument("--alpha", type=float, default=0.05, help="significance level (default 0.05)")
     parser.add_argument("--bootstrap", type=int, default=2000, help="bootstrap resamples (default 2000)")
@@ -139,7 +139,7 @@ def run(args: argparse.Namespace) -> int:
         source.model,
         args.features != "no_identity",
         args.bootstrap,
-        plan_power=args.plan_power,
+        plan_power=args.plan_power if args.plan_power is not None else (0.8 if args.study else None),
         alpha=args.alpha,
         seed=args.seed,
     )

@@ -206,19 +206,29 @@ def layer_available(trials: list[Trial], layer: str) -> bool:
 
 
 def choose_layer(trials: list[Trial], requested: str = "auto") -> str:
-    """The label layer to use: ``requested``, or with ``"auto"`` subtasks, else gestures, else none.
+    """The label layer to use: ``requested``, or with ``"auto"`` subtasks when every trial has them,
+    else gestures when at least half the trials have them, else none (whole-trial models).
 
-    A requested layer the data lacks is a :class:`DatasetError` naming the first trial without it.
+    A requested layer that no trial has is a :class:`DatasetError`; trials without the chosen
+    layer are left out by the caller (:func:`trials_without_layer`) and reported.
     """
     if requested == "auto":
-        return next(layer for layer in LABEL_LAYERS if layer_available(trials, layer))
+        if layer_available(trials, "subtask"):
+            return "subtask"
+        if 2 * len(trials_without_layer(trials, "primitive")) <= len(trials):
+            return "primitive"
+        return "none"
     if requested not in LABEL_LAYERS:
         raise DatasetError(f"must be one of {['auto', *LABEL_LAYERS]}", field="labels", value=requested)
-    for t in trials:
-        if not units_present(t, requested):
-            raise DatasetError(f"trial {t.meta.subject!r} #{t.meta.trial_number} has no {requested} labels "
-                               "(use --labels none or a layer the data has)", field="labels", value=requested)
+    if len(trials_without_layer(trials, requested)) == len(trials):
+        raise DatasetError(f"no trial of the data has {requested} labels (use --labels none or a layer "
+                           "the data has)", field="labels", value=requested)
     return requested
+
+
+def trials_without_layer(trials: list[Trial], layer: str) -> list[Trial]:
+    """The trials with no labelled frame in ``layer``."""
+    return [t for t in trials if not units_present(t, layer)]
 
 
 def _unit_frames(trial: Trial, layer: str, index: int) -> np.ndarray:

@@ -31,7 +31,7 @@ import numpy as np
 from iras_drake.data.trial import Trial
 from iras_drake.errors import ConfigError, DatasetError, ModelError
 from iras_drake.evaluation.composite import FEATURES, PRIOR_STRENGTH, composite_louo, motion_features
-from iras_drake.evaluation.expert_model import ExpertModelConfig, choose_layer
+from iras_drake.evaluation.expert_model import ExpertModelConfig, choose_layer, trials_without_layer
 from iras_drake.evaluation.features import IDENTITY_BEARING
 from iras_drake.evaluation.groups import LEVELS, Groups, assign_groups
 from iras_drake.evaluation.louo import ModelPool, check_leave_user_out
@@ -193,8 +193,18 @@ def evaluate_skill(
         )
     layer = choose_layer(trials, config.labels)
     experts = sorted(config.expert_subjects)
-    groups = assign_groups(trials, explicit_groups)
     notes: list[str] = []
+    lacking = trials_without_layer(trials, layer)
+    if lacking:
+        names = ", ".join(f"{t.meta.subject} #{t.meta.trial_number}" for t in lacking)
+        notes.append(f"{len(lacking)} trial(s) without {layer} labels are left out: {names}.")
+        drop = {id(t) for t in lacking}
+        trials = [t for t in trials if id(t) not in drop]
+        gone = [s for s in experts if not any(t.meta.subject == s for t in trials)]
+        if gone:
+            raise DatasetError(f"no trial of these experts has {layer} labels", field="expert_subjects",
+                               value=",".join(gone))
+    groups = assign_groups(trials, explicit_groups)
     mcfg = ExpertModelConfig(**{**vars(config.model), "labels": layer})
     n_e = len(experts)
     scored_idx = [i for i, t in enumerate(trials) if n_e >= 2 or t.meta.subject not in experts]
@@ -302,6 +312,17 @@ def evaluate_skill(
     if FULL in plain:
         scores["eq6_1_orientation"] = [s.loglik_per_frame if s else math.nan for s in plain[FULL]]
     order = _order(trials)
+
+    def union(ps) -> list[str]:
+        return sorted({m for ms in ps.model_subjects for m in ms}) if ps else []
+
+    fold_of = {f.held_out: f for f in folds}
+    members = {"eq6_1": [union(p) for p in plain[NO_ORIENTATION]]}
+    members["megali"] = members["eq6_1"]
+    if FULL in plain:
+        members["eq6_1_orientation"] = [union(p) for p in plain[FULL]]
+    members["composite"] = [sorted(set(fold_of[s].train_subjects) | set(fold_of[s].hmm_model_subjects))
+                            if s in fold_of else [] for s in sub]
     recs = []
     for k, i in enumerate(scored_idx):
         t = trials[i]
@@ -317,9 +338,8 @@ def evaluate_skill(
                 "duration_s": float(t.duration_s),
                 "skill": _finite(ex.get("skill")),
                 "grs_total": _finite(ex.get("grs_total")),
-                "model_subjects": sorted({m for ms in plain[NO_ORIENTATION][k].model_subjects for m in ms})
-                if plain[NO_ORIENTATION][k]
-                else [],
+                "model_subjects": members["eq6_1"][k],
+                "model_subjects_by_score": {n: m[k] for n, m in members.items()},
                 "scores": {n: _finite(v[k]) for n, v in scores.items()},
                 "contributions": {n: _finite(contrib[k, j]) for j, n in enumerate(cnames)},
             }
