@@ -104,7 +104,7 @@ def main() -> None:
                      subtask_names=SUBTASKS, extra={"phase": "practice"})
     ref = max(expert_trials(cfg), key=lambda t: t.n_frames)
     quiet = lambda m: None  # noqa: E731
-    rtf, video_file, dur = {}, None, 0.0
+    rtf, video_file, dur, frame_ms = {}, None, 0.0, None
     for label, video in (("without", False), ("with", True)):
         sc = training_scenario(cfg, skill, rec)
         sc.laparoscope = (LaparoscopeConfig(video=VideoConfig(True, 10.0, 640, 480)) if video else None)
@@ -115,7 +115,7 @@ def main() -> None:
         rtf[label] = fig["rtf"]
         if video:
             video_file, dur = find_video(path), fig["duration_s"]
-            built.extra["frame_cost_ms"] = fig.get("video_frame_ms")
+            frame_ms = fig.get("video_frame_ms")
     out["rtf_session_with_video"] = round(rtf["with"], 3)
     out["rtf_session_without_video"] = round(rtf["without"], 3)
 
@@ -138,7 +138,8 @@ def main() -> None:
     r = VideoReader(video_file)
     out["video_frames_expected"] = int(round(dur * 10.0))
     out["video_frames_read"] = r.n_frames
-    print(json.dumps({"loadavg_before": load0, "loadavg_after": os.getloadavg()}), file=sys.stderr)
+    print(json.dumps({"loadavg_before": load0, "loadavg_after": os.getloadavg(),
+                      "in_loop_frame_ms_640x480": frame_ms}), file=sys.stderr)
     print(json.dumps(out))
 
 

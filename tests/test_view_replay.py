@@ -154,7 +154,7 @@ def _renders(scenario_path: Path, trial, times) -> list[np.ndarray]:
 
     from iras_drake.conventions import TROCAR_POSITIONS
     from iras_drake.patient.anatomy import build_anatomy
-    from iras_drake.patient.scene import scene_for
+    from iras_drake.patient.volume import scene_for
     from iras_drake.scenario import load_scenario
     from iras_drake.systems.laparoscope import add_laparoscope, image_array
     from iras_drake.systems.trainer_plant import add_trainer_plant

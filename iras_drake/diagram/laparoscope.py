@@ -16,7 +16,7 @@ from iras_drake.diagram.patient import PatientHandles
 from iras_drake.diagram.station import StationHandles
 from iras_drake.patient.anatomy import Anatomy, build_anatomy
 from iras_drake.patient.config import PatientConfig
-from iras_drake.patient.scene import scene_for
+from iras_drake.patient.volume import scene_for
 from iras_drake.systems.laparoscope import (
     LaparoscopeHandles,
     MeshcatScopeCamera,
