@@ -1,0 +1,87 @@
+"""``iras device-emulator``: the trainer's plant as a device in its own process."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+from pathlib import Path
+
+NAME = "device-emulator"
+HELP = "run the trainer's plant, friction and sensors as a device speaking the device protocol"
+DESCRIPTION = (
+    "Binds --endpoint (tcp://127.0.0.1:PORT or ipc://PATH; port 0 picks a free one) with CURVE "
+    "authentication from the device key (--key-file, or $IRAS_DEVICE_KEY; --new-key writes a new "
+    "key file, readable by its owner only, and uses it). Steps the trainer of --scenario (plant, "
+    "friction, encoders, force sensors; start pose: the scenario's reference start) paced to the "
+    "wall clock, answers every command with a status and brakes to its hold when commands are "
+    "late beyond --bound-ms. Prints one JSON object a line: 'listening' (with the endpoint), "
+    "'brake' events and a 'summary' when stopped (SIGINT/SIGTERM or --duration). See "
+    "docs/architecture.md, section 'Device interface'."
+)
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--endpoint", required=True, help="tcp://127.0.0.1:PORT or ipc://PATH")
+    p.add_argument("--key-file", type=Path, default=None, help="the device key (z85, chmod 600)")
+    p.add_argument("--new-key", type=Path, default=None, help="write a new device key here and use it")
+    p.add_argument("--scenario", type=Path, default=None,
+                   help="scenario YAML for plant, sensors and start pose (default: built-in settings)")
+    p.add_argument("--rate", type=float, default=1000.0,
+                   help="physics and watchdog rate, Hz (default: %(default)s)")
+    p.add_argument("--time-step", type=float, default=None,
+                   help="the emulated plant's time step, s (default: the scenario's plant.time_step_s)")
+    p.add_argument("--bound-ms", type=float, default=20.0,
+                   help="command watchdog bound, ms (default: %(default)s)")
+    p.add_argument("--effort-limit", type=float, default=30.0,
+                   help="the device's own effort limit per joint, N*m or N (default: %(default)s)")
+    p.add_argument("--unhomed", action="store_true", help="report the device as not homed")
+    p.add_argument("--broken", default="", choices=("", "no_watchdog", "wrong_version", "ignore_limits"),
+                   help="a deliberately non-conforming device, to test the conformance check")
+    p.add_argument("--rt-priority", type=int, default=0,
+                   help="run at SCHED_FIFO priority 1-99 when permitted (default: 0, normal priority)")
+    p.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
+
+
+def run(args: argparse.Namespace) -> int:
+    from iras_drake.config import check_positive
+    from iras_drake.device.emulator import DeviceConfig, DeviceCore, json_events, serve
+    from iras_drake.device.transport import DeviceServer, load_key, write_key
+    from iras_drake.diagram import _reference
+    from iras_drake.scenario import Scenario, load_scenario
+    from iras_drake.systems.device_plant import EmulatedTrainer
+
+    check_positive("--rate", args.rate)
+    check_positive("--bound-ms", args.bound_ms)
+    check_positive("--effort-limit", args.effort_limit)
+    if args.new_key is not None:
+        write_key(args.new_key)
+        args.key_file = args.new_key
+    key = load_key(args.key_file)
+    sc = load_scenario(args.scenario) if args.scenario else Scenario()
+    if args.time_step is not None:
+        from iras_drake.trainer.config import PlantConfig
+
+        sc.plant = PlantConfig(**{**sc.plant.__dict__, "time_step_s": args.time_step})
+    plant = EmulatedTrainer(sc.plant, sc.sensors, _reference(sc).q[0], args.rate)
+    emit = json_events()
+    cfg = DeviceConfig(args.rate, args.bound_ms * 1e-3, args.effort_limit, not args.unhomed,
+                       broken=args.broken)
+    core = DeviceCore(plant, cfg, events=emit)
+    import zmq
+
+    server = DeviceServer(args.endpoint, key, zmq.Context())  # its I/O thread exists now
+    stopping = []
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stopping.append(True))
+    from iras_drake.device.realtime import realtime_priority
+
+    try:
+        with realtime_priority(args.rt_priority) as rt:
+            emit({"event": "listening", "endpoint": server.endpoint, "homed": cfg.homed,
+                  "bound_ms": args.bound_ms, "broken": args.broken, "rt_priority": rt})
+            serve(server, core, stop=lambda: bool(stopping), duration_s=args.duration)
+    finally:
+        server.close()
+        print(json.dumps({"event": "summary", **core.counts, "fault": int(core.fault)}), flush=True)
+    return 0

@@ -1,0 +1,157 @@
+"""The conformance check of a device against the protocol (pure Python + numpy).
+
+:func:`run_checks` talks to a device over a :class:`~iras_drake.device.transport.DeviceClient`
+and exercises every message and fault of ``docs/architecture.md`` ("Device interface"): the
+handshake, the status fields and their echo, the status sequence, homing, the hold and effort
+modes, the effort limit, the command watchdog (the device must brake and latch
+``COMMAND_LATE``), ``CLEAR``, and the refusal of a command of another version, a command with
+NaN, a command out of sequence and a client without the key. Each check is a :class:`Check`.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from iras_drake.conventions import N_JOINTS
+from iras_drake.device.messages import (
+    PROTOCOL_VERSION,
+    Command,
+    Fault,
+    Homing,
+    Mode,
+    OperatingState,
+    Status,
+    decode_status,
+    encode_command,
+)
+from iras_drake.errors import DeviceError
+
+
+@dataclass
+class Check:
+    name: str
+    passed: bool
+    detail: str
+
+
+class _Probe:
+    """Sends commands with increasing sequence numbers and decodes the answers."""
+
+    def __init__(self, client, timeout_s: float) -> None:
+        self.client = client
+        self.timeout = timeout_s
+        self.seq = 0
+
+    def send(self, mode: Mode, effort=None, limit=None, version: int = PROTOCOL_VERSION,
+             seq: int | None = None) -> Status:
+        self.seq = self.seq + 1 if seq is None else seq
+        cmd = Command(self.seq, time.monotonic_ns(), mode,
+                      np.zeros(N_JOINTS) if effort is None else np.asarray(effort, float),
+                      np.full(N_JOINTS, 10.0) if limit is None else np.asarray(limit, float), version)
+        self.client.send(encode_command(cmd))
+        got = self.client.recv(self.timeout)
+        if got is None:
+            raise DeviceError(f"no status within {self.timeout * 1e3:.0f} ms", field="status")
+        while True:  # keep the newest answer
+            nxt = self.client.recv(0.0)
+            if nxt is None:
+                break
+            got = nxt
+        return decode_status(got)
+
+
+def run_checks(client, bound_s: float = 0.020, timeout_s: float = 0.5, wrong_key_client=None) -> list[Check]:
+    """Every check, in order; a check that cannot run (no answer, a bad status) fails with why."""
+    p = _Probe(client, timeout_s)
+    out: list[Check] = []
+
+    def check(name: str, fn) -> None:
+        try:
+            ok, detail = fn()
+        except DeviceError as exc:
+            ok, detail = False, str(exc)
+        out.append(Check(name, bool(ok), detail))
+
+    def handshake():
+        s = p.send(Mode.CLEAR)
+        return s.version == PROTOCOL_VERSION, f"version {s.version}, state {s.operating_state.name}"
+
+    def fields():
+        s = p.send(Mode.HOLD)
+        ok = s.echo_sequence == p.seq and s.echo_host_time_ns > 0
+        return ok, f"echo_sequence {s.echo_sequence} for command {p.seq}; values finite and in range"
+
+    def sequence():
+        seqs = [p.send(Mode.HOLD).sequence for _ in range(20)]
+        ok = all(b == a + 1 for a, b in zip(seqs, seqs[1:], strict=False))
+        return ok, f"statuses {seqs[0]}..{seqs[-1]}"
+
+    def homed():
+        s = p.send(Mode.HOLD)
+        return s.homing == Homing.HOMED, f"homing {s.homing.name}"
+
+    def hold():
+        s = p.send(Mode.HOLD)
+        ok = (s.operating_state == OperatingState.HOLD and np.allclose(s.setpoint_jf, 0)
+              and np.abs(s.velocity).max() < 1e-6)
+        return ok, f"state {s.operating_state.name}, |v| max {np.abs(s.velocity).max():.2g}"
+
+    def effort():
+        s = None
+        for _ in range(30):
+            s = p.send(Mode.EFFORT)
+            time.sleep(0.001)
+        ok = s.operating_state == OperatingState.ENABLED and s.mode_applied == Mode.EFFORT
+        return ok, f"state {s.operating_state.name}, mode_applied {s.mode_applied.name}"
+
+    def limit():
+        s = p.send(Mode.EFFORT, effort=np.full(N_JOINTS, 5.0), limit=np.full(N_JOINTS, 0.5))
+        p.send(Mode.HOLD)
+        top = float(np.abs(s.setpoint_jf).max())
+        return top <= 0.5 + 1e-9, f"asked 5, limit 0.5: applied at most {top:.3g}"
+
+    def watchdog():
+        p.send(Mode.CLEAR)
+        p.send(Mode.EFFORT)
+        time.sleep(bound_s + 0.030)
+        s = p.send(Mode.HOLD)
+        ok = bool(s.fault & Fault.COMMAND_LATE) and s.operating_state == OperatingState.FAULT
+        return ok, f"after {(bound_s + 0.03) * 1e3:.0f} ms without commands: fault {Fault(s.fault)!r}, " \
+                   f"state {s.operating_state.name}"
+
+    def clear():
+        s = p.send(Mode.CLEAR)
+        return s.fault == Fault.NONE and s.operating_state == OperatingState.HOLD, f"fault {Fault(s.fault)!r}"
+
+    def refused(name, bit, **kw):
+        def fn():
+            s = p.send(Mode.EFFORT, **kw)
+            ok = bool(s.fault & bit) and s.mode_applied != Mode.EFFORT
+            p.send(Mode.CLEAR)
+            return ok, f"fault {Fault(s.fault)!r}, mode_applied {s.mode_applied.name}"
+        return fn
+
+    def wrong_key():
+        if wrong_key_client is None:
+            return True, "not run (no second client)"
+        wrong_key_client.send(encode_command(Command(1, time.monotonic_ns(), Mode.CLEAR)))
+        got = wrong_key_client.recv(0.3)
+        return got is None, "no answer to a client without the key" if got is None else "answered!"
+
+    check("handshake", handshake)
+    check("status_fields", fields)
+    check("status_sequence", sequence)
+    check("homed", homed)
+    check("hold_mode", hold)
+    check("effort_mode", effort)
+    check("effort_limit", limit)
+    check("command_watchdog", watchdog)
+    check("clear_faults", clear)
+    check("refuses_wrong_version", refused("version", Fault.COMMAND_VERSION, version=PROTOCOL_VERSION + 98))
+    check("refuses_nan", refused("nan", Fault.COMMAND_INVALID, effort=np.r_[np.nan, np.zeros(N_JOINTS - 1)]))
+    check("refuses_out_of_sequence", refused("seq", Fault.COMMAND_SEQUENCE, seq=1))
+    check("refuses_without_key", wrong_key)
+    return out

@@ -1,0 +1,197 @@
+"""The device side of the protocol (pure Python + numpy): :class:`DeviceCore` and :func:`serve`.
+
+The core answers every command with a status and steps a *plant* (anything with
+``advance(t_s, effort)``, ``read() -> (q, v, wrench)``, ``brake(t_s)`` and ``release(t_s)``; the
+trainer's Drake plant is :class:`iras_drake.systems.device_plant.EmulatedTrainer`) paced to the
+wall clock. Its command watchdog brakes to the hold (the plant is frozen where it is, as a
+mechanical brake would) when no command came within ``bound_s`` while applying efforts, and
+latches ``Fault.COMMAND_LATE`` until a ``CLEAR``. Refused commands (another version, NaN or out
+of range, sequence not increasing) brake too and latch their fault bit. A device that is not
+homed stays ``DISABLED`` and applies no effort.
+
+``broken`` makes a deliberately non-conforming device (for the conformance command's own test):
+``no_watchdog`` never brakes on late commands, ``wrong_version`` answers with protocol version 9,
+``ignore_limits`` applies efforts beyond the command's ``effort_limit``.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from iras_drake.conventions import N_JOINTS
+from iras_drake.device.messages import (
+    PROTOCOL_VERSION,
+    Fault,
+    Homing,
+    Mode,
+    OperatingState,
+    Status,
+    decode_command,
+    encode_status,
+    peek_version,
+)
+from iras_drake.device.stats import DEFAULT_BOUND_S, Watchdog
+from iras_drake.errors import DeviceError
+
+BROKEN = ("no_watchdog", "wrong_version", "ignore_limits")
+
+
+@dataclass
+class DeviceConfig:
+    """``rate_hz``: physics and watchdog ticks per second; ``bound_s``: the command watchdog (s);
+    ``effort_limit``: the device's own limit per joint (N*m, N); ``homed``; ``presence`` of the
+    hands on the two handles; ``broken``: one of :data:`BROKEN` or empty."""
+
+    rate_hz: float = 1000.0
+    bound_s: float = DEFAULT_BOUND_S
+    effort_limit: float = 30.0
+    homed: bool = True
+    presence: tuple[bool, bool] = (True, True)
+    broken: str = ""
+
+
+class DeviceCore:
+    """Protocol state and plant of one emulated device; ``events`` receives JSON-ready dicts."""
+
+    def __init__(self, plant, cfg: DeviceConfig, clock=time.monotonic_ns, events=None) -> None:
+        if cfg.broken and cfg.broken not in BROKEN:
+            raise DeviceError(f"must be one of {BROKEN}", field="broken", value=cfg.broken)
+        self.plant = plant
+        self.cfg = cfg
+        self.clock = clock
+        self.events = events or (lambda e: None)
+        self.t0 = clock()
+        self.seq = 0
+        self.expect = 0  # the last accepted command sequence
+        self.echo = (0, 0)
+        self.mode = Mode.HOLD
+        self.effort = np.zeros(N_JOINTS)
+        self.fault = Fault.NONE
+        self.watchdog = Watchdog(cfg.bound_s)
+        self.pending = False  # physics to catch up on once the reply is sent
+        self._prev_effort = np.zeros(N_JOINTS)
+        self.counts = {"commands": 0, "effort_commands": 0, "refused": 0, "brakes": 0, "statuses": 0,
+                       "ticks": 0, "tick_us_total": 0.0, "late_ticks": 0}
+        self.plant.brake(0.0)
+
+    def now_s(self) -> float:
+        return (self.clock() - self.t0) * 1e-9
+
+    def _brake(self, fault: Fault, why: str) -> None:
+        was = self.mode
+        self.mode = Mode.HOLD
+        self.fault |= fault
+        self.plant.brake(self.now_s())
+        if was == Mode.EFFORT:
+            self.counts["brakes"] += 1
+        self.events({"event": "brake", "why": why, "t_ns": self.clock(),
+                     "command_age_ms": self.watchdog.age_s(self.clock()) * 1e3})
+
+    def state(self) -> OperatingState:
+        if not self.cfg.homed:
+            return OperatingState.DISABLED
+        if self.fault & ~Fault.ESTOP:
+            return OperatingState.FAULT
+        return OperatingState.ENABLED if self.mode == Mode.EFFORT else OperatingState.HOLD
+
+    def handle(self, frame: bytes) -> bytes:
+        """Apply one command frame (or refuse it) and return the status frame that answers it."""
+        self.counts["commands"] += 1
+        now = self.clock()
+        try:
+            cmd = decode_command(frame)
+        except DeviceError as exc:
+            version = peek_version(frame)
+            bit = Fault.COMMAND_VERSION if version not in (None, PROTOCOL_VERSION) else Fault.COMMAND_INVALID
+            self.counts["refused"] += 1
+            self._brake(bit, str(exc))
+            return self.status()
+        if cmd.mode == Mode.CLEAR:
+            self.fault = Fault.NONE
+            self.expect = cmd.sequence
+            self.mode = Mode.HOLD
+            self.plant.brake(self.now_s())
+        elif cmd.sequence <= self.expect:
+            self.counts["refused"] += 1
+            self._brake(Fault.COMMAND_SEQUENCE, f"command.sequence = {cmd.sequence} after {self.expect}")
+            return self.status()
+        self.expect = cmd.sequence
+        self.echo = (cmd.sequence, cmd.host_time_ns)
+        self.watchdog.feed(now)
+        if cmd.mode == Mode.EFFORT and self.cfg.homed and not self.fault:
+            if self.mode == Mode.EFFORT:  # the previous effort acted until now (after the reply)
+                self.pending = True
+            self._prev_effort = self.effort
+            lim = np.minimum(cmd.effort_limit, self.cfg.effort_limit)
+            clip = self.cfg.broken != "ignore_limits"
+            self.effort = np.clip(cmd.servo_jf, -lim, lim) if clip else cmd.servo_jf
+            if self.mode != Mode.EFFORT:
+                self.plant.release(self.now_s())
+            self.mode = Mode.EFFORT
+            self.counts["effort_commands"] += 1
+        elif cmd.mode == Mode.HOLD and self.mode == Mode.EFFORT:
+            self.mode = Mode.HOLD
+            self.plant.brake(self.now_s())
+        return self.status()
+
+    def after_reply(self) -> None:
+        """Step the plant up to now with the effort that acted before the last command."""
+        if self.pending:
+            self.pending = False
+            self.plant.advance(self.now_s(), self._prev_effort)
+
+    def tick(self) -> None:
+        """The periodic part: command watchdog, then physics up to the wall clock."""
+        if self.mode == Mode.EFFORT and self.cfg.broken != "no_watchdog" and self.watchdog.late(self.clock()):
+            self._brake(Fault.COMMAND_LATE, f"no command for more than {self.cfg.bound_s * 1e3:.0f} ms")
+        if self.mode == Mode.EFFORT:
+            self.plant.advance(self.now_s(), self.effort)
+
+    def status(self) -> bytes:
+        self.seq += 1
+        self.counts["statuses"] += 1
+        q, v, wrench = self.plant.read()
+        hold = self.mode != Mode.EFFORT
+        s = Status(self.seq, self.echo[0], self.echo[1], self.clock(), q, v,
+                   self.plant.hold_pose() if hold else q, np.zeros(N_JOINTS) if hold else self.effort,
+                   wrench, self.cfg.presence, False, False,
+                   Homing.HOMED if self.cfg.homed else Homing.NOT_HOMED, self.state(), self.mode,
+                   self.fault, 9 if self.cfg.broken == "wrong_version" else PROTOCOL_VERSION)
+        return encode_status(s)
+
+
+def serve(server, core: DeviceCore, stop=lambda: False, duration_s: float | None = None) -> None:
+    """Answer commands on ``server`` and tick ``core`` at its rate until ``stop()`` or ``duration_s``."""
+    period_ns = int(1e9 / core.cfg.rate_hz)
+    nxt = core.clock() + period_ns
+    end = None if duration_s is None else core.clock() + int(duration_s * 1e9)
+    while not stop() and (end is None or core.clock() < end):
+        msg = server.recv(max(0.0, (nxt - core.clock()) * 1e-9))
+        if msg is not None:
+            server.reply(msg[0], core.handle(msg[1]))
+            core.after_reply()
+            continue
+        now = core.clock()
+        if now >= nxt:
+            core.counts["late_ticks"] += int(now > nxt + period_ns)
+            core.tick()
+            core.counts["ticks"] += 1
+            core.counts["tick_us_total"] += (core.clock() - now) * 1e-3
+            nxt += period_ns
+            if core.clock() > nxt + 10 * period_ns:  # far behind (a stall): do not replay the past
+                nxt = core.clock() + period_ns
+
+
+def json_events(stream=None):
+    """An ``events`` callback printing one JSON object a line (flushed)."""
+    out = stream or sys.stdout
+
+    def emit(event: dict) -> None:
+        out.write(json.dumps(event) + "\n")
+        out.flush()
+    return emit

@@ -1,0 +1,232 @@
+"""The device protocol's messages (version :data:`PROTOCOL_VERSION`), pure Python + numpy.
+
+Two messages, each one ZeroMQ frame of fixed size, little-endian (``struct``), after an 8-byte
+header ``magic "IRDV" | version u16 | kind u8 | reserved u8``. Joint vectors are in the project's
+order (per arm pitch, yaw, roll, translation, grasp; left arm first) and in SI units. Field
+names follow CRTK where one fits (``measured_js``, ``setpoint_js``, ``setpoint_jf``,
+``measured_cf``, ``servo_jf``, ``operating_state``). The tables are in ``docs/architecture.md``
+(section "Device interface").
+
+- :class:`Command`, host -> device, one per host control period (default 1 kHz).
+- :class:`Status`, device -> host, one in reply to every command (so at the command rate).
+
+:func:`decode_status` / :func:`decode_command` refuse (raise :class:`~iras_drake.errors.DeviceError`
+naming the field and value) a wrong magic, size, kind or version, non-finite numbers and values
+outside their documented ranges; nothing is returned that would be taken as good.
+"""
+
+from __future__ import annotations
+
+import struct
+from dataclasses import dataclass, field
+from enum import IntEnum, IntFlag
+
+import numpy as np
+
+from iras_drake.conventions import JOINT_LOWER, JOINT_UPPER, N_JOINTS
+from iras_drake.errors import DeviceError
+
+PROTOCOL_VERSION = 1
+MAGIC = b"IRDV"
+KIND_STATUS = 1
+KIND_COMMAND = 2
+
+_HEADER = struct.Struct("<4sHBB")
+#: Status body: sequence, echo_sequence, echo_host_time_ns, device_time_ns, q 10, v 10,
+#: setpoint_js 10, setpoint_jf 10, measured_cf 12, presence, footswitch, estop, homing,
+#: operating_state, mode_applied, reserved u16, fault u32.
+_S_HEAD = struct.Struct("<QQqq")
+_N_FLOAT = 4 * N_JOINTS + 12
+_S_TAIL = struct.Struct("<BBBBBBHI")
+_STATUS_SIZE_BODY = _S_HEAD.size + 8 * _N_FLOAT + _S_TAIL.size
+#: Command body: sequence, host_time_ns, mode, reserved 7, servo_jf 10, effort_limit 10.
+_C_HEAD = struct.Struct("<QqB7x")
+STATUS_SIZE = _HEADER.size + _STATUS_SIZE_BODY
+COMMAND_SIZE = _HEADER.size + _C_HEAD.size + 8 * 2 * N_JOINTS
+
+#: Documented ranges a status value must lie in (else the host faults): positions within the
+#: travel of Fig 3-3 widened by this margin (rad or m), speeds (rad/s, m/s), wrench (N, N*m).
+POSITION_MARGIN = 0.05
+MAX_SPEED = 20.0
+MAX_FORCE_N = 200.0
+MAX_TORQUE_NM = 20.0
+#: Largest effort a command may ask for (N*m or N); the device clips further to its own limits.
+MAX_EFFORT = 100.0
+
+
+class Mode(IntEnum):
+    """``Command.mode``: what the host asks the device to do."""
+
+    HOLD = 0  #: brake to and hold the current pose (the safe state)
+    EFFORT = 1  #: apply ``servo_jf`` (clipped to ``effort_limit`` and the device's own limits)
+    CLEAR = 2  #: clear latched faults, then hold
+
+
+class OperatingState(IntEnum):
+    """``Status.operating_state`` (CRTK ``operating_state``)."""
+
+    DISABLED = 0  #: not homed / powered down: no effort is applied
+    ENABLED = 1  #: applying the host's efforts
+    HOLD = 2  #: braked, holding ``setpoint_js``
+    FAULT = 3  #: a latched fault; holding until the host sends ``CLEAR``
+
+
+class Homing(IntEnum):
+    """``Status.homing``: whether the encoders know their zero."""
+
+    NOT_HOMED = 0
+    HOMING = 1
+    HOMED = 2
+
+
+class Fault(IntFlag):
+    """``Status.fault`` bits (latched on the device until a ``CLEAR`` command)."""
+
+    NONE = 0
+    COMMAND_LATE = 1  #: no command within the device's bound: braked to hold
+    COMMAND_VERSION = 2  #: a command of another protocol version was refused
+    COMMAND_INVALID = 4  #: a command with NaN/inf or out-of-range values was refused
+    COMMAND_SEQUENCE = 8  #: a command whose sequence did not increase was refused
+    ESTOP = 16  #: the e-stop was pressed
+    SENSOR = 32  #: an encoder or force-sensor fault
+
+
+@dataclass
+class Status:
+    """Device -> host. Units: s, rad, m, N, N*m; see the module docstring."""
+
+    sequence: int  #: increments by one per status sent (u64)
+    echo_sequence: int  #: sequence of the last command the device received (0: none yet)
+    echo_host_time_ns: int  #: that command's host_time_ns (the host measures round trip)
+    device_time_ns: int  #: the device's monotonic clock, ns
+    position: np.ndarray  #: measured_js.position (10; rad, m)
+    velocity: np.ndarray  #: measured_js.velocity (10; rad/s, m/s)
+    setpoint_js: np.ndarray  #: the hold pose while holding, else the measured pose (10)
+    setpoint_jf: np.ndarray  #: the efforts applied after limits (10; N*m, N)
+    measured_cf: np.ndarray  #: handle wrenches (12: per arm fx fy fz N, tx ty tz N*m)
+    presence: tuple[bool, bool] = (True, True)  #: hand on the left / right handle
+    footswitch: bool = False
+    estop: bool = False
+    homing: Homing = Homing.HOMED
+    operating_state: OperatingState = OperatingState.HOLD
+    mode_applied: Mode = Mode.HOLD  #: the mode of the last accepted command
+    fault: Fault = Fault.NONE
+    version: int = PROTOCOL_VERSION
+
+
+@dataclass
+class Command:
+    """Host -> device. ``servo_jf`` (N*m, N) applies only in ``Mode.EFFORT``."""
+
+    sequence: int  #: increments by one per command sent (u64, starts at 1)
+    host_time_ns: int  #: the host's monotonic clock when sent, ns
+    mode: Mode = Mode.HOLD
+    servo_jf: np.ndarray = field(default_factory=lambda: np.zeros(N_JOINTS))
+    effort_limit: np.ndarray = field(default_factory=lambda: np.full(N_JOINTS, MAX_EFFORT))
+    version: int = PROTOCOL_VERSION
+
+
+def encode_status(s: Status) -> bytes:
+    """The status as one frame (:data:`STATUS_SIZE` bytes)."""
+    pres = (1 if s.presence[0] else 0) | ((1 if s.presence[1] else 0) << 1)
+    floats = np.concatenate([s.position, s.velocity, s.setpoint_js, s.setpoint_jf, s.measured_cf])
+    return b"".join((_HEADER.pack(MAGIC, s.version, KIND_STATUS, 0),
+                     _S_HEAD.pack(s.sequence, s.echo_sequence, s.echo_host_time_ns, s.device_time_ns),
+                     floats.astype("<f8").tobytes(),
+                     _S_TAIL.pack(pres, int(s.footswitch), int(s.estop), int(s.homing),
+                                  int(s.operating_state), int(s.mode_applied), 0, int(s.fault))))
+
+
+def encode_command(c: Command) -> bytes:
+    """The command as one frame (:data:`COMMAND_SIZE` bytes)."""
+    floats = np.concatenate([c.servo_jf, c.effort_limit]).astype("<f8")
+    return b"".join((_HEADER.pack(MAGIC, c.version, KIND_COMMAND, 0),
+                     _C_HEAD.pack(c.sequence, c.host_time_ns, int(c.mode)), floats.tobytes()))
+
+
+def _header(frame: bytes, kind: int, size: int, what: str) -> int:
+    if len(frame) < _HEADER.size:
+        raise DeviceError(f"{what} of {len(frame)} bytes is shorter than the header",
+                          field=f"{what}.size", value=len(frame))
+    magic, version, k, _ = _HEADER.unpack_from(frame)
+    if magic != MAGIC:
+        raise DeviceError("not a device-protocol message", field=f"{what}.magic", value=magic)
+    if version != PROTOCOL_VERSION:
+        raise DeviceError(f"protocol version {version}; this host speaks {PROTOCOL_VERSION}",
+                          field=f"{what}.version", value=version)
+    if k != kind:
+        raise DeviceError(f"message kind {k}, expected {kind}", field=f"{what}.kind", value=k)
+    if len(frame) != size:
+        raise DeviceError(f"{len(frame)} bytes, expected {size}", field=f"{what}.size", value=len(frame))
+    return version
+
+
+def peek_version(frame: bytes) -> int | None:
+    """The version field of a frame with the protocol's magic, else None."""
+    if len(frame) < _HEADER.size:
+        return None
+    magic, version, _, _ = _HEADER.unpack_from(frame)
+    return version if magic == MAGIC else None
+
+
+_LO = np.asarray(JOINT_LOWER, float) - POSITION_MARGIN
+_HI = np.asarray(JOINT_UPPER, float) + POSITION_MARGIN
+_CF_MAX = np.tile(np.r_[np.full(3, MAX_FORCE_N), np.full(3, MAX_TORQUE_NM)], 2)
+#: The status' float block, its field names and its documented ranges.
+_S_FIELDS = (("status.measured_js.position", N_JOINTS), ("status.measured_js.velocity", N_JOINTS),
+             ("status.setpoint_js.position", N_JOINTS), ("status.setpoint_jf.effort", N_JOINTS),
+             ("status.measured_cf", 12))
+_S_LO = np.concatenate([_LO, np.full(N_JOINTS, -MAX_SPEED), _LO, np.full(N_JOINTS, -MAX_EFFORT), -_CF_MAX])
+_S_HI = np.concatenate([_HI, np.full(N_JOINTS, MAX_SPEED), _HI, np.full(N_JOINTS, MAX_EFFORT), _CF_MAX])
+_C_FIELDS = (("command.servo_jf", N_JOINTS), ("command.effort_limit", N_JOINTS))
+_C_LO = np.r_[np.full(N_JOINTS, -MAX_EFFORT), np.zeros(N_JOINTS)]
+_C_HI = np.full(2 * N_JOINTS, MAX_EFFORT)
+
+
+def _check_block(x: np.ndarray, lo: np.ndarray, hi: np.ndarray, fields) -> None:
+    """Raise naming the first element of ``x`` that is not finite or outside [lo, hi]."""
+    ok = (x >= lo) & (x <= hi)  # False for NaN as well
+    if ok.all():
+        return
+    i = int(np.argmin(ok))
+    start = 0
+    for name, n in fields:
+        if i < start + n:
+            why = "not a finite number" if not np.isfinite(x[i]) else "outside the documented range"
+            raise DeviceError(why, field=f"{name}[{i - start}]", value=float(x[i]))
+        start += n
+
+
+def decode_status(frame: bytes) -> Status:
+    """A status from one frame; raises :class:`DeviceError` for anything not to be trusted."""
+    version = _header(frame, KIND_STATUS, STATUS_SIZE, "status")
+    head = _S_HEAD.unpack_from(frame, _HEADER.size)
+    off = _HEADER.size + _S_HEAD.size
+    arr = np.frombuffer(frame, "<f8", _N_FLOAT, off).astype(float)
+    _check_block(arr, _S_LO, _S_HI, _S_FIELDS)
+    n = N_JOINTS
+    pres, foot, estop, homing, state, mode, _, fault = _S_TAIL.unpack_from(frame, off + 8 * _N_FLOAT)
+    for name, val, top in (("presence", pres, 3), ("footswitch", foot, 1), ("estop", estop, 1),
+                           ("homing", homing, 2), ("operating_state", state, 3), ("mode_applied", mode, 2),
+                           ("fault", fault, 63)):
+        if val > top:
+            raise DeviceError("outside the documented range", field=f"status.{name}", value=val)
+    return Status(head[0], head[1], head[2], head[3], arr[:n], arr[n:2 * n], arr[2 * n:3 * n],
+                  arr[3 * n:4 * n], arr[4 * n:], (bool(pres & 1), bool(pres & 2)), bool(foot), bool(estop),
+                  Homing(homing), OperatingState(state), Mode(mode), Fault(fault), version)
+
+
+def decode_command(frame: bytes) -> Command:
+    """A command from one frame; raises :class:`DeviceError` for anything not to be applied."""
+    version = _header(frame, KIND_COMMAND, COMMAND_SIZE, "command")
+    seq, host_ns, mode = _C_HEAD.unpack_from(frame, _HEADER.size)
+    if mode > 2:
+        raise DeviceError("unknown mode", field="command.mode", value=mode)
+    arr = np.frombuffer(frame, "<f8", 2 * N_JOINTS, _HEADER.size + _C_HEAD.size).astype(float)
+    _check_block(arr, _C_LO, _C_HI, _C_FIELDS)
+    return Command(seq, host_ns, Mode(mode), arr[:N_JOINTS], arr[N_JOINTS:], version)
+
+
+__all__ = ["PROTOCOL_VERSION", "STATUS_SIZE", "COMMAND_SIZE", "Mode", "OperatingState", "Homing",
+           "Fault", "Status", "Command", "encode_status", "encode_command", "decode_status",
+           "decode_command", "peek_version", "MAX_EFFORT"]
