@@ -21,6 +21,7 @@ from iras_drake.control.config import (
     HapticCueConfig,
     SupervisorConfig,
 )
+from iras_drake.device.host import DeviceLinkConfig
 from iras_drake.operator.hand import HandConfig
 from iras_drake.patient.config import PatientConfig
 from iras_drake.trainer.config import PlantConfig, SensorConfig
@@ -137,6 +138,17 @@ class TrainingConfig:
 
 
 @dataclass
+class StationChoice:
+    """Which station the Diagram drives: ``kind`` ``simulated`` (the plant, friction and sensors in
+    process) or ``device`` (a trainer or ``iras device-emulator`` behind the device protocol, at
+    ``device.endpoint`` with the key of ``device.key_file``; see docs/architecture.md, "Device
+    interface"). With a device, ``hand.mode`` must be ``none`` and runs are paced to the wall clock."""
+
+    kind: Literal["simulated", "device"] = "simulated"
+    device: DeviceLinkConfig = field(default_factory=DeviceLinkConfig)
+
+
+@dataclass
 class Scenario:
     """One simulated experiment; see the section classes for units and defaults.
 
@@ -171,6 +183,7 @@ class Scenario:
     training: TrainingConfig | None = None
     laparoscope: LaparoscopeConfig | None = None
     acquisition: AcquisitionConfig = field(default_factory=AcquisitionConfig)
+    station: StationChoice = field(default_factory=StationChoice)
 
 
 def load_scenario(path: str | Path) -> Scenario:

@@ -149,11 +149,11 @@ def _run(script, steps=5, silent_after=False, bound_s=0.02, period_s=0.001):
 
 
 def test_good_statuses_drive_the_device_and_measure_round_trips():
-    link, dev, outs = _run([], steps=20)
+    link, dev, outs = _run([], steps=20, bound_s=1.0)  # not a watchdog test: a loose bound
     assert link.ok and all(o is not None for o in outs)
     assert link.modes_sent["EFFORT"] == 20 and dev.modes.count(int(Mode.EFFORT)) == 20
     rep = link.report()
-    assert rep["answered"] == rep["sent"] and rep["dropped_per_10k"] == 0.0
+    assert rep["answered"] >= rep["sent"] - 1 and rep["dropped_per_10k"] == 0.0  # the last may be in flight
     assert 0 < rep["round_trip_us"]["p50"] < 20_000
 
 

@@ -47,7 +47,7 @@ def run(args: argparse.Namespace) -> int:
     from iras_drake.config import check_positive
     from iras_drake.device.emulator import DeviceConfig, DeviceCore, json_events, serve
     from iras_drake.device.transport import DeviceServer, load_key, write_key
-    from iras_drake.diagram import _reference
+    from iras_drake.diagram import reference_trajectory
     from iras_drake.scenario import Scenario, load_scenario
     from iras_drake.systems.device_plant import EmulatedTrainer
 
@@ -63,7 +63,7 @@ def run(args: argparse.Namespace) -> int:
         from iras_drake.trainer.config import PlantConfig
 
         sc.plant = PlantConfig(**{**sc.plant.__dict__, "time_step_s": args.time_step})
-    plant = EmulatedTrainer(sc.plant, sc.sensors, _reference(sc).q[0], args.rate)
+    plant = EmulatedTrainer(sc.plant, sc.sensors, reference_trajectory(sc.trajectory).q[0], args.rate)
     emit = json_events()
     cfg = DeviceConfig(args.rate, args.bound_ms * 1e-3, args.effort_limit, not args.unhomed,
                        broken=args.broken)

@@ -159,8 +159,16 @@ class HostLink:
                 return
 
     def start(self) -> Status | None:
-        """Clear latched device faults and wait for the first status (fault ``no_answer`` after
-        ``connect_timeout_s``); a device that is not homed faults ``not_homed``."""
+        """Begin a run: forget the previous run's faults and figures, clear the device's latched
+        faults and wait for the first status (fault ``no_answer`` after ``connect_timeout_s``); a
+        device that is not homed faults ``not_homed``."""
+        while self.client.recv(0.0) is not None:  # answers of a previous run
+            pass
+        self.last, self._sent_ns = None, {}
+        self.fault, self.fault_reason, self.fault_ns = HostFault.NONE, "", None
+        self.stats = LinkStats(self.cfg.period_s)
+        self.modes_sent = {m.name: 0 for m in Mode}
+        self.started = False
         deadline = self.clock() + int(self.cfg.connect_timeout_s * 1e9)
         while self.last is None and self.clock() < deadline and self.fault == HostFault.NONE:
             self._send(Mode.CLEAR)

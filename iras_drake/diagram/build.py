@@ -50,7 +50,7 @@ from iras_drake.diagram.sources import (
     add_trial_plan,
     reference_trajectory,
 )
-from iras_drake.diagram.station import SimulatedStation, StationHandles, add_station
+from iras_drake.diagram.station import DeviceStation, SimulatedStation, StationHandles, add_station
 from iras_drake.diagram.visualizer import VisualizerHandles, add_visualizer, local_meshcat
 from iras_drake.errors import ConfigError, ModelError
 from iras_drake.scenario import Scenario
@@ -165,6 +165,8 @@ class BuiltDiagram:
 
     def set_q0(self, context, q0) -> None:
         """Put the plant at rest at ``q0`` (10, project order) in ``context`` (the root context)."""
+        if self.parts.station.device is not None:
+            return  # a device starts where it is
         plant_ctx = self.plant.GetMyMutableContextFromRoot(context)
         self.plant.SetPositions(plant_ctx, self.permutation.T @ np.asarray(q0, float))
         self.plant.SetVelocities(plant_ctx, np.zeros(N_JOINTS))
@@ -411,8 +413,19 @@ def build_diagram(scenario: Scenario, meshcat=None, operator=None) -> BuiltDiagr
     plant_cfg = sc.plant
     if sc.mode == "acquisition" and sc.acquisition.hold == "gravity_off":
         plant_cfg = dataclasses.replace(plant_cfg, gravity=False)
-    station = add_station(builder, SimulatedStation(plant_cfg, sc.sensors, sc.controller.rate_hz))
-    hand = add_hand(builder, sc.hand, station)
+    if sc.station.kind == "device":
+        station = add_station(builder, DeviceStation(sc.station.device, plant_cfg))
+    else:
+        station = add_station(builder, SimulatedStation(plant_cfg, sc.sensors, sc.controller.rate_hz))
+    if station.device is not None:  # the hands on a device are real: presence is the device's
+        if sc.hand.mode != "none":
+            from iras_drake.errors import ConfigError
+
+            raise ConfigError("must be 'none' with station.kind = 'device' (the hands at a device "
+                              "are real)", field="hand.mode", value=sc.hand.mode)
+        hand = HandHandles(None, station.presence, None)
+    else:
+        hand = add_hand(builder, sc.hand, station)
     p = Parts(station, hand)
     if meshcat is None and sc.visualizer.enabled:
         meshcat = local_meshcat()
@@ -422,9 +435,17 @@ def build_diagram(scenario: Scenario, meshcat=None, operator=None) -> BuiltDiagr
             builder.Connect(p.patient.tissue_force, station.tissue_force)
     estop = builder.AddNamedSystem("estop", PassThrough(1))
     builder.ExportInput(estop.get_input_port(), "estop")
+    estop_out = estop.get_output_port()
+    if station.estop is not None:  # the device's e-stop (or its fault) stops the arms as well
+        from pydrake.systems.primitives import Adder
+
+        both = builder.AddNamedSystem("estop_or_device", Adder(2, 1))
+        builder.Connect(estop_out, both.get_input_port(0))
+        builder.Connect(station.estop, both.get_input_port(1))
+        estop_out = both.get_output_port()
     compose = COMPOSERS[sc.mode]
-    wired = (compose(builder, sc, p, estop.get_output_port()) if sc.mode == "complete_guidance"
-             else compose(builder, sc, p, estop.get_output_port(), operator))
+    wired = (compose(builder, sc, p, estop_out) if sc.mode == "complete_guidance"
+             else compose(builder, sc, p, estop_out, operator))
     zeros = {}
 
     def zero(size: int):
@@ -442,6 +463,8 @@ def build_diagram(scenario: Scenario, meshcat=None, operator=None) -> BuiltDiagr
 
     period = 1.0 / sc.logging.rate_hz
     log_ports = {"state": station.state, "handle_wrench": station.handle_wrench, **wired.log}
+    if station.device is not None:
+        log_ports["device_ok"] = station.device.GetOutputPort("device_ok")
     loggers = {}
     for name, port in log_ports.items():
         loggers[name] = LogVectorOutput(port, builder, period)

@@ -2,7 +2,8 @@
 
 :func:`add_station` dispatches on the type of its config, so a new kind of station (a real device
 behind a driver LeafSystem of the same ports, a laparoscope camera) is one more config type and
-one more branch, not another builder. Today: :class:`SimulatedStation`.
+one more branch, not another builder. Today: :class:`SimulatedStation` and :class:`DeviceStation`
+(a trainer behind the device protocol; docs/architecture.md, "Device interface").
 """
 
 from __future__ import annotations
@@ -31,8 +32,18 @@ class SimulatedStation:
     sensor_rate_hz: float = 1000.0
 
 
+@dataclass(frozen=True)
+class DeviceStation:
+    """A trainer (or ``iras device-emulator``) behind the device protocol: ``link`` (endpoint,
+    key file, watchdog bound, period) and ``plant`` (the URDF the controllers' model is built
+    from). The device has its own plant, friction and sensors; the Diagram holds a driver."""
+
+    link: object  # iras_drake.device.host.DeviceLinkConfig
+    plant: PlantConfig
+
+
 #: The station configs :func:`add_station` knows (grows with the station kinds).
-StationConfig = SimulatedStation
+StationConfig = SimulatedStation | DeviceStation
 
 
 @dataclass
@@ -63,12 +74,19 @@ class StationHandles:
     hand_force: InputPort | None
     hand_wrench: InputPort | None
     tissue_force: InputPort | None
+    #: a device's own signals (None for the simulated station: the hand part gives presence)
+    presence: OutputPort | None = None
+    footswitch: OutputPort | None = None
+    estop: OutputPort | None = None
+    device: object | None = None  # the DeviceStation driver system (its ``link`` has the figures)
 
 
 def add_station(builder: DiagramBuilder, config: StationConfig) -> StationHandles:
     """Add the station ``config`` describes; see :class:`StationHandles` for its ports."""
     if isinstance(config, SimulatedStation):
         return _add_simulated(builder, config)
+    if isinstance(config, DeviceStation):
+        return _add_device(builder, config)
     raise TypeError(f"add_station: no station of type {type(config).__name__}")
 
 
@@ -87,3 +105,21 @@ def _add_simulated(builder: DiagramBuilder, config: SimulatedStation) -> Station
         enc.GetOutputPort("measured_state"), sensors.GetOutputPort("handle_wrench"), trainer.actuation,
         friction.GetInputPort("haptic_force_desired") if friction is not None else None,
         hand_force, sensors.GetInputPort("wrench"), tissue_force)
+
+
+def _add_device(builder: DiagramBuilder, config: DeviceStation) -> StationHandles:
+    """The driver of :mod:`iras_drake.systems.device_station` connected to ``config.link``; the
+    controllers' model plant lives outside the Diagram."""
+    from iras_drake.device.host import HostLink
+    from iras_drake.device.transport import DeviceClient, load_key
+    from iras_drake.systems.device_station import add_device_station
+
+    cfg = config.link
+    link = HostLink(DeviceClient(cfg.endpoint, load_key(cfg.key_file or None)), cfg)
+    drv, trainer, _ = add_device_station(builder, config.plant, link)
+    return StationHandles(
+        trainer.plant, None, trainer.permutation, trainer.urdf,
+        PlantModel(trainer.plant, trainer.permutation),
+        None, drv.GetOutputPort("state"), drv.GetOutputPort("measured_state"),
+        drv.GetOutputPort("handle_wrench"), drv.GetInputPort("actuation"), None, None, None, None,
+        drv.GetOutputPort("presence"), drv.GetOutputPort("footswitch"), drv.GetOutputPort("estop"), drv)

@@ -95,8 +95,7 @@ class DeviceStation(LeafSystem):
         discrete_state.get_mutable_vector(self._x).SetFromVector(y)
 
     def _init(self, context, discrete_state) -> None:
-        self._write(self.link.start() if not self.link.started else
-                    (self.link.last if self.link.ok else None), discrete_state)
+        self._write(self.link.start(), discrete_state)  # a fresh context is a new run
         self._wall0 = time.monotonic() - context.get_time()
 
     def _update(self, context, discrete_state) -> None:
