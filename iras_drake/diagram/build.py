@@ -33,6 +33,7 @@ from iras_drake.diagram.control import (
     ForceChainHandles,
     SupervisorHandles,
     add_force_chain,
+    add_inner_pd,
     add_position_controller,
     add_supervisor,
     friction_estimate,
@@ -71,6 +72,7 @@ class Parts:
     plan: PlanHandles | None = None
     reference: ReferenceHandles | None = None
     position: ControllerHandles | None = None
+    inner_loop: object | None = None  # InnerLoopHandles of the multi-rate loop (controller.inner_pd)
     force: ForceChainHandles | None = None
     supervisors: dict[str, SupervisorHandles] = field(default_factory=dict)
     phases: PhaseHandles | None = None
@@ -218,8 +220,13 @@ def _complete_guidance(builder, sc: Scenario, p: Parts, estop) -> _Wired:
         builder.Connect(p.reference.desired_state, p.hand.intended_state)
     sup = add_supervisor(builder, sc.supervisor, "active", p.station, p.position, p.hand.presence, estop)
     p.supervisors["supervisor"] = sup
-    return _Wired(sup.actuation, None, {"desired_state": p.reference.desired_state,
-                                        "actuation": sup.actuation, "supervisor_flags": sup.flags}, traj)
+    actuation = sup.actuation
+    if sc.controller.inner_pd:  # the multi-rate loop: inner PD at the plant's rate, model terms slower
+        p.inner_loop = add_inner_pd(builder, sc.controller, p.station, p.reference, p.position, sup,
+                                    traj.q[0])
+        actuation = p.inner_loop.actuation
+    return _Wired(actuation, None, {"desired_state": p.reference.desired_state,
+                                    "actuation": actuation, "supervisor_flags": sup.flags}, traj)
 
 
 def trainee_trajectory(reference: JointTrajectory, deviation_m: float) -> JointTrajectory:
@@ -404,6 +411,9 @@ def build_diagram(scenario: Scenario, meshcat=None, operator=None) -> BuiltDiagr
     sc = scenario
     if sc.mode not in COMPOSERS:
         raise ConfigError(f"scenario.mode = {sc.mode!r}: must be one of {sorted(COMPOSERS)}")
+    if sc.controller.inner_pd and sc.mode != "complete_guidance":
+        raise ConfigError("the multi-rate inner PD loop is composed for complete guidance only",
+                          field="controller.inner_pd", value=f"true (mode {sc.mode!r})")
     if sc.mode == "friction_id" and sc.friction_id is None:
         from iras_drake.control.config import FrictionIdConfig
 
@@ -419,8 +429,6 @@ def build_diagram(scenario: Scenario, meshcat=None, operator=None) -> BuiltDiagr
         station = add_station(builder, SimulatedStation(plant_cfg, sc.sensors, sc.controller.rate_hz))
     if station.device is not None:  # the hands on a device are real: presence is the device's
         if sc.hand.mode != "none":
-            from iras_drake.errors import ConfigError
-
             raise ConfigError("must be 'none' with station.kind = 'device' (the hands at a device "
                               "are real)", field="hand.mode", value=sc.hand.mode)
         hand = HandHandles(None, station.presence, None)

@@ -95,6 +95,67 @@ def add_force_chain(builder: DiagramBuilder, force: ForceControlConfig, compensa
 
 
 @dataclass
+class InnerLoopHandles:
+    """The multi-rate loop's inner PD (C++ primitives at the plant's rate): ``actuation`` (10, to
+    the plant) and its systems by name."""
+
+    actuation: OutputPort
+    systems: dict
+
+
+def add_inner_pd(builder: DiagramBuilder, config: ComputedTorqueConfig, station: StationHandles,
+                 reference: ReferenceHandles, controller: ControllerHandles,
+                 supervisor: SupervisorHandles, q_nominal) -> InnerLoopHandles:
+    """The joint-level PD inner loop of the multi-rate Diagram (``controller.inner_pd``; the
+    thesis' FPGA loop ran at 20 kHz): ``m (Kp (q_d - q) + Kd (v_d - v))`` on the encoders'
+    reading at every plant step (a Multiplexer and a MatrixGain:
+    :func:`iras_drake.control.computed_torque.inner_pd_gain`, ``m`` the controller model's
+    mass-matrix diagonal at ``q_nominal``), added to the supervised model terms of eq 3.9 (at
+    ``controller.rate_hz``) and saturated at the effort limits. A PortSwitch drops the inner PD
+    while the supervisor reports a fault or stops either arm, so its hold or brake acts alone."""
+    from pydrake.systems.primitives import (
+        Adder,
+        ConstantVectorSource,
+        MatrixGain,
+        Multiplexer,
+        PortSwitch,
+        Saturation,
+    )
+
+    from iras_drake.control.computed_torque import inner_pd_gain
+    from iras_drake.control.supervisor import FLAG_NAMES
+    from iras_drake.conventions import N_JOINTS
+    from iras_drake.systems.phase_selector import FlagSelector
+
+    ct = controller.system
+    kp, kd, _ = config.gains()
+    n = N_JOINTS
+    mux = builder.AddNamedSystem("inner_pd_input", Multiplexer([2 * n, 2 * n]))
+    builder.Connect(reference.desired_state, mux.get_input_port(0))
+    builder.Connect(station.measured_state, mux.get_input_port(1))
+    pd = builder.AddNamedSystem("inner_pd", MatrixGain(inner_pd_gain(kp, kd, ct.model_inertia(q_nominal))))
+    builder.Connect(mux.get_output_port(), pd.get_input_port())
+    off = builder.AddNamedSystem("inner_pd_off", ConstantVectorSource([0.0] * n))
+    switch = builder.AddNamedSystem("inner_pd_switch", PortSwitch(n))
+    on_in, off_in = switch.DeclareInputPort("on"), switch.DeclareInputPort("off")
+    builder.Connect(pd.get_output_port(), on_in)
+    builder.Connect(off.get_output_port(), off_in)
+    stops = [FLAG_NAMES.index(k) for k in ("fault", "estop", "stop_left", "stop_right")]
+    enable = builder.AddNamedSystem("inner_pd_enable", FlagSelector(
+        len(FLAG_NAMES), stops, int(on_in.get_index()), int(off_in.get_index())))
+    builder.Connect(supervisor.flags, enable.get_input_port())
+    builder.Connect(enable.get_output_port(), switch.get_port_selector_input_port())
+    total = builder.AddNamedSystem("inner_sum", Adder(2, n))
+    builder.Connect(supervisor.actuation, total.get_input_port(0))
+    builder.Connect(switch.get_output_port(), total.get_input_port(1))
+    sat = builder.AddNamedSystem("inner_saturation", Saturation(-ct.limits, ct.limits))
+    builder.Connect(total.get_output_port(), sat.get_input_port())
+    systems = {"inner_pd_input": mux, "inner_pd": pd, "inner_pd_off": off, "inner_pd_switch": switch,
+               "inner_pd_enable": enable, "inner_sum": total, "inner_saturation": sat}
+    return InnerLoopHandles(sat.get_output_port(), systems)
+
+
+@dataclass
 class SupervisorHandles:
     """The ``system``, its ``actuation`` (10, to the plant) and ``flags`` (9) outputs."""
 
