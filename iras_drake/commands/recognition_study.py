@@ -15,7 +15,9 @@ DESCRIPTION = (
     "states (Tables 5-3, 5-4), subtask_grid (Figs 5-9, 5-10, 5-13, 5-14: states 3-17 x components "
     "3-9), window (Figs 5-11, 5-15: 100-600 frames). Rates are mean +- std over test trials, in %. "
     "Configurations run in parallel with joblib (--n-jobs) or on a Dask cluster (--scheduler "
-    "tcp://host:port). Writes <out>/<study>_<domain>[_k<n>].csv, .json and .png; progress on stderr."
+    "tcp://host:port). Writes <out>/<study>_<domain>[_k<n>].csv, .json and .png; progress on stderr. "
+    "--dataset DIR runs the study on that dataset's trials instead (an iras dataset or a JIGSAWS-layout "
+    "folder; the split is of whole trials); the subtask studies need subtask labels in it."
 )
 
 
@@ -50,6 +52,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--n-jobs", type=int, default=2, help="local parallel workers (joblib; default 2)")
     p.add_argument("--scheduler", default=None, help="Dask scheduler address: run the sweep on that cluster")
     p.add_argument("--out", default="results/recognition", help="output folder (default results/recognition)")
+    p.add_argument("--dataset", default=None,
+                   help="dataset or JIGSAWS-layout folder to study instead of the built-in cohort")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
 
 
@@ -69,7 +73,21 @@ def run(args: argparse.Namespace) -> int:
     base = RecognitionConfig(domain=args.domain, n_primitives=args.n_hmms, subtask_stride=args.stride,
                              subtask_states=args.subtask_states, subtask_mix=args.subtask_mix,
                              n_iter=args.n_iter, seed=args.seed)
-    trials = cohort("cholecystectomy_trainees")
+    if args.dataset is not None:
+        from iras_drake.errors import DatasetError
+        from iras_drake.recognition.protocol import load_source
+
+        trials, _ = load_source(args.dataset)
+        if args.study in ("subtask_grid", "window"):
+            lacking = [t for t in trials if t.subtask is None]
+            if lacking:
+                raise DatasetError(f"the {args.study} study needs subtask labels; {len(lacking)} of "
+                                   f"{len(trials)} trials have none", file=args.dataset,
+                                   field="--labels", value="subtask")
+        if len(trials) <= args.train:
+            args.train = max(1, len(trials) // 2)
+    else:
+        trials = cohort("cholecystectomy_trainees")
     if args.max_trials:
         trials = trials[: args.max_trials]
     train, test = split_trials(trials, args.train, args.seed)

@@ -177,3 +177,89 @@ class OnlineEstimator:
         p = np.exp(ll - ll.max())
         self.subtask_posterior = p / p.sum()
         self.subtask = int(self.model.subtask_labels[int(np.argmax(ll))])
+
+
+class CausalRecognizer:
+    """The causal variant of :class:`iras_drake.recognition.segmental.SegmentalRecognizer`, one
+    frame at a time: set-up-invariant features, running normalisation, past-only context means,
+    window posteriors, and the grammar/duration decoder's scaled forward filter. A model fitted
+    with ``causal=True`` gives the same labels here as its batch ``predict`` (tested).
+
+    ``step(pos (2, 3), rot (2, 3, 3), vel (2, 3), angvel (2, 3), grip (2,))`` (SI, the recording's
+    frame) returns the label index decided at this frame.
+    """
+
+    def __init__(self, model, rate_hz: float):
+        from iras_drake.recognition import kinematic as K
+
+        if not model.config.causal:
+            raise ValueError("CausalRecognizer needs a model fitted with causal=True")
+        self.model = model
+        self.rate_hz = float(rate_hz)
+        self._K = K
+        self.spans = model.config.spans(rate_hz)
+        self.depth = max(-a for a, _ in self.spans) + 2
+        dec = model.decoder
+        clf = model.clf
+        col = {int(c): i for i, c in enumerate(clf["classes"])}
+        self._cols = np.array([col[int(c)] for c in dec.classes])
+        self.weight = float(model.notes.emission_weight)
+        self.reset()
+
+    def reset(self) -> None:
+        """Start a new trial."""
+        K = self._K
+        self.norm = K.RunningNormaliser(K.N_FEATURES, prior_var=self.model._prior_var)
+        self.t = 0
+        self.first = None
+        self.prev_grip = None
+        self.csum = np.zeros((self.depth, self._K.N_FEATURES))  # ring of cumulative sums
+        self.total = np.zeros(self._K.N_FEATURES)
+        self.alpha = None
+        self.label = -1
+
+    def _features(self, pos, rot, vel, angvel, grip) -> np.ndarray:
+        K = self._K
+        if self.first is None:
+            self.first = (pos.copy(), rot.copy())
+            self.prev_grip = grip.copy()
+        k = {"pos": np.stack([self.first[0], pos]), "rot": np.stack([self.first[1], rot]),
+             "vel": np.stack([vel, vel]), "angvel": np.stack([angvel, angvel]),
+             "grip": np.stack([self.prev_grip, grip])}
+        x = K.features_from_kinematics(k, self.rate_hz)[1]
+        if self.t == 0:  # the batch form's first grip rate is 0
+            x[[K.FEATURE_NAMES.index("left_grip_rate"), K.FEATURE_NAMES.index("right_grip_rate")]] = 0.0
+        self.prev_grip = grip.copy()
+        return x
+
+    def step(self, pos, rot, vel, angvel, grip) -> int:
+        """Advance one frame; the label index decided now (past frames only)."""
+        x = self._features(np.asarray(pos, float), np.asarray(rot, float), np.asarray(vel, float),
+                           np.asarray(angvel, float), np.asarray(grip, float))
+        return self.step_features(x)
+
+    def step_features(self, x: np.ndarray) -> int:
+        """Advance one frame given its raw features ``(39,)``; the label index decided now."""
+        z = self.norm.step(np.asarray(x, float))
+        t = self.t
+        self.total = self.total + z
+        self.csum[t % self.depth] = self.total  # cumulative sum through frame t
+        parts = []
+        for a, b in self.spans:
+            lo, hi = max(t + a, 0), max(t + b, 0)
+            c_hi = self.csum[hi % self.depth]
+            c_lo = self.csum[(lo - 1) % self.depth] if lo > 0 else 0.0
+            parts.append((c_hi - c_lo) / (hi - lo + 1))
+        ctx = np.concatenate(parts)[None]
+        m = self.model
+        e = self.weight * (m._log_posterior(m.clf, ctx)[0] - m.clf["log_prior"])[self._cols]
+        dec = m.decoder
+        le = e[dec.owner]
+        prior = dec.pi if self.alpha is None else self.alpha @ dec.A
+        v = le + np.log(np.maximum(prior, 1e-300))
+        v = np.exp(v - v.max())
+        self.alpha = v / v.sum()
+        post = np.bincount(dec.owner, weights=self.alpha, minlength=len(dec.classes))
+        self.label = int(dec.classes[int(np.argmax(post))])
+        self.t += 1
+        return self.label
