@@ -24,13 +24,16 @@ DESCRIPTION = (
     "shown in Meshcat, view only): "
     "one slider per joint (deg; translation mm), keys W/S A/D Q/E R/F Z/X for the left arm and "
     "I/K J/L U/O Y/H N/M for the right (pitch, yaw, roll, translation, grasp), tool sliders, "
-    "Space toggles the footswitch, buttons start/stop a trial and quit. Runs in real time."
+    "Space toggles the footswitch, buttons start/stop a trial and quit. --operator gamepad: the "
+    "same channel and key, from the gamepad page (the browser's Gamepad API): sticks move pitch and "
+    "yaw of both instruments, triggers their grasp, D-pad and face buttons translation and roll, "
+    "Start/Back start and stop a trial (iras_drake.operator.gamepad). Runs in real time."
 )
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Register the options."""
-    parser.add_argument("--operator", choices=["synthetic", "browser"], default="synthetic",
+    parser.add_argument("--operator", choices=["synthetic", "browser", "gamepad"], default="synthetic",
                         help="who operates (default synthetic)")
     parser.add_argument("--out", required=True, help="dataset folder (created if needed)")
     parser.add_argument("--rate", type=float, default=100.0, help="recording rate, Hz (default 100)")
@@ -147,7 +150,13 @@ def _browser(args, ds) -> list:
 
     meshcat = local_meshcat(args.port, args.host)
     channel = teleop_channel()
-    with ControlServer(channel, host=args.host, port=args.control_port, title="iras record") as server:
+    page = {}
+    if args.operator == "gamepad":  # the hand-held operator: the same channel, the gamepad page
+        from iras_drake.operator.gamepad import gamepad_page
+
+        page = gamepad_page()
+    with ControlServer(channel, host=args.host, port=args.control_port, title="iras record",
+                       **page) as server:
         # the only place the run's secret appears: the terminal, once
         print(f"drive the instruments from {server.url()}", file=sys.stderr, flush=True)
         print(f"(view only, no key: {server.base_url()} ; the trainer in Meshcat: {meshcat.web_url()})",

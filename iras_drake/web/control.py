@@ -50,10 +50,12 @@ from pathlib import Path
 from iras_drake.errors import ConfigError
 from iras_drake.web.security import LOOPBACK, RunSecret, bind_host, origin_allowed
 
-__all__ = ["Control", "ControlChannel", "ControlServer", "PAGE"]
+__all__ = ["Control", "ControlChannel", "ControlServer", "GAMEPAD_PAGE", "PAGE"]
 
 #: The control page shipped with the project.
 PAGE = Path(__file__).with_name("control_page.html")
+#: The gamepad page (the hand-held operator, :mod:`iras_drake.operator.gamepad`).
+GAMEPAD_PAGE = Path(__file__).with_name("gamepad_page.html")
 #: Seconds a connection has to send its hello.
 HELLO_TIMEOUT_S = 5.0
 #: Largest accepted message (bytes) and command rate per connection (messages per second).
@@ -145,7 +147,8 @@ class ControlChannel:
 
 
 class ControlServer:
-    """The control server of one run: serves the page at ``/`` and the channel at ``/ws``.
+    """The control server of one run: serves the page at ``/`` (``page``: the shipped slider page
+    unless given) and the channel at ``/ws``.
 
     ``host`` None: loopback. ``port`` 0: any free port. ``secret``: the run's secret (a new one
     by default). Start with :meth:`start` (a background thread), stop with :meth:`stop`; also a
@@ -153,8 +156,11 @@ class ControlServer:
     """
 
     def __init__(self, channel: ControlChannel, host: str | None = None, port: int = 0,
-                 secret: RunSecret | None = None, title: str = "iras-drake control") -> None:
+                 secret: RunSecret | None = None, title: str = "iras-drake control",
+                 page: Path | None = None, page_values: dict[str, str] | None = None) -> None:
         self.channel = channel
+        self.page = page or PAGE  # e.g. the gamepad page (iras_drake.operator.gamepad)
+        self.page_values = dict(page_values or {})  # "{{name}}" placeholders of the page
         self.host = bind_host(host, what="the control server")
         self.requested_port = int(port)
         self.secret = secret or RunSecret()
@@ -188,7 +194,9 @@ class ControlServer:
         from starlette.routing import Route, WebSocketRoute
         from starlette.websockets import WebSocket, WebSocketDisconnect
 
-        page = PAGE.read_text().replace("{{title}}", self.title)
+        page = self.page.read_text().replace("{{title}}", self.title)
+        for name, text in self.page_values.items():
+            page = page.replace("{{" + name + "}}", text)
         headers = {"Cache-Control": "no-store", "Referrer-Policy": "no-referrer",
                    "X-Frame-Options": "DENY", "Content-Security-Policy":
                    "default-src 'self'; script-src 'unsafe-inline'; style-src 'unsafe-inline'; "
