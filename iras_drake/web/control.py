@@ -56,6 +56,18 @@ __all__ = ["Control", "ControlChannel", "ControlServer", "GAMEPAD_PAGE", "PAGE"]
 PAGE = Path(__file__).with_name("control_page.html")
 #: The gamepad page (the hand-held operator, :mod:`iras_drake.operator.gamepad`).
 GAMEPAD_PAGE = Path(__file__).with_name("gamepad_page.html")
+#: The pages' handling of the run's key (``{{key_script}}`` in a page): read once from the address,
+#: kept in the tab's sessionStorage only, removed from the address bar.
+KEY_SCRIPT = """// the run's key (see KEY_SCRIPT in iras_drake/web/control.py)
+(function () {
+  const params = new URLSearchParams(location.search);
+  if (params.has("key")) {
+    sessionStorage.setItem("iras-key", params.get("key"));
+    params.delete("key");
+    const rest = params.toString();
+    history.replaceState(null, "", location.pathname + (rest ? "?" + rest : ""));
+  }
+})();"""
 #: Seconds a connection has to send its hello.
 HELLO_TIMEOUT_S = 5.0
 #: Largest accepted message (bytes) and command rate per connection (messages per second).
@@ -195,6 +207,7 @@ class ControlServer:
         from starlette.websockets import WebSocket, WebSocketDisconnect
 
         page = self.page.read_text().replace("{{title}}", self.title)
+        page = page.replace("{{key_script}}", KEY_SCRIPT)
         for name, text in self.page_values.items():
             page = page.replace("{{" + name + "}}", text)
         headers = {"Cache-Control": "no-store", "Referrer-Policy": "no-referrer",
