@@ -105,3 +105,30 @@ def test_encoders_and_force_sensors_equal_their_models():
     np.testing.assert_array_equal(got[10:], x[10:])
     reading = fs.get_output_port().Eval(fs.GetMyContextFromRoot(ctx))
     np.testing.assert_array_equal(reading, force_sensor_reading(w, fs._noise[12]))
+
+
+def test_supervisor_fast_path_equals_its_full_path():
+    """The per-step fast path gives the full law's output, flags and memory wherever it applies,
+    and leaves for the full law on any non-finite entry."""
+    from iras_drake.control.supervisor import SupervisorLaw
+
+    rng = np.random.default_rng(5)
+    fast, full = SupervisorLaw(mode="active"), SupervisorLaw(mode="active")
+    full._fast = lambda *a: None  # the full law only
+    mid, half = 0.5 * (fast._fast_lo + fast._fast_hi), 0.5 * (fast._fast_hi - fast._fast_lo)
+    bias = rng.normal(0.0, 0.1, 10)
+    for k in range(200):
+        q = mid + half * rng.uniform(-0.99, 0.99, 10)
+        v = fast._fast_v * rng.uniform(-0.99, 0.99, 10)
+        cmd = rng.normal(0.0, 2.0, 10) * (3.0 if k % 7 == 0 else 1.0)
+        a = fast.step(cmd, q, v, (1.0, 1.0), 0.0, bias)
+        b = full.step(cmd, q, v, (1.0, 1.0), 0.0, bias)
+        np.testing.assert_array_equal(a, b)
+        np.testing.assert_array_equal(fast.flags, full.flags)
+        np.testing.assert_array_equal(fast.get_state(), full.get_state())
+    for bad in ("cmd", "q", "v", "bias"):
+        args = {"cmd": cmd.copy(), "q": q.copy(), "v": v.copy(), "bias": bias.copy()}
+        args[bad][3] = np.nan
+        assert fast._fast(args["cmd"], args["q"], args["v"], (1.0, 1.0), 0.0, args["bias"]) is None
+    assert fast._fast(cmd, q, v, (1.0, np.nan), 0.0, bias) is None
+    assert fast._fast(cmd, q, v, (1.0, 1.0), np.nan, bias) is None

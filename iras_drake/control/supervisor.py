@@ -49,6 +49,12 @@ FLAG_NAMES = ("fault", "estop", "stop_left", "stop_right", "holding_left", "hold
 _MAX_FAULT_REPORTS = 32
 
 
+def _healthy(health) -> bool:
+    """Monitored values all finite and <= 0.5 (no NaN warning: comparisons only)."""
+    h = np.asarray(health, dtype=float)
+    return h.size == 0 or bool(np.isfinite(h).all() and (h <= 0.5).all())
+
+
 def _ten(t) -> np.ndarray:
     t = np.asarray(t, dtype=float)
     return np.concatenate([t, t]) if t.size == N_ARM_JOINTS else t
@@ -101,6 +107,7 @@ class SupervisorLaw:
         self._fast_lo = np.maximum(self._wall_lo, self.soft_lower)
         self._fast_hi = np.minimum(self._wall_hi, self.soft_upper)
         self._fast_v = np.minimum(self.max_velocity, self.fault_speed)
+        self._neg_max_effort = -self.max_effort
         self.faults: list[str] = []
         self.reset()
 
@@ -140,13 +147,13 @@ class SupervisorLaw:
 
     def set_state(self, x) -> None:
         """Restore :meth:`get_state`'s vector."""
-        x = np.asarray(x, dtype=float)
-        self._q = x[1:11].copy() if x[0] > 0.5 else None
-        self._v = x[11:21].copy()
-        self._bias = x[21:31].copy()
+        x = np.array(x, dtype=float)  # one copy; the fields are views of it
+        self._q = x[1:11] if x[0] > 0.5 else None
+        self._v = x[11:21]
+        self._bias = x[21:31]
         self._holding = x[31:33] > 0.5
-        self._q_hold = x[33:43].copy()
-        self._brake_t = x[43:45].copy()
+        self._q_hold = x[33:43]
+        self._brake_t = x[43:45]
         self._latched = x[45:47] > 0.5
 
     def step(self, command, q, v, presence=(1.0, 1.0), estop=0.0, bias=None, inertia=None,
@@ -154,6 +161,10 @@ class SupervisorLaw:
         """Safe actuation (10,), N*m / N; also sets :attr:`flags`. ``inertia``: the mass-matrix
         diagonal (10,) for braking, or a function returning it (called only when needed).
         ``health``: monitored values (any length; non-finite or > 0.5 is a fault), or None."""
+        if health is None or _healthy(health):  # the common case, outside errstate (it costs)
+            fast = self._fast(command, q, v, presence, estop, bias)
+            if fast is not None:
+                return fast
         with np.errstate(all="ignore"):  # overflow of absurd inputs is caught below, not warned
             if health is not None:
                 h = np.asarray(health, dtype=float)
@@ -170,8 +181,17 @@ class SupervisorLaw:
             return out
 
     def _fast(self, command, q, v, presence, estop, bias):
-        """The common case in a few array operations: all finite, hands on, no e-stop, no limit near."""
-        if self._q is None or self._holding.any() or self._latched.any() or bias is None:
+        """The common case in a few array operations: all finite, hands on, no e-stop, no limit near.
+
+        Written for a per-step callback (about 15 small ufuncs, none of which can overflow, so
+        :meth:`step` runs it outside ``errstate``): every test is phrased so that a NaN fails it
+        ("inside the range", not "outside"), so a non-finite q or v leaves the fast path through
+        the range tests, a non-finite command or bias through the finiteness tests.
+        """
+        if self._q is None or bias is None:
+            return None
+        hold, latched = self._holding, self._latched
+        if hold[0] or hold[1] or latched[0] or latched[1]:
             return None
         c = np.asarray(command, dtype=float)
         q = np.asarray(q, dtype=float)
@@ -181,16 +201,17 @@ class SupervisorLaw:
         n = (N_JOINTS,)
         if c.shape != n or q.shape != n or v.shape != n or b.shape != n or p.shape != (2,):
             return None
-        e = float(estop)
-        finite = all(np.isfinite(a).all() for a in (c, q, v, b))
-        if not (finite and p[0] > 0.5 and p[1] > 0.5 and e <= 0.5):
+        if not (p[0] > 0.5 and p[1] > 0.5 and float(estop) <= 0.5):
             return None
-        if np.any(np.abs(v) > self._fast_v) or np.any(q < self._fast_lo) or np.any(q > self._fast_hi):
+        if not (np.less_equal(np.abs(v), self._fast_v).all() and np.greater_equal(q, self._fast_lo).all()
+                and np.less_equal(q, self._fast_hi).all()):
+            return None
+        if not (np.isfinite(c).all() and np.isfinite(b).all()):
             return None
         self._q, self._v, self._bias = q.copy(), v.copy(), b.copy()
-        out = np.minimum(np.maximum(c, -self.max_effort), self.max_effort)
+        out = np.minimum(np.maximum(c, self._neg_max_effort), self.max_effort)
         flags = np.zeros(len(FLAG_NAMES))
-        flags[6] = float(np.any(out != c))
+        flags[6] = float(np.not_equal(out, c).any())
         self.flags = flags
         return out
 
