@@ -49,16 +49,23 @@ def wrench_to_joint(q10, wrench12, handle_offset_m: float = HANDLE_OFFSET_M) -> 
 
 
 class PlantModel:
-    """Gravity and inertia of the trainer in project order, from its own context of ``plant``."""
+    """Gravity, inertia and the handle-wrench mapping of the trainer in project order, from its own
+    context of ``plant``. One instance is shared by the systems of a Diagram that read the same
+    measured state (force controller, friction compensator, supervisors), so each quantity is
+    computed once per sample: the results are cached per ``q`` (and wrench), a pure cache."""
 
     def __init__(self, plant, permutation) -> None:
         self.plant = plant
         self.perm = np.asarray(permutation, dtype=float)
         self._idx = np.argmax(self.perm, axis=1)  # project joint i = plant velocity idx[i]
+        self._to_plant = np.argmax(self.perm, axis=0)
         self.ctx = plant.CreateDefaultContext()
         self._key = None
         self._grav = None
         self._mass = None
+        self._diag = None
+        self._hand_key = None
+        self._hand = None
 
     def _set(self, q) -> None:
         q = np.asarray(q, dtype=float)
@@ -67,11 +74,11 @@ class PlantModel:
             return
         if not np.isfinite(q).all():
             q = np.nan_to_num(q)
-        if key != self._key:
-            self.plant.SetPositions(self.ctx, self.perm.T @ q)
-            self._key = key
-            self._grav = None
-            self._mass = None
+        self.plant.SetPositions(self.ctx, q[self._to_plant])
+        self._key = key
+        self._grav = None
+        self._mass = None
+        self._diag = None
 
     def gravity_hold(self, q) -> np.ndarray:
         """Generalized force that cancels gravity at ``q`` (10, N*m / N); cached per ``q``."""
@@ -89,8 +96,22 @@ class PlantModel:
         return self._mass.copy()
 
     def inertia(self, q) -> np.ndarray:
-        """Mass-matrix diagonal (10,), kg*m^2 / kg."""
-        return np.diag(self.mass_matrix(q)).copy()
+        """Mass-matrix diagonal (10,), kg*m^2 / kg; cached per ``q``."""
+        self._set(q)
+        if self._diag is None:
+            m = self._mass if self._mass is not None else self.plant.CalcMassMatrix(self.ctx)
+            self._diag = np.diag(m)[self._idx] if self._mass is None else np.diag(m).copy()
+        return self._diag.copy()
+
+    def hand_torque(self, q, wrench12, handle_offset_m: float = HANDLE_OFFSET_M) -> np.ndarray:
+        """:func:`wrench_to_joint` of ``(q, wrench12)``, cached per input (10,)."""
+        q = np.asarray(q, dtype=float)
+        w = np.asarray(wrench12, dtype=float)
+        key = (q.tobytes(), w.tobytes(), float(handle_offset_m))
+        if key != self._hand_key:
+            self._hand = wrench_to_joint(q, w, handle_offset_m)
+            self._hand_key = key
+        return self._hand.copy()
 
 
 class ForceController(LeafSystem):
@@ -134,7 +155,7 @@ class ForceController(LeafSystem):
         x = self._state_in.Eval(context)
         q = x[:N_JOINTS]
         f_des = self._fdes_in.Eval(context)
-        tau_hand = wrench_to_joint(q, self._wrench_in.Eval(context), self._offset)
+        tau_hand = self._model.hand_torque(q, self._wrench_in.Eval(context), self._offset)
         f_hap = -tau_hand / self._radii
         f_hap[4::5] = f_des[4::5]  # no grasp sensor: the grasp runs open loop
         grav = self._model.gravity_hold(q) if self._cfg.gravity_compensation else np.zeros(N_JOINTS)

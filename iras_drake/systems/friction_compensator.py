@@ -16,7 +16,7 @@ from pydrake.systems.framework import LeafSystem
 from iras_drake.control.friction_compensation import CompensatorInputs, FrictionCompensator
 from iras_drake.conventions import N_JOINTS
 from iras_drake.operator.hand import HANDLE_OFFSET_M
-from iras_drake.systems.force_controller import PlantModel, wrench_to_joint
+from iras_drake.systems.force_controller import PlantModel
 
 
 class FrictionCompensatorSystem(LeafSystem):
@@ -53,7 +53,7 @@ class FrictionCompensatorSystem(LeafSystem):
         self._comp.set_state(old[N_JOINTS:])
         x = self._state_in.Eval(context)
         q, v = x[:N_JOINTS], x[N_JOINTS:]
-        tau_hand = wrench_to_joint(q, self._wrench_in.Eval(context), self._offset)
+        tau_hand = self._model.hand_torque(q, self._wrench_in.Eval(context), self._offset)
         hold = self._model.gravity_hold(q)
         out = self._comp.step(CompensatorInputs(
             q=q, v=v, f_des=np.abs(self._fdes_in.Eval(context)), tau_applied=self._act_in.Eval(context),
