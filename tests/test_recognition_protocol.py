@@ -230,3 +230,10 @@ def test_recognize_command_on_a_dataset(small, tmp_path, capsys):
     conf = json.loads((tmp_path / "model.confusion.json").read_text())
     assert np.sum(conf["counts"]) == r["pooled"]["labelled_frames"]
     assert SegmentalRecognizer.load(tmp_path / "model.npz").label_names == tuple(r["labels"])
+
+
+def test_recognition_study_takes_a_dataset_and_checks_its_labels_first(small, capsys):
+    src, _, _, _ = small
+    assert main(["recognition-study", "window", "--dataset", str(src), "--n-jobs", "1"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "needs subtask labels" in err[0]
