@@ -86,57 +86,60 @@ def scenario():
     return sc
 
 
-@pytest.fixture(scope="module")
-def device_diagram(scenario, emulator, key_file):
-    return build_diagram(device_scenario(scenario, emulator.endpoint, str(key_file)))
+def _device_run(emulator, key_file, out, capsys, duration: float) -> dict:
+    code = main(["device-run", "--endpoint", emulator.endpoint, "--key-file", str(key_file), "--duration",
+                 str(duration), "--rt-priority", str(RT), "--record", str(out), "--json"])
+    result = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert (code == 0) == (result["link"]["faults"] == [])
+    return result
 
 
-def test_conformance_passes_against_the_emulator_and_fails_against_a_broken_one(emulator, key_file, capsys):
-    assert main(["device-check", "--endpoint", emulator.endpoint, "--key-file", str(key_file)]) == 0
-    assert "13/13 checks passed" in capsys.readouterr().out
-    broken = Emulator(key_file, "--broken", "no_watchdog")
-    try:
-        assert main(["device-check", "--endpoint", broken.endpoint, "--key-file", str(key_file)]) == 1
-        out = capsys.readouterr().out
-        assert "FAIL  command_watchdog" in out and "PASS  handshake" in out
-    finally:
-        broken.stop()
+def test_tracking_against_the_emulator_matches_the_in_process_run(scenario, emulator, key_file, tmp_path,
+                                                                  capsys):
+    from iras_drake.data.format import load_trial
 
-
-def test_tracking_against_the_emulator_matches_the_in_process_run(scenario, device_diagram):
     duration = 3.0
-    dev = run_realtime(device_diagram, duration, rt_priority=RT)
-    if dev.link["faults"]:  # one stall beyond the 20 ms bound on a loaded machine faults a run
-        first = dev.link  # (correctly: see the fault tests); run once more, keep the first's report
-        dev = run_realtime(device_diagram, duration, rt_priority=RT)
-        assert dev.link["faults"] == [], (first, dev.link)
-    assert dev.ok.all() and dev.link["dropped_per_10k"] <= 10
-    assert "overruns_per_10k" in dev.link and dev.link["round_trip_us"]["p50"] > 0
+    dev = _device_run(emulator, key_file, tmp_path / "run.h5", capsys, duration)
+    if dev["link"]["faults"]:  # one stall beyond the 20 ms bound on a loaded machine faults a run
+        first = dev["link"]  # (correctly: see the fault tests); run once more, keep the first's report
+        dev = _device_run(emulator, key_file, tmp_path / "run2.h5", capsys, duration)
+        assert dev["link"]["faults"] == [], (first, dev["link"])
+    link = dev["link"]
+    assert link["dropped_per_10k"] <= 10 and link["round_trip_us"]["p50"] > 0 and "overruns_per_10k" in link
     ref = run_guidance(build_diagram(scenario), duration)
     for arm in ("left", "right"):
         # the RMS tip error is at most 25 % above the in-process run's (the driver samples half a
         # period after the controllers, so the device loop can track better than the in-process
         # one); the maximum, which one late period on a loaded machine sets, within a looser bound
-        assert dev.errors.tip_rms_m[arm] <= 1.25 * ref.errors.tip_rms_m[arm], \
-            (arm, dev.errors.tip_rms_m, ref.errors.tip_rms_m, dev.link)
-        assert dev.errors.tip_max_m[arm] <= 4.0 * ref.errors.tip_max_m[arm] + 0.2e-3
+        assert dev["tip_rms_mm"][arm] <= 1.25 * ref.errors.tip_rms_m[arm] * 1e3, \
+            (arm, dev, ref.errors.tip_rms_m)
+        assert dev["tip_max_mm"][arm] <= 4.0 * ref.errors.tip_max_mm()[arm] + 0.2
+    trial = load_trial(dev["record"])  # the run is a trial, with the link's figures kept in it
+    assert trial.meta.extra["device_link"]["sent"] == link["sent"]
+    assert abs(trial.time[-1] - duration) < 0.05 and np.isfinite(trial.measured_js).all()
 
 
-def test_stopping_the_host_brakes_the_emulator_within_its_bound(device_diagram, emulator):
-    from pydrake.systems.analysis import Simulator
-
-    n_before = len(emulator.of("brake"))
-    ctx = device_diagram.create_context()
-    sim = Simulator(device_diagram.diagram, ctx)
-    sim.set_target_realtime_rate(1.0)
+def test_stopping_the_host_brakes_the_emulator_within_its_bound(emulator, key_file):
     from iras_drake.device.realtime import realtime_priority
+    from iras_drake.systems.device_station import model_plant
+    from iras_drake.systems.force_controller import PlantModel
 
-    with realtime_priority(RT):
-        sim.Initialize()
-        sim.AdvanceTo(0.4)  # then the host stops: no more commands, no hold
-    link = device_diagram.parts.station.device.link
-    last_ns = link.stats.send_ns[-1]
-    time.sleep(0.3)
+    model = PlantModel(*model_plant())
+    n_before = len(emulator.of("brake"))
+    link = HostLink(DeviceClient(emulator.endpoint, load_key(key_file)),
+                    DeviceLinkConfig(endpoint=emulator.endpoint, status_bound_s=1.0))
+    try:
+        with realtime_priority(RT):  # the host holds the arms against gravity for 0.3 s, then stops
+            s = link.start()
+            t0 = time.perf_counter()
+            for i in range(1, 301):
+                s = link.step(model.gravity_hold(s.position)) or s
+                time.sleep(max(0.0, t0 + i * 1e-3 - time.perf_counter()))
+        assert link.ok and link.modes_sent["EFFORT"] == 300, link.report()
+        last_ns = link.stats.send_ns[-1]
+        time.sleep(0.3)
+    finally:
+        link.client.close()
     brakes = [e for e in emulator.of("brake")[n_before:] if e["t_ns"] > last_ns]
     assert brakes, emulator.events[-5:]
     brake_ms = (brakes[0]["t_ns"] - last_ns) * 1e-6

@@ -28,6 +28,8 @@ def add_recorder(builder: DiagramBuilder, config, station: StationHandles, plan:
     if plan is not None:
         for name in ("tool_id", "footswitch", "subtask", "primitive"):
             builder.Connect(getattr(plan, name), rec.GetInputPort(name))
+    elif station.footswitch is not None:  # a device's own pedal
+        builder.Connect(station.footswitch, rec.GetInputPort("footswitch"))
     if events is not None:
         builder.Connect(events, rec.GetInputPort("events"))
     return RecorderHandles(rec)

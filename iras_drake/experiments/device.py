@@ -54,18 +54,56 @@ class RealtimeRun:
 
 
 def run_realtime(built: BuiltDiagram, duration_s: float, realtime: float = 1.0, on_time=None,
-                 rt_priority: int = 0) -> RealtimeRun:
+                 rt_priority: int = 0, record_to=None, meta=None) -> RealtimeRun:
     """Run ``built`` for ``duration_s`` at ``realtime`` x the wall clock. ``on_time``: optional
     ``{t_s: callback}``, each called once the simulation reaches t_s (e.g. to stop the device).
     ``rt_priority``: run at that ``SCHED_FIFO`` priority when permitted
-    (:mod:`iras_drake.device.realtime`). The device is commanded to hold at the end."""
+    (:mod:`iras_drake.device.realtime`). ``record_to``: record the run to this trial file (the
+    scenario needs a ``recorder``) with ``meta`` (a TrialMeta); the link's figures are kept in
+    its ``extra["device_link"]``. The device is commanded to hold at the end."""
     from iras_drake.device.realtime import realtime_priority
 
-    with realtime_priority(rt_priority) as rt:
-        run = _run(built, duration_s, realtime, on_time)
+    rec = built.recorder
+    if record_to is not None:
+        if rec is None:
+            from iras_drake.errors import ConfigError
+
+            raise ConfigError("recording needs a recorder: section in the scenario", field="recorder")
+        rec.start(record_to, meta)
+    try:
+        with realtime_priority(rt_priority) as rt:
+            run = _run(built, duration_s, realtime, on_time)
+    except BaseException:
+        if record_to is not None:
+            rec.abort()
+        raise
     if run.link:
         run.link["rt_priority"] = rt
+    if record_to is not None:
+        import dataclasses
+
+        rec.stop(dataclasses.replace(meta, extra={**meta.extra, "device_link": run.link}))
     return run
+
+
+#: How far (rad; m for the translations) a device may be from the reference's start when a run
+#: begins; farther, the controllers would pull it there at full effort.
+START_TOLERANCE = np.array([0.05, 0.05, 0.05, 0.005, 0.05] * 2)
+
+
+def _check_start(built: BuiltDiagram, device, ctx) -> None:
+    from iras_drake.errors import DeviceError
+
+    q = device.GetOutputPort("measured_state").Eval(device.GetMyContextFromRoot(ctx))[:N_JOINTS]
+    if not device.link.ok:
+        return  # the link's fault already holds the device; the run reports it
+    off = np.abs(q - built.initial_q())
+    if (off > START_TOLERANCE).any():
+        j = int(np.argmax(off / START_TOLERANCE))
+        device.link.hold()
+        raise DeviceError(f"the device is {off[j]:.3g} from the reference's start (tolerance "
+                          f"{START_TOLERANCE[j]:g}): move the instruments to the start first",
+                          field=f"measured_js.position[{j}]", value=float(q[j]))
 
 
 def _run(built: BuiltDiagram, duration_s: float, realtime: float, on_time) -> RealtimeRun:
@@ -76,6 +114,8 @@ def _run(built: BuiltDiagram, duration_s: float, realtime: float, on_time) -> Re
     t0 = time.perf_counter()
     try:
         sim.Initialize()
+        if device is not None:
+            _check_start(built, device, ctx)
         for t_mark, fn in sorted((on_time or {}).items()):
             if t_mark < duration_s:
                 sim.AdvanceTo(t_mark)
