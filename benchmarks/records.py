@@ -11,8 +11,9 @@ rules from that record. PostgreSQL is a throwaway server started here (initdb + 
   last into the filled database; the other trials are loaded in bulk (one transaction per
   trainee) to keep the run short (``--timed-trials 0``: every trial through ``add_trial``).
 - ``dashboard_list_ms`` / ``learning_curve_ms``: median time of ``--requests`` (25) requests by an
-  HTTP client (httpx) on loopback to the dashboard served by uvicorn: the trainee list (``/``)
-  and one trainee's page with their learning curves (``/trainee/NAME``).
+  HTTP client (httpx) on loopback to the dashboard served by uvicorn: the trainee list (``/``,
+  its first page: 100 of the trainees, with the total) and one trainee's page with their
+  learning curves (``/trainee/NAME``).
 - ``concurrent_writers``: writer processes (8) writing 100 trials of 20 metrics each to one
   database at the same time (each its own trainee) while the dashboard reads.
 - ``rows_lost``: rows missing or wrong after the concurrent run plus after a writer SIGKILLed
@@ -304,6 +305,7 @@ def main() -> None:
     ap.add_argument("--requests", type=int, default=25)
     ap.add_argument("--writers", type=int, default=8)
     args = ap.parse_args()
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))  # stop the PostgreSQL server on kill
     sys.path.insert(0, str(ROOT))
     from iras_drake.records.pgtemp import TemporaryPostgres, create_database
 

@@ -69,6 +69,11 @@ def test_pages_json_and_404(served):
             "carol",
             "dave",
         ]
+        names = re.compile(r'<tr class="trainee"><td><a href="/trainee/(\w+)">')
+        assert names.findall(c.get("/", params={"per_page": 3, "page": 2}).text) == ["dave"]
+        assert names.findall(c.get("/", params={"q": "B"}).text) == ["bob", "dave"]  # group B
+        assert c.get("/", params={"per_page": 3, "page": 3}).status_code == 404
+        assert c.get("/", params={"page": "x"}).status_code == 404
         r = c.get("/trainee/alice")
         assert r.status_code == 200 and 'id="curve-dissection"' in r.text and "plotly.min.js" in r.text
         j = c.get("/api/trainee/alice/curves").json()

@@ -317,32 +317,52 @@ class Store:
             )
         return t
 
-    def trainees(self) -> list[dict]:
-        """Every trainee with counts of sessions and trials and the proficiency per exercise."""
+    def trainees(self, offset: int = 0, limit: int | None = None, query: str = "") -> list[dict]:
+        """Trainees in pseudonym order (``limit`` of them from ``offset``; ``query``: a substring of
+        the pseudonym, group or cohort) with counts of sessions and trials and the proficiency per
+        exercise."""
+        q = select(m.Trainee.id, m.Trainee.pseudonym, m.Trainee.group.label("group"), m.Trainee.cohort)
+        if query:
+            like = f"%{query}%"
+            q = q.where(
+                m.Trainee.pseudonym.like(like) | m.Trainee.group.like(like) | m.Trainee.cohort.like(like)
+            )
+        q = q.order_by(m.Trainee.pseudonym).offset(offset)
+        if limit is not None:
+            q = q.limit(limit)
         with self._read() as c:
-            rows = c.execute(
-                select(
-                    m.Trainee.id, m.Trainee.pseudonym, m.Trainee.group.label("group"), m.Trainee.cohort
-                ).order_by(m.Trainee.pseudonym)
-            ).all()
-            ntr = dict(c.execute(select(m.Trial.trainee_id, func.count()).group_by(m.Trial.trainee_id)).all())
+            rows = c.execute(q).all()
+            ids = [r.id for r in rows]
+            if not ids:
+                return []
+            ntr = dict(
+                c.execute(
+                    select(m.Trial.trainee_id, func.count())
+                    .where(m.Trial.trainee_id.in_(ids))
+                    .group_by(m.Trial.trainee_id)
+                ).all()
+            )
             nse = dict(
-                c.execute(select(m.Session.trainee_id, func.count()).group_by(m.Session.trainee_id)).all()
+                c.execute(
+                    select(m.Session.trainee_id, func.count())
+                    .where(m.Session.trainee_id.in_(ids))
+                    .group_by(m.Session.trainee_id)
+                ).all()
             )
             prof: dict[int, dict[str, dict]] = {}
-            for p in c.execute(
+            for tid, ex, status, level, passes in c.execute(
                 select(
                     m.Proficiency.trainee_id,
                     m.Proficiency.exercise,
                     m.Proficiency.status,
                     m.Proficiency.level,
                     m.Proficiency.consecutive_passes,
-                )
+                ).where(m.Proficiency.trainee_id.in_(ids))
             ):
-                prof.setdefault(p.trainee_id, {})[p.exercise] = {
-                    "status": p.status,
-                    "level": p.level,
-                    "consecutive_passes": p.consecutive_passes,
+                prof.setdefault(tid, {})[ex] = {
+                    "status": status,
+                    "level": level,
+                    "consecutive_passes": passes,
                 }
         return [
             {
@@ -356,6 +376,17 @@ class Store:
             }
             for r in rows
         ]
+
+    def count_trainees(self, query: str = "") -> int:
+        """How many trainees (matching ``query`` as in :meth:`trainees`)."""
+        q = select(func.count()).select_from(m.Trainee)
+        if query:
+            like = f"%{query}%"
+            q = q.where(
+                m.Trainee.pseudonym.like(like) | m.Trainee.group.like(like) | m.Trainee.cohort.like(like)
+            )
+        with self._read() as c:
+            return c.execute(q).scalar_one()
 
     def erase_trainee(self, name: str) -> dict[str, int]:
         """Delete the trainee and every record of them (one transaction); returns rows deleted per table.

@@ -38,6 +38,8 @@ from iras_drake.web.security import RunSecret, origin_allowed
 
 TEMPLATES = Path(__file__).resolve().parents[1] / "resources" / "templates" / "dashboard"
 COOKIE = "iras_key"
+#: Trainees per page of the list.
+PER_PAGE = 100
 #: Colours of the plots (the browser test looks for them on the pixels).
 CURVE_RGB = (214, 39, 40)
 BAND_RGB = (44, 160, 44)
@@ -254,11 +256,34 @@ def create_app(
         return "-", "curriculum complete"
 
     async def index(request: Request) -> Response:
-        rows = store.trainees()
+        q = request.query_params.get("q", "")[:60]
+        try:
+            per = min(max(int(request.query_params.get("per_page", PER_PAGE)), 1), 1000)
+            page_no = max(int(request.query_params.get("page", 1)), 1)
+        except ValueError:
+            raise HTTPException(404, "page and per_page are whole numbers") from None
+        total = store.count_trainees(q)
+        pages = max(1, -(-total // per))
+        if page_no > pages:
+            raise HTTPException(404, f"no page {page_no} (of {pages})")
+        rows = store.trainees((page_no - 1) * per, per, q)
         for r in rows:
             r["current"], r["level"] = current(r["proficiency"])
             r["n_proficient"] = sum(p["status"] == "proficient" for p in r["proficiency"].values())
-        return page(request, "index.html", trainees=rows, authorised=authorised(request))
+            r["cells"] = [
+                (r["proficiency"].get(e) or {}).get("status", "not_started") for e in rules.exercises
+            ]
+        return page(
+            request,
+            "index.html",
+            trainees=rows,
+            authorised=authorised(request),
+            total=total,
+            page_no=page_no,
+            pages=pages,
+            per_page=per,
+            q=q,
+        )
 
     def _metric(request: Request) -> str:
         metric = request.query_params.get("metric", rules.metric)
