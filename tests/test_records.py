@@ -426,3 +426,30 @@ def test_cli_session_names_a_changed_trial_file_and_a_newer_schema_before_any_wo
     assert r.returncode == 2 and "'0042_newer'" in r.stderr and "[session]" not in r.stderr
     r = iras("session", "--trainee", "dave", "--out", str(root), "--tests", "3")
     assert r.returncode == 2 and "--tests" in r.stderr
+
+
+def test_cli_export_backup_and_info(iras, tmp_path):
+    import csv
+    import json
+
+    root = tmp_path / "root"
+    path = _recorded_trainee(root, "frank")
+    db = f"sqlite:///{root / 'records.sqlite'}"
+    r = iras("trainee", "--db", db, "export", "frank", "--format", "csv")
+    rows = list(csv.DictReader(r.stdout.splitlines()))
+    assert r.returncode == 0 and rows and {x["trainee"] for x in rows} == {"frank"}
+    assert {x["file"] for x in rows} == {str(path)}
+    assert any(x["exercise"] == "dissection" and x["name"] == "task_time" and x["unit"] == "s" for x in rows)
+    r = iras("trainee", "--db", db, "export", "frank", "--format", "json", "--out", str(tmp_path / "f.json"))
+    doc = json.loads((tmp_path / "f.json").read_text())
+    assert r.returncode == 0 and doc["trainee"]["pseudonym"] == "frank" and len(doc["rows"]) == len(rows)
+    r = iras("trainee", "--db", db, "show", "frank", "--json")
+    assert json.loads(r.stdout)["sessions"][0]["trials"] == 1
+    r = iras("records", "--db", db, "backup", "--to", str(tmp_path / "b.sqlite"))
+    assert r.returncode == 0 and (tmp_path / "b.sqlite").is_file()
+    r = iras("records", "--db", f"sqlite:///{tmp_path / 'b.sqlite'}", "info")
+    assert r.returncode == 0 and "0002_curriculum" in r.stdout and "trials             1" in r.stdout
+    r = iras("records", "--db", db, "backup", "--to", str(tmp_path / "b.sqlite"))
+    assert r.returncode == 2 and "exists" in r.stderr
+    r = iras("records", "--db", db, "import", str(tmp_path / "nothing_here"))
+    assert r.returncode == 2 and "nothing_here" in r.stderr

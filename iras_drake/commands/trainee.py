@@ -98,7 +98,11 @@ def run(args: argparse.Namespace) -> int:
                 f"{t['pseudonym']}: group {t['group'] or '-'}, cohort {t['cohort'] or '-'}"
                 f", since {t['created_at']}"
             )
-            for e, p in doc["proficiency"].items():
+            order = list(load_rules(None).exercises)
+            for e, p in sorted(
+                doc["proficiency"].items(),
+                key=lambda kv: (kv[0] not in order, order.index(kv[0]) if kv[0] in order else 0, kv[0]),
+            ):
                 print(
                     f"  {e:<16} {p['status']:<12} level {p['level']:<18} "
                     f"{p['consecutive_passes']} consecutive "
