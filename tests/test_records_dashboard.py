@@ -82,6 +82,7 @@ def test_pages_json_and_404(served):
         assert [t["pseudonym"] for t in c.get("/api/trainees").json()] == ["alice", "bob", "carol", "dave"]
         r = c.get("/cohort", params={"exercise": "dissection"})
         assert r.status_code == 200 and "group A" in r.text and "group B" in r.text
+        assert "Welch" not in r.text  # group B has one trainee with tests: no t-test
         js = c.get("/static/plotly.min.js")
         assert js.status_code == 200 and len(js.content) > 1_000_000 and b"plotly" in js.content[:2000]
         for path in (
@@ -199,3 +200,23 @@ def test_dashboard_in_headless_chromium_shows_the_list_and_a_learning_curve(serv
     assert np.nonzero(band)[0].mean() > left.mean()
     # the control: a trainee without trials has no curve on the page
     assert _near(shots["dave"], CURVE_RGB).sum() == 0 and _near(shots["dave"], band_rgb, 12).sum() == 0
+
+
+def test_cohort_comparison_per_test_and_welch_on_the_last_tests():
+    from scipy import stats
+
+    from iras_drake.web.dashboard import cohort_figure
+
+    rows = []
+    last = {"A": [], "B": []}
+    for k, (name, grp) in enumerate((("a1", "A"), ("a2", "A"), ("a3", "A"), ("b1", "B"), ("b2", "B"))):
+        for i in range(3):
+            v = 50.0 - 5 * i + k + (10 if grp == "B" else 0)
+            rows.append((name, grp, "c", 1, i, "dissection", v))
+            rows.append((name, grp, "c", 1, i, "clipping", -v))  # another exercise: not shown
+        last[grp].append(v)
+    fig, table = cohort_figure(rows, "task_time", "dissection", None)
+    assert [d["name"] for d in fig["data"]] == ["group A", "group B"]
+    assert fig["data"][0]["y"] == pytest.approx([51.0, 46.0, 41.0])  # mean over a1..a3 per test
+    assert table[0]["welch_p"] == pytest.approx(stats.ttest_ind(last["A"], last["B"], equal_var=False).pvalue)
+    assert cohort_figure(rows, "task_time", "dissection", "other")[1] == []  # another cohort: nobody

@@ -180,8 +180,14 @@ def cohort_figure(
                 "tests": sum(len(per[n]["v"]) for n in names),
                 "last_mean": float(np.mean(last)),
                 "last_sd": float(np.std(last, ddof=1)) if len(last) > 1 else math.nan,
+                "last": last,
             }
         )
+    if len(table) >= 2 and all(len(g["last"]) >= 2 for g in table[:2]):
+        from iras_drake.evaluation.stats import t_test
+
+        # Welch's t-test of the first two groups' last tests, one value per trainee (6.1.2)
+        table[0]["welch_p"] = t_test(table[0]["last"], table[1]["last"]).p
     unit = METRIC_UNITS.get(metric, "")
     fig = {
         "id": "cohort",
