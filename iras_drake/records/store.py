@@ -12,6 +12,8 @@ transaction: a crash leaves the last committed write and nothing half-written. E
 
 from __future__ import annotations
 
+import contextvars
+import functools
 import hashlib
 import json
 import os
@@ -24,7 +26,18 @@ from datetime import datetime
 from pathlib import Path
 from typing import Any
 
-from sqlalchemy import Connection, Engine, create_engine, delete, event, func, insert, select, update
+from sqlalchemy import (
+    Connection,
+    Engine,
+    bindparam,
+    create_engine,
+    delete,
+    event,
+    func,
+    insert,
+    select,
+    update,
+)
 from sqlalchemy import exc as sa_exc
 from sqlalchemy.engine import make_url
 
@@ -160,13 +173,21 @@ class Store:
         if self.dialect == "sqlite":
             _sqlite_events(self.engine)
         self._w = self.engine.execution_options(iras_write=True)
+        self._snapshot: contextvars.ContextVar[Connection | None] = contextvars.ContextVar(
+            f"iras_records_snapshot_{id(self)}", default=None
+        )
         self.revision = self._check_schema(migrate)
 
     # --- connection and schema -----------------------------------------------------------------
 
     @contextmanager
     def _connection(self, write: bool) -> Iterator[Connection]:
-        """A write transaction (BEGIN IMMEDIATE on SQLite) or a read connection."""
+        """A write transaction (BEGIN IMMEDIATE on SQLite) or a read connection (the open
+        :meth:`snapshot`'s, if any)."""
+        shared = None if write else self._snapshot.get()
+        if shared is not None:
+            yield shared
+            return
         try:
             with self._w.begin() if write else self.engine.connect() as conn:
                 yield conn
@@ -174,6 +195,21 @@ class Store:
             raise RecordsError(
                 f"database error: {_scrub(str(exc.orig), self.url)}", field="--db", value=self.redacted
             ) from None
+
+    @contextmanager
+    def snapshot(self) -> Iterator[None]:
+        """Reads inside share one connection and one transaction: a consistent view of the
+        record while sessions write (one page of the dashboard); writes are not affected."""
+        if self._snapshot.get() is not None:
+            yield
+            return
+        with self._connection(False) as conn:
+            token = self._snapshot.set(conn)
+            try:
+                yield
+            finally:
+                self._snapshot.reset(token)
+                conn.rollback()
 
     def _write(self):
         """One write transaction."""
@@ -285,15 +321,7 @@ class Store:
     def find_trainee(self, name: str) -> dict | None:
         """The trainee of that pseudonym, or None."""
         with self._read() as c:
-            row = c.execute(
-                select(
-                    m.Trainee.id,
-                    m.Trainee.pseudonym,
-                    m.Trainee.group.label("group"),
-                    m.Trainee.cohort,
-                    m.Trainee.created_at,
-                ).where(m.Trainee.pseudonym == name)
-            ).first()
+            row = c.execute(_query("find_trainee"), {"name": name}).first()
         if row is None:
             return None
         return {
@@ -541,16 +569,8 @@ class Store:
     def sessions(self, trainee_id: int) -> list[dict]:
         """The trainee's sessions, oldest first, with their trial counts."""
         with self._read() as c:
-            n = dict(
-                c.execute(
-                    select(m.Trial.session_id, func.count())
-                    .where(m.Trial.trainee_id == trainee_id)
-                    .group_by(m.Trial.session_id)
-                ).all()
-            )
-            rows = c.execute(
-                select(m.Session.__table__).where(m.Session.trainee_id == trainee_id).order_by(m.Session.id)
-            ).all()
+            n = dict(c.execute(_query("session_trials"), {"tid": trainee_id}).all())
+            rows = c.execute(_query("sessions"), {"tid": trainee_id}).all()
             return [
                 {
                     "id": s.id,
@@ -584,11 +604,11 @@ class Store:
 
     def trials(self, trainee_id: int, session_id: int | None = None) -> list[dict]:
         """The trainee's trials in recording order (session, then number)."""
-        q = select(m.Trial.__table__).where(m.Trial.trainee_id == trainee_id)
+        q, p = _query("trials"), {"tid": trainee_id}
         if session_id is not None:
-            q = q.where(m.Trial.session_id == session_id)
+            q, p = _query("session_trial_rows"), {"tid": trainee_id, "sid": session_id}
         with self._read() as c:
-            rows = c.execute(q.order_by(m.Trial.session_id, m.Trial.number)).all()
+            rows = c.execute(q, p).all()
             return [
                 {
                     "id": t.id,
@@ -606,22 +626,13 @@ class Store:
     def values(self, trainee_id: int, names: Iterable[str] | None = None) -> list[tuple]:
         """``(trial id, exercise, name, value, unit)`` of the trainee's metrics and scores (scores have
         unit ``""``), optionally only those ``names``."""
-        names = None if names is None else list(names)
-        qm = (
-            select(m.Metric.trial_id, m.Metric.exercise, m.Metric.name, m.Metric.value, m.Metric.unit)
-            .join(m.Trial, m.Trial.id == m.Metric.trial_id)
-            .where(m.Trial.trainee_id == trainee_id)
-        )
-        qs = (
-            select(m.Score.trial_id, m.Score.exercise, m.Score.name, m.Score.value)
-            .join(m.Trial, m.Trial.id == m.Score.trial_id)
-            .where(m.Trial.trainee_id == trainee_id)
-        )
+        p: dict[str, Any] = {"tid": trainee_id}
+        kind = "all"
         if names is not None:
-            qm, qs = qm.where(m.Metric.name.in_(names)), qs.where(m.Score.name.in_(names))
+            p["names"], kind = list(names), "named"
         with self._read() as c:
-            out = [tuple(r) for r in c.execute(qm)]
-            out += [(*r, "") for r in c.execute(qs)]
+            out = [tuple(r) for r in c.execute(_query(f"metrics_{kind}"), p)]
+            out += [(*r, "") for r in c.execute(_query(f"scores_{kind}"), p)]
         return out
 
     def history(self, trainee_id: int, metric: str) -> list[SessionRecord]:
@@ -817,6 +828,39 @@ class Store:
         finally:
             copy.close()
         return dest
+
+
+@functools.cache
+def _query(name: str):
+    """The statements of the frequent reads, built once (with bound parameters)."""
+    tid = bindparam("tid")
+    if name == "find_trainee":
+        cols = (
+            m.Trainee.id,
+            m.Trainee.pseudonym,
+            m.Trainee.group.label("group"),
+            m.Trainee.cohort,
+            m.Trainee.created_at,
+        )
+        return select(*cols).where(m.Trainee.pseudonym == bindparam("name"))
+    if name == "session_trials":
+        return (
+            select(m.Trial.session_id, func.count())
+            .where(m.Trial.trainee_id == tid)
+            .group_by(m.Trial.session_id)
+        )
+    if name == "sessions":
+        return select(m.Session.__table__).where(m.Session.trainee_id == tid).order_by(m.Session.id)
+    if name in ("trials", "session_trial_rows"):
+        q = select(m.Trial.__table__).where(m.Trial.trainee_id == tid)
+        if name == "session_trial_rows":
+            q = q.where(m.Trial.session_id == bindparam("sid"))
+        return q.order_by(m.Trial.session_id, m.Trial.number)
+    kind, _, which = name.partition("_")
+    tab = m.Metric if kind == "metrics" else m.Score
+    cols = [tab.trial_id, tab.exercise, tab.name, tab.value] + ([tab.unit] if tab is m.Metric else [])
+    q = select(*cols).join(m.Trial, m.Trial.id == tab.trial_id).where(m.Trial.trainee_id == tid)
+    return q.where(tab.name.in_(bindparam("names", expanding=True))) if which == "named" else q
 
 
 def curve_rows(trials: list[dict], values: list[tuple], metric: str) -> list[dict]:

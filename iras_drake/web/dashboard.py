@@ -262,6 +262,10 @@ def create_app(
         return "-", "curriculum complete"
 
     async def index(request: Request) -> Response:
+        with store.snapshot():
+            return _index(request)
+
+    def _index(request: Request) -> Response:
         q = request.query_params.get("q", "")[:60]
         try:
             per = min(max(int(request.query_params.get("per_page", PER_PAGE)), 1), 1000)
@@ -305,6 +309,10 @@ def create_app(
         return store.references(metric)
 
     async def trainee(request: Request) -> Response:
+        with store.snapshot():
+            return _trainee(request)
+
+    def _trainee(request: Request) -> Response:
         t = trainee_or_404(request.path_params["name"])
         metric = _metric(request)
         sessions = store.sessions(t["id"])
@@ -331,6 +339,10 @@ def create_app(
         )
 
     async def curves_api(request: Request) -> Response:
+        with store.snapshot():
+            return _curves_api(request)
+
+    def _curves_api(request: Request) -> Response:
         t = trainee_or_404(request.path_params["name"])
         metric = _metric(request)
         rows = store.curves(t["id"], metric)
@@ -348,9 +360,17 @@ def create_app(
         )
 
     async def trainees_api(request: Request) -> Response:
+        with store.snapshot():
+            return _trainees_api(request)
+
+    def _trainees_api(request: Request) -> Response:
         return JSONResponse(store.trainees())
 
     async def cohort(request: Request) -> Response:
+        with store.snapshot():
+            return _cohort(request)
+
+    def _cohort(request: Request) -> Response:
         metric = _metric(request)
         exercise = request.query_params.get("exercise", rules.exercises[0])
         if exercise not in (*rules.exercises, ""):
