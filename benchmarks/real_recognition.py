@@ -84,6 +84,8 @@ def main(argv: list[str] | None = None) -> dict:
               f"(lambda {f.get('emission_weight')}), baseline {b.get('frame_accuracy', float('nan')):.3f}, "
               f"causal {o.get('frame_accuracy', float('nan')):.3f}; backed off {f.get('backed_off')} "
               f"{f.get('crashed', '')}{b.get('crashed', '')}{o.get('crashed', '')}", flush=True)
+    for name, r in (("ours", ours), ("baseline", base), ("causal", onl)):
+        print(f"  fits ({name}, first fold): {r['folds'][0].get('fit_summary', '')}", flush=True)
     p = ours["pooled"]
     out = {
         "frame_accuracy": round(p["frame_accuracy"], 4),

@@ -151,8 +151,9 @@ def test_bad_inputs_are_refused_before_work(data):
     with pytest.raises(ValueError, match="shorter than the primitive window"):
         model.predict_one(short)
     unseen = TrialFeatures(tf.p, tf.rate_hz, np.where(tf.subtask == 3, 7, tf.subtask), None, "unseen")
-    with pytest.raises(ValueError, match=r"subtask label\(s\) \[7\] were never trained"):
-        model.score([unseen])
+    s = model.score([unseen])  # not a crash: counted and reported
+    assert any("subtask label(s) [7] never trained" in u for u in s["untrained_labels"])
+    assert 0 <= s["frame_accuracy"]["left"]["mean"] <= 1
     wrong = TrialFeatures(tf.p[:, :, :8], tf.rate_hz, None, None, "wrong")
     with pytest.raises(ValueError, match="expected"):
         model.predict_one(wrong)

@@ -237,3 +237,16 @@ def test_recognition_study_takes_a_dataset_and_checks_its_labels_first(small, ca
     assert main(["recognition-study", "window", "--dataset", str(src), "--n-jobs", "1"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "needs subtask labels" in err[0]
+
+
+def test_per_arm_labels_give_one_stream_per_arm_and_louo_needs_two_users(tmp_path):
+    from iras_drake.data import synthetic as S
+
+    trials = S.cohort("tissue_division")[:3]
+    streams, names, notes = label_streams(trials, "primitive")
+    assert set(streams) == {"left", "right"} and not notes
+    t = trials[0]
+    want = [names.index(t.meta.primitive_names[i]) if i >= 0 else -1 for i in t.primitive[:, 0]]
+    assert np.array_equal(streams["left"][0].labels, np.array(want))
+    with pytest.raises(DatasetError, match="at least 2 users"):
+        make_folds(streams["left"], "louo")

@@ -71,14 +71,20 @@ def run(args: argparse.Namespace) -> int:
     path = model.save(args.out)
     s = model.score(test)
     out = {"model": str(path), "n_train": len(train), "n_test": len(test),
-           "primitive_rate": s["primitive_rate"], "subtask_rate": s.get("subtask_rate"),
+           "frame_accuracy": s["frame_accuracy"], "primitive_rate": s["primitive_rate"],
+           "subtask_rate": s.get("subtask_rate"), "untrained_labels": s["untrained_labels"],
            "fit_problems": model.fit_problems()}
     if args.json:
         print(json.dumps(out))
         return 0
     pr = s["primitive_rate"]
+    fa = s["frame_accuracy"]
     print(f"saved {path} (+ .npz); {len(train)} train / {len(test)} test trials")
-    print(f"primitive rate: left {100 * pr['left']['mean']:.1f} +- {100 * pr['left']['std']:.1f} %, "
+    print(f"primitive accuracy over every labelled frame: left {100 * fa['left']['mean']:.1f} +- "
+          f"{100 * fa['left']['std']:.1f} %, right {100 * fa['right']['mean']:.1f} +- "
+          f"{100 * fa['right']['std']:.1f} %")
+    print(f"primitive window-purity rate: left {100 * pr['left']['mean']:.1f} +- "
+          f"{100 * pr['left']['std']:.1f} %, "
           f"right {100 * pr['right']['mean']:.1f} +- {100 * pr['right']['std']:.1f} %")
     if "subtask_rate" in s:
         st = s["subtask_rate"]

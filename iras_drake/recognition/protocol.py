@@ -240,8 +240,20 @@ def run_fold(fold: Fold, trials: list[RecTrial], names: tuple[str, ...], split: 
                emission_weight=getattr(notes, "emission_weight", None),
                selection_trials=list(getattr(notes, "selection_trials", [])),
                inner_folds=list(getattr(notes, "inner_folds", [])),
-               rows=rows, confusion=conf.tolist())
+               rows=rows, confusion=conf.tolist(), fit_summary=_fit_summary(model))
     return out
+
+
+def _fit_summary(model) -> str:
+    """One line: what the fits of this fold did (hmmlearn tally or classifier convergence)."""
+    tally = getattr(model, "tally", None)
+    if tally is not None:
+        return tally.summary()
+    n = getattr(model, "notes", None)
+    if n is None:
+        return ""
+    return (f"{n.classifier_fits} classifier fits, {n.classifier_not_converged} at the iteration cap; "
+            f"lambda {n.emission_weight:g} chosen on the training users")
 
 
 def run_stream(trials: list[RecTrial], names: tuple[str, ...], split: str, config: SegmentalConfig,

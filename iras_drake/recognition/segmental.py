@@ -243,6 +243,9 @@ class FitNotes:
     backed_off: dict[str, int] = field(default_factory=dict)
     selection_trials: list[str] = field(default_factory=list)
     inner_folds: list[list[str]] = field(default_factory=list)
+    #: classifier fits that stopped at the iteration cap (counted, not printed)
+    classifier_fits: int = 0
+    classifier_not_converged: int = 0
 
 
 class SegmentalRecognizer:
@@ -281,6 +284,9 @@ class SegmentalRecognizer:
                 warnings.simplefilter("ignore")  # lbfgs iteration cap: counted via n_iter_ below
                 clf = LogisticRegression(C=cfg.C, max_iter=cfg.max_iter, tol=cfg.tol, random_state=cfg.seed)
                 clf.fit((x - mean) / sd, y)
+        self._fits = getattr(self, "_fits", [0, 0])
+        self._fits[0] += 1
+        self._fits[1] += int(np.max(clf.n_iter_) >= cfg.max_iter)
         prior = np.array([np.mean(y == c) for c in clf.classes_])
         return {"coef": clf.coef_.copy(), "intercept": clf.intercept_.copy(), "mean": mean, "sd": sd,
                 "classes": clf.classes_.astype(int), "log_prior": np.log(np.maximum(prior, 1e-12))}
@@ -351,6 +357,7 @@ class SegmentalRecognizer:
         if cfg.causal:  # running normalisation starts from the training trials' per-trial variance
             self._prior_var = np.mean([np.var(t.features, axis=0) for t in trials], axis=0)
             self._prior_var = np.where(self._prior_var > 1e-12, self._prior_var, 1.0)
+        self._fits = [0, 0]
         classes, rare = self._trainable(trials)
         if len(classes) < 2:
             raise DatasetError(f"only {len(classes)} label(s) with >= {cfg.min_train_frames} training "
@@ -388,6 +395,7 @@ class SegmentalRecognizer:
         notes.emission_weight = float(weights[best])
         self.clf = self._fit_classifier(trials, classes)
         self.decoder = self._fit_decoder(trials, self.clf["classes"])
+        notes.classifier_fits, notes.classifier_not_converged = self._fits
         self.notes = notes
         return self
 

@@ -24,6 +24,7 @@ from typing import Literal
 import numpy as np
 
 from iras_drake.config import ConfigError, check, check_positive, from_dict, to_dict
+from iras_drake.errors import ModelError
 from iras_drake.recognition import features as F
 from iras_drake.recognition.hmm import FitReport, HmmBank, HmmParams, fit_hmm, window_loglik
 
@@ -335,19 +336,30 @@ class StackedHMM:
                                      f"primitives (n_primitives = {cfg.n_primitives}) or a shorter window")
             if len(labs) < 2:
                 raise ValueError(f"arm {a}: only {len(labs)} primitive label(s) in the training data")
-            hmms = []
+            hmms, trained = [], []
             for lab in labs:
                 wl = w if any(len(r) >= w for r in per_label[lab]) else max(2, cfg.primitive_states)
                 seqs = training_sequences(per_label[lab], cfg.max_frames_per_primitive, wl, rng)
-                params, rep = fit_hmm(seqs, cfg.primitive_states, cfg.primitive_mix, cfg.primitive_covariance,
-                                      cfg.n_iter, cfg.tol_per_frame, cfg.min_covar,
-                                      seed=cfg.seed + 101 * a + lab, name=f"primitive arm {a} label {lab}")
+                try:
+                    params, rep = fit_hmm(seqs, cfg.primitive_states, cfg.primitive_mix,
+                                          cfg.primitive_covariance, cfg.n_iter, cfg.tol_per_frame,
+                                          cfg.min_covar, seed=cfg.seed + 101 * a + lab,
+                                          name=f"primitive arm {a} label {lab}")
+                except ModelError as exc:
+                    if cfg.primitive_labels == "kmeans":
+                        raise
+                    # a label too rare to train is backed off (its frames are never recognised)
+                    self._warnings.append(f"arm {a}: primitive label {lab} backed off ({exc})")
+                    continue
                 hmms.append(params)
+                trained.append(lab)
                 reports.append(rep)
                 if progress:
                     progress()
+            if len(trained) < 2:
+                raise ValueError(f"arm {a}: only {len(trained)} primitive label(s) could be trained")
             banks.append(HmmBank(hmms))
-            labels.append(np.asarray(labs, int))
+            labels.append(np.asarray(trained, int))
         self.primitive_layer.banks, self.primitive_layer.labels = banks, labels
         self.primitive_layer.reports = reports
 
@@ -477,28 +489,33 @@ class StackedHMM:
         return [self.predict_one(t) for t in trials]
 
     def score(self, trials) -> dict:
-        """Recognition rates (fractions) per test trial and their mean and std.
+        """Recognition figures (fractions) per test trial and their mean and std.
 
-        Primitive rate: frames whose ``W``-frame window lies in one primitive; subtask rate:
-        subtask samples whose window lies in one subtask. Raises if a test label was never trained.
+        ``frame_accuracy`` (the headline): primitive decisions right over every labelled frame
+        (frames before the first full window count as unrecognised, i.e. wrong).
+        ``primitive_rate`` is the window-purity rate of the thesis: frames whose ``W``-frame window
+        lies in one primitive; subtask rate: subtask samples whose window lies in one subtask.
+        A test label that was never trained is not an error: its frames count as wrong and the
+        labels are listed in ``untrained_labels``.
         """
+        from iras_drake.recognition import metrics as M
+
         self._check_fitted()
         tfs = self.prepare(trials)
-        truths = []
-        for tf in tfs:  # every label check before any scoring
+        truths, untrained = [], []
+        for tf in tfs:
             truth = self.primitive_truth(tf)
             for a in range(2):
                 known = set(self.primitive_layer.labels[a].tolist())
                 unknown = set(np.unique(truth[:, a]).tolist()) - known - {-1}
                 if unknown:
-                    raise ValueError(f"{tf.name}: arm {a} primitive label(s) {sorted(unknown)} were never "
-                                     "trained")
+                    untrained.append(f"{tf.name}: arm {a} primitive label(s) {sorted(unknown)} never trained")
             if self.subtask_bank is not None and tf.subtask is not None:
                 unknown = set(np.unique(tf.subtask).tolist()) - set(self.subtask_labels.tolist()) - {-1}
                 if unknown:
-                    raise ValueError(f"{tf.name}: subtask label(s) {sorted(unknown)} were never trained")
+                    untrained.append(f"{tf.name}: subtask label(s) {sorted(unknown)} never trained")
             truths.append(truth)
-        prim_rates, sub_rates = [], []
+        prim_rates, sub_rates, acc = [], [], []
         for tf, truth in zip(tfs, truths, strict=True):
             rec = self.predict_one(tf)
             rates = []
@@ -506,12 +523,15 @@ class StackedHMM:
                 m = pure_window_mask(truth[:, a], self.config.primitive_window)
                 rates.append(float(np.mean(rec.primitive[m, a] == truth[m, a])) if m.any() else np.nan)
             prim_rates.append(rates)
+            acc.append([M.frame_accuracy(rec.primitive[:, a], truth[:, a]) for a in range(2)])
             if self.subtask_bank is not None and tf.subtask is not None:
                 sub_rates.append(subtask_rate(rec.subtask[rec.subtask_frames], tf.subtask[rec.subtask_frames],
                                               self.config.subtask_samples))
         pr = np.asarray(prim_rates, float)
-        out = {"primitive_rate": {"left": _ms(pr[:, 0]), "right": _ms(pr[:, 1])},
-               "primitive_rates": pr.tolist()}
+        fa = np.asarray(acc, float)
+        out = {"frame_accuracy": {"left": _ms(fa[:, 0]), "right": _ms(fa[:, 1])},
+               "primitive_rate": {"left": _ms(pr[:, 0]), "right": _ms(pr[:, 1])},
+               "primitive_rates": pr.tolist(), "untrained_labels": untrained}
         if sub_rates:
             out["subtask_rate"] = _ms(np.asarray(sub_rates))
             out["subtask_rates"] = list(map(float, sub_rates))
