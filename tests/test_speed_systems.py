@@ -108,24 +108,33 @@ def test_encoders_and_force_sensors_equal_their_models():
 
 
 def test_supervisor_fast_path_equals_its_full_path():
-    """The per-step fast path gives the full law's output, flags and memory wherever it applies,
-    and leaves for the full law on any non-finite entry."""
+    """The per-step fast path gives the full law's output, flags and memory wherever it applies
+    (inside the soft walls too), and leaves for the full law on any non-finite entry."""
     from iras_drake.control.supervisor import SupervisorLaw
 
     rng = np.random.default_rng(5)
-    fast, full = SupervisorLaw(mode="active"), SupervisorLaw(mode="active")
-    full._fast = lambda *a: None  # the full law only
-    mid, half = 0.5 * (fast._fast_lo + fast._fast_hi), 0.5 * (fast._fast_hi - fast._fast_lo)
-    bias = rng.normal(0.0, 0.1, 10)
-    for k in range(200):
-        q = mid + half * rng.uniform(-0.99, 0.99, 10)
-        v = fast._fast_v * rng.uniform(-0.99, 0.99, 10)
-        cmd = rng.normal(0.0, 2.0, 10) * (3.0 if k % 7 == 0 else 1.0)
-        a = fast.step(cmd, q, v, (1.0, 1.0), 0.0, bias)
-        b = full.step(cmd, q, v, (1.0, 1.0), 0.0, bias)
-        np.testing.assert_array_equal(a, b)
-        np.testing.assert_array_equal(fast.flags, full.flags)
-        np.testing.assert_array_equal(fast.get_state(), full.get_state())
+    for mode in ("active", "passive"):
+        fast, full = SupervisorLaw(mode=mode), SupervisorLaw(mode=mode)
+        full._fast = lambda *a: None  # the full law only
+        lo, hi = fast.soft_lower, fast.soft_upper
+        bias = rng.normal(0.0, 0.1, 10)
+        used = 0
+        for k in range(300):
+            u = rng.uniform(0.0, 1.0, 10)
+            if k % 3 == 0:  # in or near a wall at one end
+                u = np.where(rng.uniform(size=10) < 0.5, 0.01 * u, 1.0 - 0.01 * u)
+            q = lo + (hi - lo) * np.clip(u, 1e-6, 1 - 1e-6)
+            v = fast._fast_v * rng.uniform(-0.99, 0.99, 10)
+            cmd = rng.normal(0.0, 2.0, 10) * (3.0 if k % 7 == 0 else 1.0)
+            presence = (1.0, 0.0) if k % 50 == 10 else (1.0, 1.0)  # a hand off: braking, then back
+            used += fast._fast(cmd, q, v, presence, 0.0, bias) is not None
+            fast.set_state(full.get_state())
+            a = fast.step(cmd, q, v, presence, 0.0, bias)
+            b = full.step(cmd, q, v, presence, 0.0, bias)
+            np.testing.assert_array_equal(a, b)
+            np.testing.assert_array_equal(fast.flags, full.flags)
+            np.testing.assert_array_equal(fast.get_state(), full.get_state())
+        assert used > 100  # the fast path did run
     for bad in ("cmd", "q", "v", "bias"):
         args = {"cmd": cmd.copy(), "q": q.copy(), "v": v.copy(), "bias": bias.copy()}
         args[bad][3] = np.nan

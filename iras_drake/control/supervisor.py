@@ -103,9 +103,6 @@ class SupervisorLaw:
             g = np.arange(N_ARM_JOINTS - 1, N_JOINTS, N_ARM_JOINTS)
             self.soft_lower[g] = self.lower[g] - margin[g]
         self.fault_speed = cfg.fault_speed_factor * self.max_velocity
-        # the fast path needs no limit logic strictly inside both the walls and the soft limits
-        self._fast_lo = np.maximum(self._wall_lo, self.soft_lower)
-        self._fast_hi = np.minimum(self._wall_hi, self.soft_upper)
         self._fast_v = np.minimum(self.max_velocity, self.fault_speed)
         self._neg_max_effort = -self.max_effort
         self.faults: list[str] = []
@@ -181,7 +178,9 @@ class SupervisorLaw:
             return out
 
     def _fast(self, command, q, v, presence, estop, bias):
-        """The common case in a few array operations: all finite, hands on, no e-stop, no limit near.
+        """The common case in a few array operations: all finite, hands on, no e-stop, nothing
+        held, latched or braking, inside the soft limits and below the speed limits (a soft
+        wall's force is added as the full law adds it).
 
         Written for a per-step callback (about 15 small ufuncs, none of which can overflow, so
         :meth:`step` runs it outside ``errstate``): every test is phrased so that a NaN fails it
@@ -190,8 +189,8 @@ class SupervisorLaw:
         """
         if self._q is None or bias is None:
             return None
-        hold, latched = self._holding, self._latched
-        if hold[0] or hold[1] or latched[0] or latched[1]:
+        hold, latched, brake = self._holding, self._latched, self._brake_t
+        if hold[0] or hold[1] or latched[0] or latched[1] or brake[0] or brake[1]:
             return None
         c = np.asarray(command, dtype=float)
         q = np.asarray(q, dtype=float)
@@ -203,15 +202,21 @@ class SupervisorLaw:
             return None
         if not (p[0] > 0.5 and p[1] > 0.5 and float(estop) <= 0.5):
             return None
-        if not (np.less_equal(np.abs(v), self._fast_v).all() and np.greater_equal(q, self._fast_lo).all()
-                and np.less_equal(q, self._fast_hi).all()):
+        if not (np.less_equal(np.abs(v), self._fast_v).all() and np.greater_equal(q, self.soft_lower).all()
+                and np.less_equal(q, self.soft_upper).all()):
             return None
         if not (np.isfinite(c).all() and np.isfinite(b).all()):
             return None
         self._q, self._v, self._bias = q.copy(), v.copy(), b.copy()
-        out = np.minimum(np.maximum(c, self._neg_max_effort), self.max_effort)
         flags = np.zeros(len(FLAG_NAMES))
-        flags[6] = float(np.not_equal(out, c).any())
+        if np.greater_equal(q, self._wall_lo).all() and np.less_equal(q, self._wall_hi).all():
+            total = c  # no wall near: the command alone
+        else:  # inside a soft wall (e.g. the grasp resting closed): add its force, as the full law
+            wall = soft_wall(q, v, self.lower, self.upper, self.wall_width, self.wall_k, self.wall_c)
+            total = c + wall
+            flags[8] = float(np.not_equal(wall, 0.0).any())
+        out = np.minimum(np.maximum(total, self._neg_max_effort), self.max_effort)
+        flags[6] = float(np.not_equal(out, total).any())
         self.flags = flags
         return out
 
