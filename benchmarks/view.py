@@ -115,7 +115,7 @@ def main() -> None:
         rtf[label] = fig["rtf"]
         if video:
             video_file, dur = find_video(path), fig["duration_s"]
-            frame_ms = fig.get("video_frame_ms")
+            frame_ms = (fig.get("video_frame_ms"), fig.get("video_finish_s"))
     out["rtf_session_with_video"] = round(rtf["with"], 3)
     out["rtf_session_without_video"] = round(rtf["without"], 3)
 
@@ -139,7 +139,7 @@ def main() -> None:
     out["video_frames_expected"] = int(round(dur * 10.0))
     out["video_frames_read"] = r.n_frames
     print(json.dumps({"loadavg_before": load0, "loadavg_after": os.getloadavg(),
-                      "in_loop_frame_ms_640x480": frame_ms}), file=sys.stderr)
+                      "loop_ms_per_frame_and_finish_wait_s": frame_ms}), file=sys.stderr)
     print(json.dumps(out))
 
 

@@ -44,3 +44,9 @@ training:
   recognizer: models/recognizer/cholecystectomy
   min_confidence: 0.6
   estimator_rate_hz: 42.0
+# What the trainee watches (docs/architecture.md, "The laparoscope view"): a 30 deg scope in a port
+# 0.10 m caudal of the instrument ports; Meshcat's camera follows it and replay.html opens on it.
+# Video beside every trial: enabled: true here, or `iras session --video`.
+laparoscope:
+  scope: 30deg
+  video: {enabled: false, rate_hz: 10.0, width: 640, height: 480}

@@ -96,3 +96,37 @@ def test_default_view_shows_organs_and_both_instruments(scene):
     tissue = any_colour_mask(rgb, [m.color for m in lap.anatomy.organs.values()], 10.0, 0.3)
     assert (tissue & organ).sum() >= 0.8 * organ.sum()
     assert (tissue & (label == 300)).sum() <= 0.02 * (label == 300).sum()  # the cavity wall is not
+
+
+@pytest.mark.parametrize("process", [False, True], ids=["in_loop", "render_process"])
+def test_video_recorder_writes_duration_times_rate_frames(scene, tmp_path, process):
+    import dataclasses
+
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder
+
+    from iras_drake.patient.config import PatientConfig
+    from iras_drake.systems.laparoscope import RenderWorkerSpec, add_laparoscope
+    from iras_drake.systems.trainer_plant import add_trainer_plant
+    from iras_drake.trainer.config import PlantConfig
+    from iras_drake.view.scope import VideoConfig
+    from iras_drake.view.video import VideoReader
+
+    cfg = dataclasses.replace(LaparoscopeConfig(), video=VideoConfig(True, 10.0, 160, 120, process=process))
+    b = DiagramBuilder()
+    trainer = add_trainer_plant(b, PlantConfig(), n_force_inputs=0)
+    from pydrake.systems.primitives import ConstantVectorSource
+
+    b.Connect(b.AddSystem(ConstantVectorSource(np.zeros(10))).get_output_port(), trainer.actuation)
+    if trainer.friction is not None:
+        b.Connect(b.AddSystem(ConstantVectorSource(np.zeros(10))).get_output_port(),
+                  trainer.friction.GetInputPort("haptic_force_desired"))
+    lap = add_laparoscope(b, trainer.scene_graph, cfg, build_anatomy(scene), state=trainer.state,
+                          worker=RenderWorkerSpec(PlantConfig(), cfg, PatientConfig()))
+    sim = Simulator(b.Build())
+    lap.video.start(tmp_path / "v.mp4", 0.0)
+    sim.AdvanceTo(1.0)
+    path = lap.video.stop(1.0)
+    r = VideoReader(path)
+    assert r.n_frames == 10 and (r.height, r.width) == (120, 160)
+    assert r.frame(0).mean() > 20  # something was rendered

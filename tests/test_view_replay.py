@@ -13,6 +13,7 @@ opens afterwards.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -38,18 +39,21 @@ def organ_mask(img: np.ndarray) -> np.ndarray:
 
 def organ_fraction_of_screenshot(html: Path, png: Path) -> float:
     """Share of a 1280 x 800 Chromium screenshot of ``html`` showing organ tissue colours."""
-    return float(organ_mask(_shot(html.as_uri(), png)).mean())
+    return float(organ_mask(_shot(html.as_uri(), png, lambda img: organ_mask(img).mean() > 0.01)).mean())
 
 
-def _shot(url: str, png: Path) -> np.ndarray:
-    """A 1280 x 800 screenshot with tests/test_browser.py's Chromium (flags, profile, timeout)."""
+def _shot(url: str, png: Path, drawn=None) -> np.ndarray:
+    """A 1280 x 800 screenshot with tests/test_browser.py's Chromium (flags, profile, timeout);
+    a short virtual-time budget first (software WebGL renders every animation frame of it), a
+    longer one when ``drawn(img)`` says the scene had not arrived yet (a busy machine)."""
     import test_browser
 
     test_browser.WIDTH, test_browser.HEIGHT = 1280, 800
-    try:  # a short virtual-time budget: software WebGL renders every animation frame of it
-        img = test_browser.screenshot(url, png, budget_ms=3000)
-        if img.std() < 0.01:  # nothing drawn yet on a busy machine
-            img = test_browser.screenshot(url, png.with_name(png.stem + "_retry.png"), budget_ms=6000)
+    try:
+        for k, budget in enumerate((800, 3000)):
+            img = test_browser.screenshot(url, png.with_name(f"{png.stem}_{k}.png"), budget_ms=budget)
+            if drawn is None or drawn(img):
+                break
         return img
     finally:
         test_browser.WIDTH, test_browser.HEIGHT = 1280, 900
@@ -85,8 +89,10 @@ def shots(session):
     from iras_drake.diagram.visualizer import local_meshcat
 
     tmp, figs = session["tmp"], session["res"].figures
-    out = {"scope": _shot(Path(figs["replay_html"]).as_uri(), tmp / "scope.png"),
-           "outside": _shot(Path(figs["replay_outside_html"]).as_uri(), tmp / "outside.png")}
+    out = {"scope": _shot(Path(figs["replay_html"]).as_uri(), tmp / "scope.png",
+                          lambda img: organ_mask(img).mean() > 0.01),
+           "outside": _shot(Path(figs["replay_outside_html"]).as_uri(), tmp / "outside.png",
+                            lambda img: colour_mask(img, LEFT_RGB).sum() > 0)}
     empty = local_meshcat(port=None)
     empty.SetCamera(Meshcat.PerspectiveCamera(fov=70.0, aspect=1.6, near=0.005, far=0.5))
     out["blank"] = _shot(empty.web_url(), tmp / "blank.png")
@@ -160,7 +166,7 @@ def _renders(scenario_path: Path, trial, times) -> list[np.ndarray]:
     from iras_drake.systems.trainer_plant import add_trainer_plant
 
     sc = load_scenario(scenario_path)
-    cfg = sc.laparoscope
+    cfg = dataclasses.replace(sc.laparoscope, video=dataclasses.replace(sc.laparoscope.video, process=False))
     b = DiagramBuilder()
     trainer = add_trainer_plant(b, sc.plant, n_force_inputs=0)
     anatomy = build_anatomy(scene_for(sc.patient), np.array(list(TROCAR_POSITIONS.values()) + [cfg.port]))

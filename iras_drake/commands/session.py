@@ -53,6 +53,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--recognizer", help="a stacked-HMM folder instead of training one")
     p.add_argument("--scenario", help="a training scenario YAML (default: diagrams/training_session.yaml)")
     p.add_argument("--meshcat", action="store_true", help="show the trials in Meshcat and write replay.html")
+    p.add_argument("--video", action="store_true",
+                   help="record the laparoscope's video beside every trial (<trial>.mp4, 10 Hz, 640 x 480)")
     p.add_argument("--host", default=None,
                    help="Meshcat host (default 127.0.0.1; another host is reachable from other machines)")
     p.add_argument("--stop-after", type=int, default=None, help="stop after this many trials (resume later)")

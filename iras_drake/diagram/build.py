@@ -490,7 +490,7 @@ def build_diagram(scenario: Scenario, meshcat=None, operator=None) -> BuiltDiagr
         from iras_drake.diagram.laparoscope import add_laparoscope_part
 
         p.laparoscope = add_laparoscope_part(builder, sc.laparoscope, station, p.patient, meshcat,
-                                             sc.visualizer.publish_period_s)
+                                             sc.visualizer.publish_period_s, plant_cfg, sc.patient)
 
     exports = {"state": station.state, "measured_state": station.measured_state,
                "handle_wrench": station.handle_wrench, "presence": hand.presence}

@@ -20,6 +20,7 @@ from iras_drake.patient.volume import scene_for
 from iras_drake.systems.laparoscope import (
     LaparoscopeHandles,
     MeshcatScopeCamera,
+    RenderWorkerSpec,
     add_laparoscope,
     draw_anatomy,
 )
@@ -43,17 +44,25 @@ class LaparoscopePart:
 
 def add_laparoscope_part(builder: DiagramBuilder, config: LaparoscopeConfig, station: StationHandles,
                          patient: PatientHandles | None = None, meshcat=None,
-                         publish_period_s: float = 1.0 / 30.0) -> LaparoscopePart:
+                         publish_period_s: float = 1.0 / 30.0, plant_config=None,
+                         patient_config: PatientConfig | None = None) -> LaparoscopePart:
     """Add the laparoscope ``config`` describes. The anatomy is the patient's scene (the built-in
     patient without one); a scope pose that sees none of it is a ConfigError here, before any
     simulation. With ``meshcat``, call after the patient part (its drawing is replaced by the
-    smooth meshes)."""
+    smooth meshes). ``plant_config`` and ``patient_config`` rebuild the view in the render
+    process (``config.video.process``)."""
     scene = patient.scene if patient is not None else scene_for(PatientConfig())
     ports = np.array(list(TROCAR_POSITIONS.values()) + [config.port], float)
     anatomy = build_anatomy(scene, ports)
     check_view(config, anatomy.sample_points())
+    worker = None
+    if config.video.enabled and config.video.process:
+        from iras_drake.trainer.config import PlantConfig
+
+        worker = RenderWorkerSpec(plant_config or PlantConfig(), config, patient_config or PatientConfig())
     camera = add_laparoscope(builder, station.scene_graph, config, anatomy,
-                             patient.patient_state if patient is not None else None)
+                             patient.patient_state if patient is not None else None,
+                             state=station.state, worker=worker)
     view = None
     if meshcat is not None:
         draw_anatomy(meshcat, anatomy)

@@ -42,7 +42,9 @@ class SessionConfig:
 
     ``max_trial_s`` > 0 cuts every trial to that many seconds (a quick look; the evaluation
     needs whole trials, so set ``report`` false with it). ``evaluate_phases``: whose trials the
-    report scores against the expert (the thesis scored the tests).
+    report scores against the expert (the thesis scored the tests). ``video``: record the
+    laparoscope's video beside every trial (``<trial>.mp4``; see docs/architecture.md, "The
+    laparoscope view").
     """
 
     out: str = "iras_out/session"
@@ -59,6 +61,7 @@ class SessionConfig:
     recognizer: str = ""
     scenario: str = ""
     meshcat: bool = False
+    video: bool = False
     max_trial_s: float = 0.0
     report: bool = True
     evaluate_phases: tuple[str, ...] = ("test",)
@@ -232,6 +235,11 @@ def training_scenario(cfg: SessionConfig, skill_path: str, rec_path: str, force_
                                       force_subtask=force_subtask)
     if cfg.meshcat:
         sc.visualizer.enabled = True
+    if cfg.video:  # the laparoscope's video beside every trial (the scenario's laparoscope, or the default)
+        from iras_drake.view.scope import LaparoscopeConfig
+
+        sc.laparoscope = sc.laparoscope or LaparoscopeConfig()
+        sc.laparoscope.video.enabled = True
     return sc
 
 
@@ -308,8 +316,9 @@ def run_trial(built, phase: str, plan, path: Path, meta, reference=None, progres
     return {"phase": phase, "file": str(path), "duration_s": float(duration), "wall_s": wall,
             "rtf": float(duration / wall) if wall > 0 else float("inf"),
             "max_cue_force_n": float(np.linalg.norm(cue, axis=-1).max()) if cue.size else 0.0,
-            **({"video_frame_ms": 1e3 * float(np.median(video.frame_cost_s))} if video is not None
-               and video.frame_cost_s else {})}
+            **({"video_frame_ms": 1e3 * float(np.median(video.frame_cost_s)),  # the loop's share
+                "video_finish_s": video.finish_s}  # waited at the end for the render process
+               if video is not None and video.frame_cost_s else {})}
 
 
 def deviation_from_model(trial, model, rate_hz: float = 50.0) -> float:
@@ -356,9 +365,9 @@ def run_session(cfg: SessionConfig, stop_after: int | None = None, progress=_pro
         if old.get("version") != STATE_VERSION:
             raise ConfigError(f"{state_path}: version = {old.get('version')!r}, "
                               f"this code reads {STATE_VERSION}")
-        keep = {k: v for k, v in old["config"].items() if k not in ("meshcat", "out")}
+        keep = {k: v for k, v in old["config"].items() if k not in ("meshcat", "out", "video")}
         now = {k: v for k, v in json.loads(json.dumps(dataclasses.asdict(cfg))).items()
-               if k not in ("meshcat", "out")}
+               if k not in ("meshcat", "out", "video")}
         if keep != now:
             diff = sorted(k for k in now if keep.get(k) != now[k])
             raise ConfigError(f"{state_path}: a session with other settings ({diff}) is in this folder; "

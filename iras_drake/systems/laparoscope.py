@@ -160,9 +160,14 @@ class LaparoscopeHandles:
 
 
 def add_laparoscope(builder, scene_graph, config: LaparoscopeConfig, anatomy: Anatomy,
-                    patient_state=None, name: str = "laparoscope") -> LaparoscopeHandles:
+                    patient_state=None, name: str = "laparoscope", state=None,
+                    worker: RenderWorkerSpec | None = None) -> LaparoscopeHandles:
     """Add the anatomy, its poses, the RgbdSensor and (``config.video.enabled``) the video
-    recorder to ``builder``; ``patient_state`` (optional output port) moves the gallbladder."""
+    recorder to ``builder``; ``patient_state`` (optional output port) moves the gallbladder.
+
+    With ``config.video.process`` the recorder sends the trainer's ``state`` (output port, 20)
+    and the gallbladder's displacement to a render process built from ``worker`` (which then
+    must be given) instead of rendering in the loop."""
     add_renderer(scene_graph)
     geom = register_anatomy(scene_graph, anatomy)
     poses = builder.AddNamedSystem(f"{name}_poses", AnatomyPoses(geom, config))
@@ -176,7 +181,16 @@ def add_laparoscope(builder, scene_graph, config: LaparoscopeConfig, anatomy: An
     builder.Connect(scene_graph.get_query_output_port(), sensor.query_object_input_port())
     handles = LaparoscopeHandles(config, anatomy, geom, poses, sensor, sensor.color_image_output_port(),
                                  sensor.label_image_output_port())
-    if vc.enabled:
+    if vc.enabled and vc.process:
+        if worker is None or state is None:
+            raise ValueError("laparoscope.video.process: add_laparoscope needs the state port and a "
+                             "worker spec")
+        rec = builder.AddNamedSystem(f"{name}_video", VideoRecorder(vc.rate_hz, vc, worker))
+        builder.Connect(state, rec.GetInputPort("state"))
+        if patient_state is not None:
+            builder.Connect(patient_state, rec.GetInputPort("patient_state"))
+        handles.video = rec
+    elif vc.enabled:
         rec = builder.AddNamedSystem(f"{name}_video", VideoRecorder(vc.rate_hz, vc))
         builder.Connect(sensor.color_image_output_port(), rec.GetInputPort("color_image"))
         handles.video = rec
@@ -188,30 +202,126 @@ def image_array(image) -> np.ndarray:
     return np.array(image.data, copy=True)[..., :3]
 
 
+@dataclass
+class RenderWorkerSpec:
+    """What a render process needs to rebuild the laparoscope's view: the plant (URDF, ...), the
+    laparoscope and the patient's configs (plain dataclasses, sent to the process)."""
+
+    plant: object  # PlantConfig
+    laparoscope: LaparoscopeConfig
+    patient: object  # PatientConfig
+
+
+def _render_worker(conn, spec: RenderWorkerSpec) -> None:
+    """The render process: its own plant, SceneGraph and RgbdSensor; renders (t, q, displacement)
+    messages into the open video, one file at a time (see :class:`VideoRecorder`)."""
+    import dataclasses
+
+    from pydrake.systems.framework import DiagramBuilder
+
+    from iras_drake.conventions import TROCAR_POSITIONS
+    from iras_drake.patient.anatomy import build_anatomy
+    from iras_drake.patient.volume import scene_for
+    from iras_drake.systems.trainer_plant import add_trainer_plant
+    from iras_drake.view.video import VideoWriter
+
+    cfg = spec.laparoscope
+    vc = cfg.video
+    b = DiagramBuilder()
+    trainer = add_trainer_plant(b, spec.plant, n_force_inputs=0)
+    anatomy = build_anatomy(scene_for(spec.patient), np.array(list(TROCAR_POSITIONS.values()) + [cfg.port]))
+    lap = add_laparoscope(b, trainer.scene_graph, dataclasses.replace(
+        cfg, video=dataclasses.replace(vc, process=False, enabled=True)), anatomy)
+    diagram = b.Build()
+    ctx = diagram.CreateDefaultContext()
+    plant_ctx = trainer.plant.GetMyMutableContextFromRoot(ctx)
+    poses_ctx = lap.poses.GetMyMutableContextFromRoot(ctx)
+    sensor_ctx = lap.sensor.GetMyContextFromRoot(ctx)
+    writer = None
+    conn.send(("ready", None))
+    while True:
+        msg = conn.recv()
+        try:
+            if msg[0] == "open":
+                writer = VideoWriter(msg[1], vc.rate_hz, vc.width, vc.height, vc.codec, vc.crf, threaded=True)
+            elif msg[0] == "frame" and writer is not None:
+                _, k, t, q, disp = msg
+                ctx.SetTime(t)
+                trainer.plant.SetPositions(plant_ctx, trainer.permutation.T @ q)
+                lap.poses.GetInputPort("patient_state").FixValue(poses_ctx,
+                                                                 InteractionState(displacement=disp))
+                writer.add(k, image_array(lap.color_image.Eval(sensor_ctx)))
+            elif msg[0] in ("close", "abort"):
+                if writer is not None:
+                    w, writer = writer, None
+                    if msg[0] == "close":
+                        conn.send(("closed", str(w.close(msg[1]))))
+                    else:
+                        w.abort()
+                        conn.send(("closed", None))
+                else:
+                    conn.send(("closed", None))
+            elif msg[0] == "quit":
+                return
+        except Exception as exc:  # reported to the loop at the next close
+            writer = None
+            conn.send(("error", f"{type(exc).__name__}: {exc}"))
+
+
 class VideoRecorder(LeafSystem):
-    """Samples ``color_image`` every 1 / ``rate_hz`` s of simulated time into a video file.
+    """Samples the laparoscope every 1 / ``rate_hz`` s of simulated time into a video file.
 
     ``start(path, t0)`` opens :class:`iras_drake.view.video.VideoWriter` (frame k at time
     ``t0 + k / rate_hz``); ``stop(end_s)`` drops frames at or after ``end_s`` and closes it (a
-    trial of duration D gives D x rate frames). Between trials (not started) it renders nothing:
-    the image is evaluated only while a file is open. The open file is a resource outside the
-    Context, like the trial recorder's.
+    trial of duration D gives D x rate frames), returning once the file is complete. Between
+    trials (not started) nothing is rendered. The open file is a resource outside the Context,
+    like the trial recorder's.
+
+    In the loop (no ``worker``): input ``color_image`` (the RgbdSensor's), rendered at each
+    sample. With a ``worker`` (:class:`RenderWorkerSpec`): inputs ``state`` (20) and
+    ``patient_state``; each sample sends time, q and the gallbladder's displacement to a render
+    process (started at the first ``start``, kept for the next trials) that renders the same view
+    with its own SceneGraph, so the loop does not wait for the renderer.
     """
 
-    def __init__(self, rate_hz: float, config) -> None:
+    def __init__(self, rate_hz: float, config, worker: RenderWorkerSpec | None = None) -> None:
         super().__init__()
         self._rate = float(rate_hz)
         self._cfg = config
-        self._in = self.DeclareAbstractInputPort("color_image", AbstractValue.Make(_empty_image()))
+        self._spec = worker
+        if worker is None:
+            self._in = self.DeclareAbstractInputPort("color_image", AbstractValue.Make(_empty_image()))
+        else:
+            self._state = self.DeclareVectorInputPort("state", 20)
+            self._patient = self.DeclareAbstractInputPort("patient_state",
+                                                          AbstractValue.Make(InteractionState()))
         self.DeclarePeriodicPublishEvent(1.0 / self._rate, 0.0, self._publish)
         self._writer = None
+        self._open = False
+        self._proc = None
+        self._conn = None
         self._t0 = 0.0
         self.frame_cost_s: list[float] = []
+        self.finish_s = 0.0  # wall time stop() waited for the render process, s
 
     @property
     def recording(self) -> bool:
         """Whether a file is open."""
-        return self._writer is not None
+        return self._open
+
+    def _worker(self):
+        if self._proc is None or not self._proc.is_alive():
+            import multiprocessing as mp
+
+            ctx = mp.get_context("spawn")  # a fresh interpreter: no forked Drake or VTK state
+            self._conn, child = ctx.Pipe()
+            self._proc = ctx.Process(target=_render_worker, args=(child, self._spec), daemon=True,
+                                     name="iras-laparoscope-render")
+            self._proc.start()
+            kind, why = self._conn.recv()
+            if kind != "ready":
+                raise RuntimeError(f"laparoscope render process: {why}")
+        return self._conn
 
     def start(self, path, t0: float = 0.0) -> None:
         """Open a video at ``path`` (frames from simulated time ``t0``)."""
@@ -219,12 +329,17 @@ class VideoRecorder(LeafSystem):
 
         self.abort()
         self._t0 = float(t0)
-        self._writer = VideoWriter(path, self._rate, self._cfg.width, self._cfg.height, self._cfg.codec,
-                                   self._cfg.crf, threaded=True)
         self.frame_cost_s = []
+        self.finish_s = 0.0
+        if self._spec is None:
+            self._writer = VideoWriter(path, self._rate, self._cfg.width, self._cfg.height, self._cfg.codec,
+                                       self._cfg.crf, threaded=True)
+        else:
+            self._worker().send(("open", str(path)))
+        self._open = True
 
     def _publish(self, context) -> None:
-        if self._writer is None:
+        if not self._open:
             return
         import time
 
@@ -233,23 +348,46 @@ class VideoRecorder(LeafSystem):
         if k < 0:
             return
         w0 = time.perf_counter()
-        frame = image_array(self._in.Eval(context))
+        if self._spec is None:
+            self._writer.add(k, image_array(self._in.Eval(context)))
+        else:
+            q = np.array(self._state.Eval(context)[:10], float)
+            disp = np.zeros(3)
+            if self._patient.HasValue(context):
+                disp = np.asarray(self._patient.Eval(context).displacement, float)
+            self._conn.send(("frame", k, t, q, disp))
         self.frame_cost_s.append(time.perf_counter() - w0)
-        self._writer.add(k, frame)
 
     def stop(self, end_s: float | None = None):
         """Close the video, keeping frames before ``end_s`` (s; None: all); returns its path."""
-        if self._writer is None:
+        if not self._open:
             return None
-        w, self._writer = self._writer, None
+        self._open = False
         last = None if end_s is None else int(np.ceil((end_s - self._t0) * self._rate - 1e-9))
-        return w.close(last)
+        if self._spec is None:
+            w, self._writer = self._writer, None
+            return w.close(last)
+        import time
+
+        w0 = time.perf_counter()
+        self._conn.send(("close", last))
+        kind, value = self._conn.recv()
+        self.finish_s = time.perf_counter() - w0
+        if kind == "error":
+            raise RuntimeError(f"laparoscope render process: {value}")
+        return value
 
     def abort(self) -> None:
         """Close and delete an open video (a failed trial)."""
-        if self._writer is not None:
+        if not self._open:
+            return
+        self._open = False
+        if self._spec is None:
             w, self._writer = self._writer, None
             w.abort()
+        else:
+            self._conn.send(("abort", None))
+            self._conn.recv()
 
 
 def _empty_image():

@@ -70,7 +70,9 @@ class ScopePose:
 class VideoConfig:
     """Video of the laparoscope with every trial: ``rate_hz`` frames a second of simulated time,
     ``width`` x ``height`` px, ``codec`` (h264: small files; ffv1: lossless), ``crf`` (h264
-    quality, 0 lossless .. 51; 18-23 looks clean). Off unless ``enabled``."""
+    quality, 0 lossless .. 51; 18-23 looks clean). Off unless ``enabled``. ``process``: render
+    in a separate process (the loop only hands over the joint positions; the frames are the
+    same), else in the loop."""
 
     enabled: bool = False
     rate_hz: float = 10.0
@@ -78,6 +80,7 @@ class VideoConfig:
     height: int = 480
     codec: Literal["h264", "mpeg4", "ffv1"] = "h264"
     crf: int = 20
+    process: bool = True
 
     def __post_init__(self) -> None:
         check_positive("laparoscope.video.rate_hz", self.rate_hz)
