@@ -130,3 +130,25 @@ def test_video_recorder_writes_duration_times_rate_frames(scene, tmp_path, proce
     r = VideoReader(path)
     assert r.n_frames == 10 and (r.height, r.width) == (120, 160)
     assert r.frame(0).mean() > 20  # something was rendered
+
+
+def test_a_video_rate_the_renderer_cannot_keep_warns_before_a_paced_session(scene):
+    import dataclasses
+    import warnings
+
+    from iras_drake.systems.laparoscope import measure_frame_cost, warn_video_pacing
+    from iras_drake.view.scope import VideoConfig
+
+    # 1280 x 960 on the CPU renderer takes well over 1/60 s a frame: 60 Hz cannot be kept
+    big = dataclasses.replace(LaparoscopeConfig(), width=1280, height=960)
+    diagram, trainer, lap = _diagram(big, build_anatomy(scene))
+    ctx = diagram.CreateDefaultContext()
+    cost = measure_frame_cost(lap, ctx)
+    assert cost > 1.0 / 60.0, cost
+    lap.config = dataclasses.replace(big, video=VideoConfig(True, 60.0, 1280, 960, process=False))
+    with pytest.warns(UserWarning, match="rate_hz = 60"):
+        assert not warn_video_pacing(lap, ctx)
+    lap.config = dataclasses.replace(big, video=VideoConfig(True, 0.5, 1280, 960, process=True))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert warn_video_pacing(lap, ctx)

@@ -43,7 +43,14 @@ def run_browser_session(channel, dataset, subject: str, task: str = "free", skil
     acq = build_diagram(acquisition_scenario(rate_hz), meshcat=meshcat, operator=teleop)
     ctx = acq.create_context(q0=np.asarray(teleop.start_q, float))
     sim = Simulator(acq.diagram, ctx)
+    lap = acq.parts.laparoscope
+    video = lap.video if lap is not None else None
+    video_codec = acq.scenario.laparoscope.video.codec if video is not None else "h264"
     if realtime:
+        if video is not None:  # a video rate this machine cannot keep: warn before the start
+            from iras_drake.systems.laparoscope import warn_video_pacing
+
+            warn_video_pacing(lap.camera, ctx)
         sim.set_target_realtime_rate(1.0)
     sim.Initialize()
     session = Session()
@@ -64,11 +71,17 @@ def run_browser_session(channel, dataset, subject: str, task: str = "free", skil
         path.parent.mkdir(parents=True, exist_ok=True)
         t_start = sim.get_context().get_time()
         acq.recorder.start(path, meta, t0=None)  # the first recorded frame is time 0
+        if video is not None:  # the laparoscope's video beside the trial, frame 0 at the start
+            from iras_drake.view.video import video_path_for
+
+            video.start(video_path_for(path, video_codec), t_start)
         log(f"recording trial {number} -> {path}")
 
     def end():
         nonlocal number
         p = acq.recorder.stop()
+        if video is not None:
+            video.stop(sim.get_context().get_time())
         dataset.register(p)
         written.append(p)
         number += 1

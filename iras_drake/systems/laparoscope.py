@@ -505,3 +505,31 @@ class MeshcatScopeCamera(LeafSystem):
 def _three_js(p: np.ndarray) -> np.ndarray:
     """Drake's z-up vector in three.js' y-up frame under ``/Cameras/default/rotated``."""
     return np.array([p[0], p[2], -p[1]])
+
+
+def measure_frame_cost(camera: LaparoscopeHandles, context, frames: int = 3) -> float:
+    """Median wall time (s) of one colour frame of ``camera`` in (a clone of) ``context``."""
+    import time
+
+    ctx = context.Clone()
+    sensor_ctx = camera.sensor.GetMyContextFromRoot(ctx)
+    camera.color_image.Eval(sensor_ctx)  # the renderer's first frame sets it up
+    costs = []
+    for k in range(frames):
+        ctx.SetTime(ctx.get_time() + 1e-3 * (k + 1))  # a new time: the image is rendered again
+        w0 = time.perf_counter()
+        camera.color_image.Eval(sensor_ctx)
+        costs.append(time.perf_counter() - w0)
+    return float(np.median(costs))
+
+
+def warn_video_pacing(camera: LaparoscopeHandles, context, realtime_rate: float = 1.0,
+                      loop_s_per_s: float = 0.0) -> bool:
+    """Before a session paced to the wall clock: warn if the video rate cannot be kept at the
+    measured frame cost (in a render process the renderer has its own core: only its rate
+    matters; in the loop it adds to ``loop_s_per_s``, the loop's wall s per simulated s)."""
+    from iras_drake.view.scope import warn_if_video_too_fast
+
+    vc = camera.config.video
+    loop = 0.0 if vc.process else loop_s_per_s
+    return warn_if_video_too_fast(measure_frame_cost(camera, context), loop, vc.rate_hz, realtime_rate)
