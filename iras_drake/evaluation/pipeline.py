@@ -198,13 +198,13 @@ class Evaluation:
 
 
 def trial_info(trial: Trial, group: str) -> dict:
-    """The per-trial facts the tables need (subject, group, session, true skill when known)."""
+    """The per-trial facts the tables need (subject, group, recorded test session or None, true skill)."""
     ex = trial.meta.extra or {}
     return {
         "subject": trial.meta.subject,
         "group": group,
         "trial_number": int(trial.meta.trial_number),
-        "session": int(ex.get("test_session", trial.meta.trial_number + 1)),
+        "session": int(ex["test_session"]) if "test_session" in ex else None,
         "skill_level": str(trial.meta.skill_level),
         "skill": float(ex.get("skill", math.nan)),
         "duration_s": float(trial.duration_s),
@@ -276,6 +276,10 @@ def evaluate(
     }
     timings["metrics"] = time.perf_counter() - t0
     info = [trial_info(t, groups[t.meta.subject]) for t in trainee_trials]
+    for r in info:  # no recorded test session: the order of the subject's trial numbers
+        if r["session"] is None:
+            mine = sorted(x["trial_number"] for x in info if x["subject"] == r["subject"])
+            r["session"] = mine.index(r["trial_number"]) + 1
     gl = sorted(set(groups[t.meta.subject] for t in trainee_trials))
     return Evaluation(
         experts[0] if len(experts) == 1 else ",".join(experts),
