@@ -15,6 +15,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import types
+import warnings
 from pathlib import Path
 from typing import Any, Literal, TypeVar, Union, get_args, get_origin, get_type_hints
 
@@ -52,7 +53,9 @@ def read_yaml(path: str | Path, error: type[IrasError] = ConfigError) -> Any:
     yaml = YAML(typ="safe", pure=True)
     yaml.allow_duplicate_keys = False
     try:
-        return yaml.load(text)
+        with warnings.catch_warnings():  # a reused anchor is legal YAML; ruamel warns on stderr
+            warnings.simplefilter("ignore")
+            return yaml.load(text)
     except YAMLError as exc:
         problem, mark = getattr(exc, "problem", None), getattr(exc, "problem_mark", None)
         if problem and mark is not None:

@@ -128,7 +128,7 @@ def test_malformed_index_is_named(tmp_path, text):
         Dataset(root)
 
 
-def test_duplicates_refused_verify_lists_them_and_reindex_repairs(tmp_path, small_trial):
+def test_duplicates_refused_verify_lists_them_and_reindex_repairs(tmp_path, small_trial, capsys):
     ds = Dataset(tmp_path / "ds", create=True)
     p = ds.add(small_trial)
     d = json.loads(ds.index_path.read_text())
@@ -145,6 +145,8 @@ def test_duplicates_refused_verify_lists_them_and_reindex_repairs(tmp_path, smal
                    ("time", "measured_js", "measured_jv", "measured_cf", "footswitch", "tool_id")})
     w.flush()
     w.abort()
+    assert main(["assess", str(ds.root / "tissue_division" / "partial.h5")]) == 0
+    assert "incomplete" in capsys.readouterr().err
     report = Dataset.unchecked(ds.root).verify()
     assert report["duplicated"] == [str(p.relative_to(ds.root))]
     assert report["incomplete"] == ["tissue_division/partial.h5"]

@@ -105,3 +105,25 @@ def test_a_gain_of_1e300_in_the_diagram_faults_and_stays_inside_travel(runaway_r
     q, flags = runaway_run
     assert flags[FAULT].max() == 1.0 and flags[LIMIT, -1] == 1.0
     assert np.all(q <= JOINT_UPPER + 1e-9) and np.all(q >= JOINT_LOWER - 1e-9)
+
+
+def test_an_estimator_whose_model_yields_nan_faults_and_holds_its_estimate():
+    from iras_drake.data.synthetic import cohort
+    from iras_drake.experiments.session import default_recognizer_path
+    from iras_drake.recognition.online import OnlineEstimator
+    from iras_drake.recognition.stacked import StackedHMM
+
+    model = StackedHMM.load(default_recognizer_path())
+    trial = cohort("cholecystectomy_expert")[0]
+    est = OnlineEstimator(model, 42.0)
+    for q in trial.measured_js[:80]:
+        est.step_joints(q)
+    assert not est.fault
+    before = est.subtask_posterior.copy()
+    for bank in model.primitive_layer.banks:  # a model gone bad after loading (the loader refuses NaN)
+        bank.logconst[...] = np.nan
+    est2 = OnlineEstimator(model, 42.0)
+    for q in trial.measured_js[:80]:
+        est2.step_joints(q)
+    assert est2.fault
+    assert np.all(np.isfinite(est2.subtask_posterior)) and np.all(np.isfinite(before))

@@ -24,16 +24,22 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Load the trial, assess it, print."""
+    import sys
+
     from iras_drake.data.format import load_trial
     from iras_drake.evaluation.assessment import assess, format_assessment
 
     trial = load_trial(args.trial)
+    complete = bool(trial.meta.extra.get("complete", True))
     a = assess(trial)
     if args.json:
         a = {"trial": str(args.trial), "subject": trial.meta.subject,
-             "trial_number": trial.meta.trial_number, **a}
+             "trial_number": trial.meta.trial_number, "complete": complete, **a}
         print(json.dumps(a))
     else:
         m = trial.meta
         print(format_assessment(a, f"{args.trial} ({m.subject}, {m.task} #{m.trial_number})"))
+    if not complete:  # a recording that was never closed (killed): say so, on stderr
+        print(f"warning: {args.trial}: the recording is incomplete (never closed); "
+              f"{trial.n_frames} flushed frames assessed", file=sys.stderr)
     return 0

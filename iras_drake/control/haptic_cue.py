@@ -174,16 +174,22 @@ def load_reference(path) -> ReferencePath:
     (columns ``t, lx, ly, lz, rx, ry, rz``, one header line), m and s."""
     from pathlib import Path
 
-    p = Path(path)
-    if p.suffix.lower() == ".json":
-        import json
+    from iras_drake.checks import guard, numeric, read_json
 
-        d = json.loads(p.read_text())
-        return ReferencePath(d["t"], d["points"])
-    a = np.loadtxt(p, delimiter=",", skiprows=1, ndmin=2)
-    if a.shape[1] != 7:
-        raise ConfigError(f"reference_file = {str(p)!r}: {a.shape[1]} columns, need 7 (t, lx..rz)")
-    return ReferencePath(a[:, 0], a[:, 1:].reshape(-1, 2, 3))
+    p = Path(path)
+    if not p.is_file():
+        raise ConfigError("file does not exist", file=p, field="reference_file")
+    with guard(ConfigError, p, "reference path"):
+        if p.suffix.lower() == ".json":
+            d = read_json(p, ConfigError)
+            t = numeric(d["t"], "t", ConfigError, p, shape=(None,))
+            pts = numeric(d["points"], "points", ConfigError, p, shape=(len(t), 2, 3), limit=10.0)
+            return ReferencePath(t, pts)
+        a = np.loadtxt(p, delimiter=",", skiprows=1, ndmin=2)
+        if a.shape[1] != 7:
+            raise ConfigError(f"reference_file = {str(p)!r}: {a.shape[1]} columns, need 7 (t, lx..rz)")
+        a = numeric(a, "rows", ConfigError, p, limit=1e6)
+        return ReferencePath(a[:, 0], a[:, 1:].reshape(-1, 2, 3))
 
 
 __all__ = ["ReferencePath", "nearest_on_segments", "cue_force", "bound_norm", "HapticCueLaw",

@@ -89,11 +89,13 @@ def _parse_tool(v: str, where: str) -> int:
         x = float(v)
     except ValueError:
         raise TrialFormatError(f"{where}: tool {v!r} is neither an index nor one of {list(TOOLS)}") from None
+    if x != round(x):
+        raise TrialFormatError(f"{where}: tool {v!r} is not an integer index")
     return int(x)
 
 
 def _parse_rows(path: Path, header: list[str], tool_cols: set[int]) -> np.ndarray:
-    with path.open(newline="") as f:
+    with path.open(newline="", encoding="utf-8-sig") as f:
         rows = list(csv.reader(f))[1:]
     data = np.empty((len(rows), len(header)))
     for ln, row in enumerate(rows, start=2):
@@ -112,25 +114,44 @@ def _parse_rows(path: Path, header: list[str], tool_cols: set[int]) -> np.ndarra
 
 
 def read_csv(path: str | Path, meta: TrialMeta | None = None) -> Trial:
-    """Read a trial CSV (and its sidecar if present); missing optional columns get defaults."""
+    """Read a trial CSV (and its sidecar if present); missing optional columns get defaults.
+
+    Bad content is a :class:`TrialFormatError` naming the file, line and column: a sidecar that is
+    not a JSON object (or whose ``events`` is not a list of objects), non-UTF-8 text, a ``;`` or
+    tab delimiter, a non-integer tool, label or footswitch value. A UTF-8 byte-order mark is
+    accepted."""
+    from iras_drake.checks import guard, read_json
+
     path = Path(path)
     if not path.is_file():
         raise TrialFormatError("no such CSV file", file=path)
+    with guard(TrialFormatError, path, "CSV trial"):
+        return _read_csv(path, meta, read_json)
+
+
+def _read_csv(path: Path, meta: TrialMeta | None, read_json) -> Trial:
     side = path.with_suffix(".json")
     events: list[Event] = []
     if side.is_file():
-        try:
-            d = json.loads(side.read_text())
-        except json.JSONDecodeError as exc:
-            raise TrialFormatError(f"{side}: not valid JSON ({exc})") from None
+        d = read_json(side, TrialFormatError)
+        if not isinstance(d, dict):
+            raise TrialFormatError("must be a JSON object {schema_version, meta, events}", file=side,
+                                   value=type(d).__name__)
         ver = d.get("schema_version")
-        if not isinstance(ver, int) or ver > CSV_SCHEMA_VERSION:
-            raise TrialFormatError(f"{side}: schema_version {ver!r} is missing or newer than "
-                                   f"{CSV_SCHEMA_VERSION}")
+        if not isinstance(ver, int) or isinstance(ver, bool) or not 1 <= ver <= CSV_SCHEMA_VERSION:
+            raise TrialFormatError(f"missing, or not an integer in [1, {CSV_SCHEMA_VERSION}]", file=side,
+                                   field="schema_version", value=ver)
         meta = meta or meta_from_dict(d.get("meta"), f"{side}: meta")
-        for i, e in enumerate(d.get("events", [])):
+        evs = d.get("events", [])
+        if not isinstance(evs, list):
+            raise TrialFormatError("must be a list of event objects", file=side, field="events", value=evs)
+        for i, e in enumerate(evs):
             try:
+                if not isinstance(e, dict) or not isinstance(e.get("info", {}), dict):
+                    raise TypeError("an event must be an object whose info is an object")
                 pos = tuple(float(x) for x in e.get("position", (0, 0, 0)))
+                if len(pos) != 3:
+                    raise ValueError(f"position has {len(pos)} values, expected 3")
                 events.append(Event(float(e["time"]), str(e["kind"]), str(e.get("arm", "")), pos,
                                     dict(e.get("info", {}))))
             except (KeyError, TypeError, ValueError) as exc:
@@ -138,10 +159,20 @@ def read_csv(path: str | Path, meta: TrialMeta | None = None) -> Trial:
     if meta is None:
         meta = TrialMeta(subject=path.stem, skill_level="unknown", task="unknown", trial_number=0,
                          rate_hz=0.0)
-    with path.open(newline="") as f:
-        first = f.readline()
+    raw = path.read_bytes()
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise TrialFormatError(f"not UTF-8 text (byte 0x{raw[exc.start]:02x} at offset {exc.start})",
+                               file=path) from None
+    if "\x00" in text:
+        raise TrialFormatError("binary file (NUL byte), not CSV text", file=path)
+    first = text.splitlines()[0] if text.strip() else ""
     if not first.strip():
         raise TrialFormatError(f"{path}: empty file (no header row)")
+    for delim, name in ((";", "';'"), ("\t", "tab")):
+        if delim in first and "," not in first:
+            raise TrialFormatError(f"line 1: the delimiter is {name}; this reader expects ','", file=path)
     header = [h.strip() for h in next(csv.reader([first]))]
     col = {h: i for i, h in enumerate(header)}
     for req in ("time", *JOINT_NAMES):
@@ -149,7 +180,7 @@ def read_csv(path: str | Path, meta: TrialMeta | None = None) -> Trial:
             raise TrialFormatError(f"{path}: line 1: missing column {req!r}")
     data = None
     try:
-        data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+        data = np.loadtxt(text.splitlines()[1:], delimiter=",", ndmin=2)
         if data.size == 0:
             data = np.zeros((0, len(header)))
         if data.shape[1] != len(header):
@@ -159,6 +190,14 @@ def read_csv(path: str | Path, meta: TrialMeta | None = None) -> Trial:
     if data is None:  # tool names, or a bad line: parse row by row to name it
         data = _parse_rows(path, header, {col[f"{a}_tool"] for a in ARMS if f"{a}_tool" in col})
     n = len(data)
+    names = ("footswitch", "subtask", *(f"{a}_{k}" for a in ARMS for k in ("tool", "primitive")))
+    int_cols = [c for c in names if c in col]
+    for c in int_cols:
+        x = data[:, col[c]]
+        bad = np.flatnonzero(~np.isfinite(x) | (x != np.round(x)) | (np.abs(x) > 1e6))
+        if len(bad):
+            raise TrialFormatError(f"line {bad[0] + 2}, column {c!r}: {x[bad[0]]!r} is not an integer",
+                                   file=path)
 
     def cols(names):
         return data[:, [col[c] for c in names]] if all(c in col for c in names) else None

@@ -731,10 +731,12 @@ def _trial_from_arrays(arrays: dict[str, np.ndarray], meta: TrialMeta, events: l
     return Trial(meta=meta, events=events, extra_arrays=extra, **kw)
 
 
-def _stored_eof(path: Path) -> tuple[int, int] | None:
-    """(end-of-file address stored in the HDF5 superblock, actual size); None if not readable.
+def _stored_eof(path: Path) -> tuple[int, int, int] | None:
+    """(end-of-file address stored in the HDF5 superblock, actual size, file-consistency flags);
+    None if not readable.
 
-    Reads superblock versions 2/3 (what ``libver="latest"`` writes) and 0/1 at offset 0.
+    Reads superblock versions 2/3 (what ``libver="latest"`` writes) and 0/1 at offset 0; the
+    flags (0 for versions 0/1) have bit 2 set while a SWMR writer has the file open (or was killed).
     """
     try:
         with open(path, "rb") as fh:
@@ -746,41 +748,68 @@ def _stored_eof(path: Path) -> tuple[int, int] | None:
         return None
     ver = head[8]
     if ver in (2, 3) and len(head) >= 12:
-        so = head[9]
+        so, flags = head[9], head[11]
         off = 12 + 2 * so
     elif ver in (0, 1) and len(head) >= 16:
-        so = head[13]
+        so, flags = head[13], 0
         off = 24 + (4 if ver == 1 else 0) + 2 * so
     else:
         return None
     if so not in (2, 4, 8) or len(head) < off + so:
         return None
-    return int.from_bytes(head[off: off + so], "little"), size
+    return int.from_bytes(head[off: off + so], "little"), size, flags
+
+
+_SWMR_WRITE_FLAG = 0x04  # superblock file-consistency flag: opened by a SWMR writer
 
 
 def _open_read(path: Path, wait_s: float = 2.0) -> h5py.File:
-    """Open for reading without SWMR first (fails at once on a truncated file); SWMR only for a
-    file that is being written (or was killed while written), after checking that the file's
-    end is where its superblock says, so the open cannot hang."""
+    """Open for reading without SWMR first (fails at once on a truncated or damaged file); SWMR
+    only for a file whose superblock says a SWMR writer has it (being written, or killed while
+    written), after checking that the file's end is where its superblock says. A damaged file
+    never reaches the SWMR open, which retries damaged metadata for minutes."""
     try:
         return h5py.File(path, "r")
     except OSError as exc:
         first = exc
-    if "truncated" in str(first):
-        raise TrialFormatError(f"truncated HDF5 file ({str(first).splitlines()[0]})", file=path)
+    why = str(first).splitlines()[0] if str(first) else type(first).__name__
+    if "truncated" in why:
+        raise TrialFormatError(f"truncated HDF5 file ({why})", file=path)
     deadline = _time.monotonic() + wait_s
     while True:  # a file being written catches up within a flush interval; a cut file never does
         eof = _stored_eof(path)
-        if eof is None:
-            raise TrialFormatError(f"not a readable HDF5 trial file ({str(first).splitlines()[0]})",
-                                   file=path)
+        if eof is None or not eof[2] & _SWMR_WRITE_FLAG:
+            raise TrialFormatError(f"not a readable HDF5 trial file ({why})", file=path)
         if eof[0] <= eof[1]:
             break
         if _time.monotonic() > deadline:
             raise TrialFormatError(f"truncated HDF5 file: {eof[1]} bytes, its superblock says "
                                    f"{eof[0]}", file=path)
         _time.sleep(0.05)
+    _probe_swmr_open(path)
     return h5py.File(path, "r", libver="latest", swmr=True)
+
+
+#: Seconds a SWMR open may take in the probe process before the file is called damaged.
+SWMR_PROBE_TIMEOUT_S = 8.0
+
+
+def _probe_swmr_open(path: Path) -> None:
+    """Open ``path`` with SWMR in a separate process first, with a time limit: HDF5's SWMR reader
+    retries damaged metadata for minutes, and a C call cannot be interrupted in this process."""
+    import subprocess
+    import sys
+
+    code = "import sys, h5py; h5py.File(sys.argv[1], 'r', libver='latest', swmr=True).close()"
+    try:
+        r = subprocess.run([sys.executable, "-c", code, str(path)], capture_output=True, text=True,
+                           timeout=SWMR_PROBE_TIMEOUT_S)
+    except subprocess.TimeoutExpired:
+        raise TrialFormatError(f"damaged HDF5 file: a SWMR open did not finish in {SWMR_PROBE_TIMEOUT_S:g} s",
+                               file=path) from None
+    if r.returncode != 0:
+        last = (r.stderr.strip().splitlines() or ["unreadable"])[-1][:200]
+        raise TrialFormatError(f"not a readable HDF5 trial file ({last})", file=path)
 
 
 def _open_trial(path: Path) -> h5py.File:

@@ -89,21 +89,30 @@ def read_kinematics(path: str | Path) -> np.ndarray:
     return a
 
 
+def _text(path: Path) -> str:
+    """A text file's content; bytes that are not UTF-8 are a :class:`TrialFormatError` naming it."""
+    raw = path.read_bytes()
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise TrialFormatError(f"not UTF-8 text (byte 0x{raw[exc.start]:02x} at offset {exc.start})",
+                               file=path) from None
+
+
 def _read_kinematics_slow(path: Path) -> np.ndarray:
     """Line by line, to name the first bad line."""
     rows = []
-    with path.open() as f:
-        for ln, line in enumerate(f, start=1):
-            parts = line.split()
-            if not parts:
-                continue
-            if len(parts) != N_COLUMNS:
-                raise TrialFormatError(f"{path}: line {ln}: {len(parts)} columns, expected {N_COLUMNS}")
-            try:
-                rows.append([float(x) for x in parts])
-            except ValueError:
-                bad = next(x for x in parts if not _is_number(x))
-                raise TrialFormatError(f"{path}: line {ln}: {bad!r} is not a number") from None
+    for ln, line in enumerate(_text(path).splitlines(), start=1):
+        parts = line.split()
+        if not parts:
+            continue
+        if len(parts) != N_COLUMNS:
+            raise TrialFormatError(f"{path}: line {ln}: {len(parts)} columns, expected {N_COLUMNS}")
+        try:
+            rows.append([float(x) for x in parts])
+        except ValueError:
+            bad = next(x for x in parts if not _is_number(x))
+            raise TrialFormatError(f"{path}: line {ln}: {bad!r} is not a number") from None
     return np.asarray(rows, float).reshape(-1, N_COLUMNS)
 
 
@@ -119,7 +128,7 @@ def read_transcription(path: str | Path) -> list[tuple[int, int, str]]:
     """Gesture segments ``(start, end, gesture)``, frames 1-based and inclusive as in the file."""
     path = Path(path)
     out = []
-    for ln, line in enumerate(path.read_text().splitlines(), start=1):
+    for ln, line in enumerate(_text(path).splitlines(), start=1):
         parts = line.split()
         if not parts:
             continue
@@ -140,7 +149,7 @@ def read_meta_file(path: str | Path) -> dict[str, dict]:
     """``name -> {"skill_level", "skill_code", "grs_total", "grs"}`` from a JIGSAWS meta file."""
     path = Path(path)
     out = {}
-    for ln, line in enumerate(path.read_text().splitlines(), start=1):
+    for ln, line in enumerate(_text(path).splitlines(), start=1):
         parts = line.split()
         if not parts:
             continue

@@ -367,10 +367,12 @@ def _training(builder, sc: Scenario, p: Parts, estop, operator=None) -> _Wired:
     p.force = add_force_chain(builder, sc.force_control, sc.compensation, sc.hand.handle_offset_m, st,
                               haptic.output, radii, gate=True)
     # one supervisor per controller, the phase switch picks which reaches the plant
+    # (a NaN or a fault of the intention estimator stops both and is reported)
+    fault = p.intention.estimator_fault
     sup_a = add_supervisor(builder, sc.supervisor, "active", st, p.position, p.hand.presence, estop,
-                           "supervisor_active", gate=True)
+                           "supervisor_active", gate=True, health=fault)
     sup_p = add_supervisor(builder, sc.supervisor, "passive", st, p.force, p.hand.presence, estop,
-                           "supervisor_passive", gate=True)
+                           "supervisor_passive", gate=True, health=fault)
     p.supervisors.update(active=sup_a, passive=sup_p)
     control = add_switch(builder, "controller_switch", N_JOINTS, {"active": sup_a.actuation,
                                                                   "passive": sup_p.actuation})

@@ -167,14 +167,17 @@ class SupervisorHandles:
 def add_supervisor(builder: DiagramBuilder, config: SupervisorConfig, mode: Literal["active", "passive"],
                    station: StationHandles, controller: ControllerHandles | ForceChainHandles,
                    presence: OutputPort, estop: OutputPort, name: str = "supervisor",
-                   gate: bool = False) -> SupervisorHandles:
+                   gate: bool = False, health: OutputPort | None = None) -> SupervisorHandles:
     """The safety supervisor between ``controller`` and the plant; ``presence`` (2) from the hand,
-    ``estop`` (1, > 0.5 stops both arms) from the Diagram's exported ``estop`` input."""
+    ``estop`` (1, > 0.5 stops both arms) from the Diagram's exported ``estop`` input, ``health``
+    (1, optional: a model's or estimator's fault output; NaN or > 0.5 stops and is reported)."""
     sup = builder.AddNamedSystem(name, _maybe_gated(SafetySupervisor, gate)(config, mode, station.model))
     builder.Connect(controller.command, sup.GetInputPort("actuation_command"))
     builder.Connect(controller.gravity_hold, sup.GetInputPort("gravity_hold"))
     builder.Connect(station.measured_state, sup.GetInputPort("measured_state"))
     builder.Connect(presence, sup.GetInputPort("presence"))
     builder.Connect(estop, sup.GetInputPort("estop"))
+    if health is not None:
+        builder.Connect(health, sup.GetInputPort("health"))
     return SupervisorHandles(sup, sup.GetOutputPort("actuation"), sup.GetOutputPort("supervisor_flags"))
 

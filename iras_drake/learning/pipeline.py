@@ -21,9 +21,10 @@ from typing import Literal
 
 import numpy as np
 
+from iras_drake.checks import covariances, guard, load_npz, numeric, probabilities, read_json
 from iras_drake.config import check, check_positive
 from iras_drake.conventions import ARMS, JOINTS, N_ARM_JOINTS, PRISMATIC, ROTATIONAL, arm_slice
-from iras_drake.errors import DatasetError
+from iras_drake.errors import DatasetError, ModelError
 from iras_drake.learning.bandwidth import initial_bandwidth
 from iras_drake.learning.dtw import align_segments
 from iras_drake.learning.gmm import GaussianMixture, fit_gmm, project_back
@@ -213,33 +214,75 @@ class SkillModel:
 
     @classmethod
     def load(cls, path: str | Path) -> SkillModel:
-        """Read a model written by :meth:`save`; a wrong schema or version is a clear error."""
+        """Read a model written by :meth:`save`; anything malformed is a :class:`ModelError`
+        naming the file and field: wrong schema or version, missing arrays, shapes that do not
+        match, non-finite values, priors that are not probabilities, covariances that are not
+        positive definite, a model with no arm models."""
         path = Path(path)
         jf, af = path / "model.json", path / "arrays.npz"
         if not jf.is_file() or not af.is_file():
-            raise FileNotFoundError(f"skill model {str(path)!r}: needs model.json and arrays.npz")
-        doc = json.loads(jf.read_text())
+            raise ModelError("a skill model folder needs model.json and arrays.npz", file=path)
+        doc = read_json(jf, ModelError)
+        if not isinstance(doc, dict):
+            raise ModelError("must be a JSON object", file=jf, value=type(doc).__name__)
         if doc.get("schema") != SCHEMA:
-            raise ValueError(f"skill model {str(path)!r}: schema = {doc.get('schema')!r}, "
-                             f"expected {SCHEMA!r}")
+            raise ModelError(f"expected {SCHEMA!r}", file=jf, field="schema", value=doc.get("schema"))
         if doc.get("schema_version") != SCHEMA_VERSION:
-            raise ValueError(f"skill model {str(path)!r}: schema_version = {doc.get('schema_version')!r}, "
-                             f"this code reads {SCHEMA_VERSION}")
-        with np.load(af, allow_pickle=False) as z:
-            arrays = {k: z[k] for k in z.files}
+            raise ModelError(f"this code reads {SCHEMA_VERSION}", file=jf, field="schema_version",
+                             value=doc.get("schema_version"))
+        arrays = load_npz(af, ModelError)
         arms: dict[str, ArmSkill] = {}
         subtasks: dict[str, dict[str, ArmSkill]] = {}
-        for e in doc["models"]:
-            kw = {n: arrays[f"{e['key']}/{n}"] for n in ArmSkill._ARRAYS}
-            m = ArmSkill(arm=e["arm"], t_start=float(e["t_start"]), t_end=float(e["t_end"]),
-                         info=e["info"], **kw)
-            if e["scope"] == "task":
-                arms[e["arm"]] = m
-            else:
-                subtasks.setdefault(e["scope"].split(":", 1)[1], {})[e["arm"]] = m
-        return cls(task=doc["task"], duration_s=float(doc["duration_s"]), arms=arms, subtasks=subtasks,
-                   subtask_bounds={k: tuple(v) for k, v in doc["subtask_bounds"].items()},
-                   mixture_covariance=doc["mixture_covariance"], meta=doc["meta"])
+        models = doc.get("models")
+        if not isinstance(models, list) or not models:
+            raise ModelError("must be a non-empty list of arm models", file=jf, field="models", value=models)
+        with guard(ModelError, jf, "skill model"):
+            for i, e in enumerate(models):
+                if e["arm"] not in ARMS:
+                    raise ModelError(f"must be one of {list(ARMS)}", file=jf, field=f"models[{i}].arm",
+                                     value=e["arm"])
+                kw = {n: arrays[f"{e['key']}/{n}"] for n in ArmSkill._ARRAYS}
+                m = ArmSkill(arm=e["arm"], t_start=float(e["t_start"]), t_end=float(e["t_end"]),
+                             info=dict(e["info"]), **kw)
+                _check_arm(m, f"models[{i}]", af)
+                if e["scope"] == "task":
+                    arms[e["arm"]] = m
+                else:
+                    subtasks.setdefault(e["scope"].split(":", 1)[1], {})[e["arm"]] = m
+            duration = float(doc["duration_s"])
+            if not (np.isfinite(duration) and 0 < duration < 1e6):
+                raise ModelError("must be a number in (0, 1e6) s", file=jf, field="duration_s",
+                                 value=duration)
+            bounds = {str(k): tuple(float(x) for x in v) for k, v in doc["subtask_bounds"].items()}
+            if not isinstance(doc["task"], str) or not isinstance(doc["meta"], dict):
+                raise ModelError("task must be a string and meta an object", file=jf, field="task")
+            return cls(task=doc["task"], duration_s=duration, arms=arms, subtasks=subtasks,
+                       subtask_bounds=bounds, mixture_covariance=str(doc["mixture_covariance"]),
+                       meta=doc["meta"])
+
+
+def _check_arm(m: ArmSkill, where: str, file: Path) -> None:
+    """Shapes, finiteness, priors and positive-definite covariances of one arm's GMM."""
+    k = len(np.atleast_1d(m.priors))
+    d = 1 + N_ARM_JOINTS
+    if k == 0:
+        raise ModelError("has no components", file=file, field=f"{where}.priors")
+    probabilities(m.priors, f"{where}.priors", ModelError, file)
+    numeric(m.means, f"{where}.means", ModelError, file, shape=(k, d))
+    # the joint covariance may be rank-deficient (projected back from PCA); GMR needs its time
+    # block (eq 4.11: Sigma_tt^-1) positive
+    c = covariances(m.covariances, f"{where}.covariances", ModelError, file, semidefinite=True)
+    if (c[:, 0, 0] <= 0).any():
+        raise ModelError("time variance (Sigma_tt of eq 4.11) must be > 0", file=file,
+                         field=f"{where}.covariances")
+    if c.shape != (k, d, d):
+        raise ModelError(f"has shape {c.shape}, expected {(k, d, d)}", file=file,
+                         field=f"{where}.covariances")
+    for n in ("pca_mean", "pca_scale", "pca_components", "latent_means", "latent_covariances"):
+        numeric(getattr(m, n), f"{where}.{n}", ModelError, file)
+    if not (np.isfinite(m.t_start) and np.isfinite(m.t_end) and m.t_start < m.t_end):
+        raise ModelError("must satisfy t_start < t_end (finite)", file=file, field=f"{where}.t_end",
+                         value=m.t_end)
 
 
 def _jsonable(o):

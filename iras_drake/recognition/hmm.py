@@ -452,12 +452,16 @@ def load_hmms(path: str | Path) -> tuple[dict[str, HmmParams], dict, dict[str, n
     path = Path(path)
     if not path.is_file():
         raise ModelError("no such model file", file=path)
+    from iras_drake.checks import MALFORMED
+
     try:
         with np.load(path, allow_pickle=False) as z:
             data = {k: z[k] for k in z.files}
         header = json.loads(bytes(data["header"].astype(np.uint8)).decode())
-    except (OSError, ValueError, KeyError) as exc:
-        raise ModelError(f"not an HMM set file ({exc})", file=path) from None
+        if not isinstance(header, dict):
+            raise TypeError("the header is not a JSON object")
+    except MALFORMED as exc:
+        raise ModelError(f"not an HMM set file ({type(exc).__name__}: {exc})", file=path) from None
     if header.get("schema") != HMM_SET_SCHEMA:
         raise ModelError(f"expected {HMM_SET_SCHEMA!r}", file=path, field="schema",
                          value=header.get("schema"))

@@ -7,7 +7,8 @@ summed log scale factors are the window's log P(O | lambda), eq 5.3) and is then
 HMMs of a layer are advanced together by one batched matrix product; log emissions use the
 precomputed inverse Cholesky factors of :class:`iras_drake.recognition.hmm.HmmBank`.
 
-A frame with NaN/inf input is skipped: the estimate is held and :attr:`OnlineEstimator.fault` is
+A frame with NaN/inf input, or whose model output is NaN/inf, is skipped: the estimate is held and
+:attr:`OnlineEstimator.fault` is
 raised until the next valid frame (the estimator's clock counts valid frames).
 """
 
@@ -164,6 +165,9 @@ class OnlineEstimator:
         self.t += 1
         if s is None:
             return
+        if not np.all(np.isfinite(s)):  # a model that yields NaN: hold the estimate, report the fault
+            self.fault = True
+            return
         self.primitive_loglik = s
         k0 = self.k0
         self.primitive = np.array([self.labels[0][int(np.argmax(s[:k0]))],
@@ -173,6 +177,9 @@ class OnlineEstimator:
         o = (self.model.subtask_observation_raw(s) - self.model.sub_mean) / self.model.sub_std
         ll = self.sub.step(log_emission_frame(self.sub_bank, o))
         if ll is None:
+            return
+        if not np.all(np.isfinite(ll)):
+            self.fault = True
             return
         p = np.exp(ll - ll.max())
         self.subtask_posterior = p / p.sum()

@@ -23,6 +23,7 @@ from typing import Literal
 
 import numpy as np
 
+from iras_drake.checks import covariances, guard, load_npz, numeric, probabilities, read_json
 from iras_drake.config import ConfigError, check, check_positive, from_dict, to_dict
 from iras_drake.errors import ModelError
 from iras_drake.recognition import features as F
@@ -570,42 +571,65 @@ class StackedHMM:
 
     @classmethod
     def load(cls, path: str | Path) -> StackedHMM:
-        """Read a model written by :meth:`save` (no pickle: arrays with ``allow_pickle=False``)."""
+        """Read a model written by :meth:`save` (no pickle: arrays with ``allow_pickle=False``).
+
+        Anything malformed is a :class:`~iras_drake.errors.ModelError` naming the file and the
+        field, before any work: schema, missing arrays, non-finite values, probabilities that do not
+        sum to 1, covariances that are not positive definite, a zero normalisation scale."""
         path = Path(path)
         base = path.with_suffix("") if path.suffix in (".json", ".npz") else path
         jp, npz = base.with_suffix(".json"), base.with_suffix(".npz")
         for p in (jp, npz):
             if not p.is_file():
-                raise FileNotFoundError(f"model file {str(p)!r} does not exist")
-        meta = json.loads(jp.read_text())
+                raise ModelError("model file does not exist", file=p)
+        meta = read_json(jp, ModelError)
+        if not isinstance(meta, dict):
+            raise ModelError("must be a JSON object", file=jp, value=type(meta).__name__)
         if meta.get("schema") != SCHEMA:
-            raise ValueError(f"{jp}: schema = {meta.get('schema')!r}; expected {SCHEMA!r}")
+            raise ModelError(f"expected {SCHEMA!r}", file=jp, field="schema", value=meta.get("schema"))
         if meta.get("schema_version") != SCHEMA_VERSION:
-            raise ValueError(f"{jp}: schema_version = {meta.get('schema_version')!r}; this code reads "
-                             f"{SCHEMA_VERSION}")
+            raise ModelError(f"this code reads {SCHEMA_VERSION}", file=jp, field="schema_version",
+                             value=meta.get("schema_version"))
         try:
-            model = cls(from_dict(RecognitionConfig, meta["config"]))
+            model = cls(from_dict(RecognitionConfig, meta.get("config")))
         except ConfigError as exc:
-            raise ValueError(f"{jp}: {exc}") from None
-        with np.load(npz, allow_pickle=False) as z:
-            arr = {k: z[k] for k in z.files}
-        centres = [arr["centres0"], arr["centres1"]] if "centres0" in arr else None
-        banks, labels = [], []
-        for a in range(2):
-            k = meta["n_primitive_hmms"][a]
-            banks.append(HmmBank([HmmParams.from_arrays(arr, f"prim{a}_{i}_") for i in range(k)]))
-            labels.append(arr[f"plabels{a}"].astype(int))
-        model.primitive_layer = PrimitiveLayer(arr["norm_mean"], arr["norm_std"], banks, labels, centres,
-                                               arr.get("p_mean"), arr.get("p_std"))
-        model.organ_point = arr["organ_point"]
-        model.input_dim = int(arr["norm_mean"].shape[-1])
-        model.reports = [FitReport(**r) for r in meta.get("reports", [])]
-        model.subtask_names = tuple(meta.get("subtask_names", ()))
-        if meta.get("has_subtask_layer"):
-            labs = arr["sublabels"].astype(int)
-            model.subtask_bank = HmmBank([HmmParams.from_arrays(arr, f"sub_{i}_") for i in range(len(labs))])
-            model.subtask_labels = labs
-            model.sub_mean, model.sub_std = arr["sub_mean"], arr["sub_std"]
+            raise ModelError(f"config: {exc}", file=jp) from None
+        arr = load_npz(npz, ModelError)
+        with guard(ModelError, npz, "recogniser"):
+            centres = [arr["centres0"], arr["centres1"]] if "centres0" in arr else None
+            banks, labels = [], []
+            for a in range(2):
+                k = int(meta["n_primitive_hmms"][a])
+                if not 1 <= k <= 1000:
+                    raise ModelError("must be in [1, 1000]", file=jp, field=f"n_primitive_hmms[{a}]", value=k)
+                hmms = [HmmParams.from_arrays(arr, f"prim{a}_{i}_") for i in range(k)]
+                for i, h in enumerate(hmms):
+                    _check_hmm(h, f"prim{a}_{i}", npz)
+                banks.append(HmmBank(hmms))
+                labels.append(numeric(arr[f"plabels{a}"], f"plabels{a}", ModelError, npz).astype(int))
+            for name in ("norm_mean", "norm_std", "organ_point", "p_mean", "p_std", "centres0", "centres1"):
+                if name in arr:
+                    numeric(arr[name], name, ModelError, npz)
+            for name in ("norm_std", "p_std"):
+                if name in arr and (np.asarray(arr[name]) <= 0).any():
+                    raise ModelError("must be > 0 (a normalisation scale)", file=npz, field=name)
+            model.primitive_layer = PrimitiveLayer(arr["norm_mean"], arr["norm_std"], banks, labels, centres,
+                                                   arr.get("p_mean"), arr.get("p_std"))
+            model.organ_point = arr["organ_point"]
+            model.input_dim = int(arr["norm_mean"].shape[-1])
+            model.reports = [FitReport(**r) for r in meta.get("reports", [])]
+            model.subtask_names = tuple(str(x) for x in meta.get("subtask_names", ()))
+            if meta.get("has_subtask_layer"):
+                labs = numeric(arr["sublabels"], "sublabels", ModelError, npz).astype(int)
+                subs = [HmmParams.from_arrays(arr, f"sub_{i}_") for i in range(len(labs))]
+                for i, h in enumerate(subs):
+                    _check_hmm(h, f"sub_{i}", npz)
+                model.subtask_bank = HmmBank(subs)
+                model.subtask_labels = labs
+                model.sub_mean = numeric(arr["sub_mean"], "sub_mean", ModelError, npz)
+                model.sub_std = numeric(arr["sub_std"], "sub_std", ModelError, npz)
+                if (model.sub_std <= 0).any():
+                    raise ModelError("must be > 0 (a normalisation scale)", file=npz, field="sub_std")
         return model
 
     def fit_problems(self) -> list[str]:
@@ -674,3 +698,12 @@ def subtask_rate(pred: np.ndarray, truth: np.ndarray, n_samples: int) -> float:
     """Fraction of subtask samples recognised correctly among those whose window is one subtask."""
     m = pure_window_mask(truth, n_samples) & (pred >= 0)
     return float(np.mean(pred[m] == truth[m])) if m.any() else float("nan")
+
+
+def _check_hmm(h: HmmParams, name: str, file: Path) -> None:
+    """One saved HMM: probabilities sum to 1, means finite, covariances positive definite."""
+    probabilities(h.startprob, f"{name}.startprob", ModelError, file)
+    probabilities(h.transmat, f"{name}.transmat", ModelError, file)
+    probabilities(h.weights, f"{name}.weights", ModelError, file)
+    numeric(h.means, f"{name}.means", ModelError, file)
+    covariances(h.covars, f"{name}.covars", ModelError, file)

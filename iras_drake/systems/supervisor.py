@@ -36,6 +36,8 @@ class SafetySupervisor(LeafSystem):
         self._presence = self.DeclareVectorInputPort("presence", 2)
         self._estop = self.DeclareVectorInputPort("estop", 1)
         self._bias = self.DeclareVectorInputPort("gravity_hold", N_JOINTS)
+        # optional: a monitored model/estimator output (e.g. estimator_fault); NaN or > 0.5 stops
+        self._health = self.DeclareVectorInputPort("health", 1)
         self._x = self.DeclareDiscreteState(SupervisorLaw.STATE_SIZE)
         self._act = self.DeclareDiscreteState(N_JOINTS)
         self._flags = self.DeclareDiscreteState(len(FLAG_NAMES))
@@ -59,8 +61,9 @@ class SafetySupervisor(LeafSystem):
 
             def inertia():
                 return model.inertia(q)
+        health = self._health.Eval(context) if self._health.HasValue(context) else None
         out = self._law.step(self._cmd.Eval(context), q, x[N_JOINTS:], self._presence.Eval(context),
-                             float(self._estop.Eval(context)[0]), self._bias.Eval(context), inertia)
+                             float(self._estop.Eval(context)[0]), self._bias.Eval(context), inertia, health)
         discrete_state.get_mutable_vector(self._x).SetFromVector(self._law.get_state())
         discrete_state.get_mutable_vector(self._act).SetFromVector(out)
         discrete_state.get_mutable_vector(self._flags).SetFromVector(self._law.flags)

@@ -254,17 +254,19 @@ def save_fit_params(path: str | Path, fits: dict[str, FitResult], meta: dict | N
 
 def load_fit_params(path: str | Path) -> dict[str, StribeckParams]:
     """Read the eq 3.17 fits written by friction-id (``{"schema_version", "axes": {"pitch": ...}}``)."""
-    try:
-        data = json.loads(Path(path).read_text())
-    except (OSError, json.JSONDecodeError) as exc:
-        raise ConfigError(f"params_file = {str(path)!r}: cannot read JSON: {exc}") from None
-    if data.get("schema_version") != FIT_SCHEMA_VERSION:
-        raise ConfigError(f"{path}: schema_version = {data.get('schema_version')!r}: "
-                          f"expected {FIT_SCHEMA_VERSION}")
+    from iras_drake.checks import guard, read_json
+
+    data = read_json(path, ConfigError)
+    if not isinstance(data, dict) or data.get("schema_version") != FIT_SCHEMA_VERSION:
+        raise ConfigError(f"expected {FIT_SCHEMA_VERSION}", file=path, field="schema_version",
+                          value=data.get("schema_version") if isinstance(data, dict) else data)
     out = {}
-    for axis, p in data.get("axes", {}).items():
-        keys = ("mu_e", "a2", "a1", "a0", "v_s", "radius_m")
-        out[axis] = StribeckParams(**{k: float(p[k]) for k in keys if k in p})
+    with guard(ConfigError, path, "friction fit"):
+        for axis, p in data.get("axes", {}).items():
+            if axis not in ("pitch", "yaw", "roll", "translation", "grasp"):
+                raise ConfigError("unknown axis", file=path, field="axes", value=axis)
+            keys = ("mu_e", "a2", "a1", "a0", "v_s", "radius_m")
+            out[axis] = StribeckParams(**{k: float(p[k]) for k in keys if k in p})
     return out
 
 

@@ -103,15 +103,21 @@ def load_trajectory_csv(path) -> JointTrajectory:
     """A trajectory from CSV: header ``time,left_pitch,...,right_grasp`` (s, rad, m)."""
     from pathlib import Path
 
+    from iras_drake.checks import guard
+
     path = Path(path)
     if not path.is_file():
-        raise FileNotFoundError(f"trajectory file {str(path)!r} does not exist")
-    header = path.read_text().splitlines()[0].split(",")
-    expected = ["time", *JOINT_NAMES]
-    if [h.strip() for h in header] != expected:
-        raise ConfigError(f"{path}: header {header}: expected {expected}")
-    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
-    return validate_trajectory(data[:, 0], data[:, 1:], str(path))
+        raise ConfigError("trajectory file does not exist", file=path)
+    with guard(ConfigError, path, "trajectory CSV"):
+        lines = path.read_bytes().decode("utf-8").splitlines()
+        header = lines[0].split(",") if lines else []
+        expected = ["time", *JOINT_NAMES]
+        if [h.strip() for h in header] != expected:
+            raise ConfigError(f"{path}: header {header[:12]}: expected {expected}")
+        data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+        if data.shape[1:] != (1 + len(JOINT_NAMES),):
+            raise ConfigError(f"{path}: {data.shape[1]} columns, expected {1 + len(JOINT_NAMES)}")
+        return validate_trajectory(data[:, 0], data[:, 1:], str(path))
 
 
 def save_trajectory_csv(traj: JointTrajectory, path) -> None:
