@@ -5,7 +5,7 @@
    trials each, are scored. ``skill_spearman`` is the Spearman correlation of the per-frame
    log-likelihood with the true skill; ``auc_expert_vs_novice`` the AUC of skill-1.0 trials against
    skill-0.0 trials. The headline score uses the features of eq 6.1 with the identity-bearing
-   (orientation) groups removed (DESIGN.md); the score with all features, Megali's S_m and the
+   (orientation) groups removed (docs/architecture.md); the score with all features, Megali's S_m and the
    baseline -- trial duration alone, measured on the same trials in the same run -- are printed beside it.
 2. ``study_s``: wall time of the whole simulated technical-evaluation study (6.1.2 defaults: 1 expert
    x 10 trials, 12 trainees in groups A/B, 5 training+practice cycles, 10 tests; expert HMMs with

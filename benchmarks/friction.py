@@ -6,7 +6,7 @@ fit, the thesis' motion-based cancellation with the fitted parameters (the basel
 model-aided disturbance observer ("dob"); then complete guidance with the safety supervisor where the
 hand leaves the handle at the fastest point of the reference, timing the stop.
 
-Targets (issue 3): dob >= 80 % volume reduction on both axes with max residual <= 0.5 N; R^2 >= 0.95;
+Targets: dob >= 80 % volume reduction on both axes with max residual <= 0.5 N; R^2 >= 0.95;
 fit within 0.1 N RMS of the plant's true friction; presence_stop_ms <= 50. Thesis: 49.46 % / 62.08 %
 reduction (pitch / yaw), max residual about 1 N, R^2 96.75 % / 93.92 %.
 
@@ -62,8 +62,8 @@ def worn_plant(sc, fits: dict, scale: float, reps: int) -> dict:
         a = axes[name]
         axes[name] = FrictionAxis(a.mu_e * scale, a.a2 * scale, a.a1 * scale, a.a0 * scale, a.v_s, a.radius_m)
     plant = dataclasses.replace(sc.plant, friction=dataclasses.replace(sc.plant.friction, axes=axes))
-    fid = dataclasses.replace(sc.friction_id, repetitions=reps)
-    worn = dataclasses.replace(sc, plant=plant, friction_id=fid)
+    fid = dataclasses.replace(sc.mode.experiment, repetitions=reps)
+    worn = dataclasses.replace(sc, plant=plant, mode=dataclasses.replace(sc.mode, experiment=fid))
     res = run_friction_experiment(worn, progress=True, compensation_params=fits)
     return {ax: {m: res.metrics[ax][m] for m in ("motion_based", "dob")} for ax in res.metrics}
 
@@ -82,13 +82,13 @@ def main(argv=None) -> int:
 
     t0 = time.time()
     sc = load_scenario(scenarios_dir() / "friction_identification.yaml")
-    cfg = sc.friction_id
+    cfg = sc.mode.experiment
     kw = {"methods": ("none", "motion_based", "dob")}
     if args.reps:
         kw["repetitions"] = args.reps
     if args.levels:
         kw["levels_n"] = tuple(args.levels)
-    sc = dataclasses.replace(sc, friction_id=dataclasses.replace(cfg, **kw))
+    sc = dataclasses.replace(sc, mode=dataclasses.replace(sc.mode, experiment=dataclasses.replace(cfg, **kw)))
     res = run_friction_experiment(sc, progress=True)
     out = {}
     for ax, m in res.metrics.items():
@@ -117,7 +117,8 @@ def main(argv=None) -> int:
     }
     out["thesis"] = {"motion_based_reduction_pct": {"pitch": 49.46, "yaw": 62.08}, "max_residual_N": 1.0,
                      "r2": {"pitch": 0.9675, "yaw": 0.9392}}
-    out["config"] = {"levels_n": list(sc.friction_id.levels_n), "repetitions": sc.friction_id.repetitions}
+    exp = sc.mode.experiment
+    out["config"] = {"levels_n": list(exp.levels_n), "repetitions": exp.repetitions}
     out["elapsed_s"] = time.time() - t0
     print(json.dumps(out))
     return 0

@@ -1,4 +1,4 @@
-"""Benchmark of issue 9: the whole training loop.
+"""Benchmark of the whole training loop (6.1.2).
 
 - ``rtf_full_loop``: real-time factor of the training Diagram (plant, friction, sensors, both
   controllers behind the phase switch, supervisors, online intention estimator, intention-aware

@@ -1,4 +1,4 @@
-"""Benchmark of issue 2: the 3.4.1 tracking experiment and the simulation speed.
+"""Benchmark of the 3.4.1 tracking experiment and the simulation speed.
 
 The built-in trajectory in complete guidance, controller model mismatched (robot inertias +10%,
 friction estimate 20% off), encoder quantisation on, controller at 1 kHz; once without and once

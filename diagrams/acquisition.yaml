@@ -7,8 +7,8 @@
 # Units: SI (s, m, rad, N).
 name: acquisition
 description: "Acquisition: a synthetic surgeon's hand drives the passive trainer; the recorder records"
-mode: acquisition
-acquisition:
+mode:
+  kind: acquisition
   hold: gravity_off
 hand:
   mode: intent

@@ -2,7 +2,12 @@
 # trajectory with the computed-torque controller (eq 3.9). Units: SI (s, m, rad, N).
 name: complete_guidance
 description: Replay of the built-in two-arm trajectory with a user holding the handles.
-mode: complete_guidance
+mode:
+  kind: complete_guidance
+  trajectory:
+    source: builtin
+    duration_s: 20.0
+    rate_hz: 100.0
 plant:
   time_step_s: 0.001
   gravity: true
@@ -15,10 +20,6 @@ controller:
   ki: 20000.0
   inertia_scale: 1.0
   friction_scale: 1.0
-trajectory:
-  source: builtin
-  duration_s: 20.0
-  rate_hz: 100.0
 hand:
   mode: lagging
   stiffness: 100.0

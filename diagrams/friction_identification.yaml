@@ -3,8 +3,21 @@
 # haptic outputs of 1-7 N, 50 strokes per level at 0-0.125 m/s (contact velocity, 60 mm arcs).
 # Rendering is open loop (kpf = 0): the force loop would hide the friction being identified.
 name: friction_identification
-description: "Thesis 3.4.2: friction vs velocity and haptic output on pitch and yaw; eq 3.17 fit; compensation residuals"
-mode: friction_id
+description: 'Thesis 3.4.2: friction vs velocity and haptic output on pitch and yaw; eq 3.17 fit; compensation residuals'
+mode:
+  kind: friction_id
+  experiment:
+    levels_n: [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0]
+    repetitions: 50
+    axes: [pitch, yaw]
+    v_min_mps: 0.002
+    v_max_mps: 0.125
+    ramp_s: 0.2
+    settle_s: 0.0
+    steady_s: 0.15
+    sample_period_s: 0.01
+    methods: [none, motion_based, dob]
+    seed: 0
 plant:
   time_step_s: 0.001
 hand:
@@ -20,15 +33,3 @@ force_control:
   kvf: 0.0
 compensation:
   method: none
-friction_id:
-  levels_n: [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0]
-  repetitions: 50
-  axes: [pitch, yaw]
-  v_min_mps: 0.002
-  v_max_mps: 0.125
-  ramp_s: 0.2
-  settle_s: 0.0
-  steady_s: 0.15
-  sample_period_s: 0.01
-  methods: [none, motion_based, dob]
-  seed: 0

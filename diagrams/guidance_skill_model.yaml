@@ -5,7 +5,13 @@
 # (trajectory.path is relative to the working directory).
 name: guidance_skill_model
 description: Replay of the tissue-division skill learned from 22 synthetic demonstrations of S1.
-mode: complete_guidance
+mode:
+  kind: complete_guidance
+  trajectory:
+    source: skill_model
+    path: models/skills/tissue_division
+    duration_s: 30.0
+    rate_hz: 100.0
 plant:
   time_step_s: 0.001
   gravity: true
@@ -18,11 +24,6 @@ controller:
   ki: 20000.0
   inertia_scale: 1.0
   friction_scale: 1.0
-trajectory:
-  source: skill_model
-  path: models/skills/tissue_division
-  duration_s: 30.0
-  rate_hz: 100.0
 hand:
   mode: lagging
   stiffness: 100.0

@@ -3,13 +3,14 @@
 # bounded to 3 N and rate-limited to 30 N/s, pulls the tip back. t_m: nearest point ahead on the
 # path (progress matching). Units: SI.
 name: haptic_cue_practice
-description: "Haptic cue practice: eq 3.13 cues when the trainee strays from the expert path"
-mode: haptic_cue
+description: 'Haptic cue practice: eq 3.13 cues when the trainee strays from the expert path'
+mode:
+  kind: haptic_cue
+  trajectory:
+    source: builtin
+    duration_s: 20.0
 plant:
   time_step_s: 0.001
-trajectory:
-  source: builtin
-  duration_s: 20.0
 hand:
   mode: intent
   stiffness: 150.0

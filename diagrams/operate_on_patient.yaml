@@ -7,8 +7,9 @@
 # Units: SI (m, rad, s, N). The `patient:` section is iras_drake.patient.config.PatientConfig;
 # every key is optional (defaults shown for the main ones).
 name: operate_on_patient
-description: "Trainee operates on the virtual cholecystectomy patient; tissue forces, events, assessment"
-mode: passive
+description: Trainee operates on the virtual cholecystectomy patient; tissue forces, events, assessment
+mode:
+  kind: passive
 hand:
   mode: intent
 visualizer:
@@ -16,8 +17,8 @@ visualizer:
 logging:
   rate_hz: 100.0
 patient:
-  scene: ""                     # "" = models/patient/cholecystectomy.yaml
-  volume: ""                    # a labelled NIfTI volume for a patient-specific scene instead
+  scene: ''                     # "" = models/patient/cholecystectomy.yaml
+  volume: ''                    # a labelled NIfTI volume for a patient-specific scene instead
   labels: {}                    # organ -> label value ({} = iras_drake.patient.volume.DEFAULT_LABELS)
   include_cystic_artery: false
   left_tool: grasping_forceps

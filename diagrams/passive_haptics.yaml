@@ -2,13 +2,14 @@
 # built-in path while the robot renders a haptic force -- here a constant 2 N resisting the left
 # instrument's insertion, like tissue resistance -- with friction compensation. Units: SI.
 name: passive_haptics
-description: "Passive mode: force control renders haptic output while the user operates; friction compensated"
-mode: passive
+description: 'Passive mode: force control renders haptic output while the user operates; friction compensated'
+mode:
+  kind: passive
+  trajectory:
+    source: builtin
+    duration_s: 20.0
 plant:
   time_step_s: 0.001
-trajectory:
-  source: builtin
-  duration_s: 20.0
 hand:
   mode: intent
   stiffness: 150.0

@@ -1,13 +1,18 @@
-# The training loop of issue 9 (thesis 1.2, 5, 6.1.2): one Diagram with both controllers behind a
+# The training loop (thesis 1.2, 5, 6.1.2): one Diagram with both controllers behind a
 # phase switch (guided replay by computed torque; familiarisation, practice and tests in the
 # passive mode with force control), the online intention estimator choosing the subtask model of
 # the intention-aware haptic cue, the virtual patient and the recorder. `iras session` fills in
-# training.skill_model with the model it learns from the expert first; the defaults below are
+# mode.skill_model with the model it learns from the expert first; the defaults below are
 # the models shipped in models/ (regenerate: see README).
 # The session runs the trainer at 500 Hz (the data rates are 42 Hz); the 1 kHz and 20 kHz loops
 # are measured by benchmarks/tracking.py. Units: SI (s, m, rad, N).
 name: training_session
-mode: training
+mode:
+  kind: training
+  skill_model: models/skills/cholecystectomy
+  recognizer: models/recognizer/cholecystectomy
+  min_confidence: 0.6
+  estimator_rate_hz: 42.0
 plant:
   time_step_s: 0.002
 controller:
@@ -39,11 +44,6 @@ recorder:
   rate_hz: 42.0
 logging:
   rate_hz: 42.0
-training:
-  skill_model: models/skills/cholecystectomy   # iras session learns its own from the expert
-  recognizer: models/recognizer/cholecystectomy
-  min_confidence: 0.6
-  estimator_rate_hz: 42.0
 # What the trainee watches (docs/architecture.md, "The laparoscope view"): a 30 deg scope in a port
 # 0.10 m caudal of the instrument ports; Meshcat's camera follows it and replay.html opens on it.
 # Video beside every trial: enabled: true here, or `iras session --video`.

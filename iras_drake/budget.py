@@ -49,8 +49,8 @@ class Estimate:
 def run_duration_s(scenario) -> float:
     """The duration a run of ``scenario`` lasts by default, s (the reference's; 60 s when only a
     model or a file knows it)."""
-    tr = scenario.trajectory
-    return float(tr.duration_s) if tr.duration_s and tr.duration_s > 0 else 60.0
+    tr = getattr(scenario.mode, "trajectory", None)
+    return float(tr.duration_s) if tr is not None and tr.duration_s and tr.duration_s > 0 else 60.0
 
 
 def estimate(scenario, duration_s: float | None = None) -> Estimate:
@@ -65,17 +65,16 @@ def estimate(scenario, duration_s: float | None = None) -> Estimate:
         "haptic_cue.period_s": d / scenario.haptic_cue.period_s,
         "logging.rate_hz": d * scenario.logging.rate_hz,
     }
-    by = {
-        "logging.rate_hz": d * scenario.logging.rate_hz * LOGGED_FLOATS * 8.0,
-        "trajectory.rate_hz": d * scenario.trajectory.rate_hz * REFERENCE_FLOATS * 8.0 * 2,
-    }
+    by = {"logging.rate_hz": d * scenario.logging.rate_hz * LOGGED_FLOATS * 8.0}
+    if getattr(scenario.mode, "trajectory", None) is not None:
+        by["mode.trajectory.rate_hz"] = d * scenario.mode.trajectory.rate_hz * REFERENCE_FLOATS * 8.0 * 2
     if getattr(scenario, "patient", None) is not None:
         steps["patient.update_period_s"] = d / scenario.patient.update_period_s
     if getattr(scenario, "recorder", None) is not None:
         steps["recorder.rate_hz"] = d * scenario.recorder.rate_hz
         by["recorder.rate_hz"] = d * scenario.recorder.rate_hz * RECORDED_FLOATS * 8.0
-    if getattr(scenario, "training", None) is not None:
-        steps["training.estimator_rate_hz"] = d * scenario.training.estimator_rate_hz
+    if getattr(scenario.mode, "estimator_rate_hz", None) is not None:
+        steps["mode.estimator_rate_hz"] = d * scenario.mode.estimator_rate_hz
     if getattr(scenario, "visualizer", None) is not None and scenario.visualizer.enabled:
         steps["visualizer.publish_period_s"] = d / scenario.visualizer.publish_period_s
     return Estimate(d, steps, by)
@@ -126,7 +125,7 @@ _COST: dict[str, tuple[str, float]] = {
     "logging.rate_hz": ("rate", LOGGED_FLOATS * 8.0),
     "trajectory.rate_hz": ("rate", REFERENCE_FLOATS * 8.0 * 2),
     "recorder.rate_hz": ("rate", RECORDED_FLOATS * 8.0),
-    "training.estimator_rate_hz": ("rate", 0.0),
+    "mode.estimator_rate_hz": ("rate", 0.0),
 }
 #: The run length the range messages quote (the built-in trajectory's default), s.
 QUOTED_DURATION_S = 20.0

@@ -101,6 +101,12 @@ def _convert(tp: Any, value: Any, path: str) -> Any:
         args = get_args(tp)
         if value is None and type(None) in args:
             return None
+        tagged = {a.__dataclass_fields__["kind"].default: a for a in args
+                  if dataclasses.is_dataclass(a) and "kind" in a.__dataclass_fields__}
+        if tagged and isinstance(value, dict):  # a tagged union: the ``kind`` key picks the type
+            kind = value.get("kind")
+            check(kind in tagged, f"{path}.kind", kind, f"must be one of {list(tagged)}")
+            return _convert(tagged[kind], value, path)
         errors = []
         for a in args:
             if a is type(None):

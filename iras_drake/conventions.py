@@ -88,6 +88,15 @@ def joint_display_unit(joint_index: int) -> str:
     return "mm" if joint_index % N_ARM_JOINTS in PRISMATIC else "deg"
 
 
+#: Where every ``iras`` command writes by default (each command's ``--out`` changes it).
+OUTPUT_ROOT = Path("iras_out")
+
+
+def output_dir(command: str) -> Path:
+    """The default output folder of ``iras <command>``: ``iras_out/<command>``."""
+    return OUTPUT_ROOT / command
+
+
 def repo_root() -> Path:
     """The checkout's top folder (holds ``models/`` and ``diagrams/``)."""
     return Path(__file__).resolve().parents[1]

@@ -22,6 +22,7 @@ from iras_drake.control.config import (
     SupervisorConfig,
 )
 from iras_drake.device.host import DeviceLinkConfig
+from iras_drake.errors import ConfigError
 from iras_drake.operator.hand import HandConfig
 from iras_drake.patient.config import PatientConfig
 from iras_drake.trainer.config import PlantConfig, SensorConfig
@@ -66,6 +67,27 @@ class VisualizerConfig:
 
 
 @dataclass
+class SimulatorSettings:
+    """Integrator settings, handed to Drake's ``SimulatorConfig`` / ``ApplySimulatorConfig``
+    (:meth:`iras_drake.diagram.BuiltDiagram.simulator`); the defaults are Drake's. The trainer's
+    plant is discrete, so they matter only for continuous parts a scenario adds.
+    ``target_realtime_rate`` 0 runs as fast as possible (tests and experiments)."""
+
+    integration_scheme: str = "runge_kutta3"
+    max_step_size: float = 0.1
+    accuracy: float = 1e-4
+    use_error_control: bool = True
+    target_realtime_rate: float = 0.0
+    publish_every_time_step: bool = False
+
+    def __post_init__(self) -> None:
+        check_positive("simulator.max_step_size", self.max_step_size)
+        check_positive("simulator.accuracy", self.accuracy)
+        check(self.target_realtime_rate >= 0, "simulator.target_realtime_rate", self.target_realtime_rate,
+              "must be >= 0 (0: as fast as possible)")
+
+
+@dataclass
 class LoggingConfig:
     """Signals logged during a run, sampled at ``rate_hz`` (the thesis sampled its tests at 100 Hz)."""
 
@@ -89,26 +111,61 @@ class RecorderConfig:
         check_cost("recorder.rate_hz", self.rate_hz, 0.1, 1e4, "Hz")
 
 
-Mode = Literal["complete_guidance", "passive", "haptic_cue", "friction_id", "training", "acquisition"]
-
-
-@dataclass
-class AcquisitionConfig:
-    """Acquisition (mode ``acquisition``): the operator's hand drives the trainer while the recorder
-    records. ``hold``: how the unpowered trainer holds its instruments against gravity --
-    ``gravity_off`` (perfect gravity compensation: the plant without gravity and no actuation;
-    fast) or ``passive_mode`` (the passive mode of 3.2.5: force control of eq 3.10-3.12 with zero
-    desired haptic force, friction compensation and the safety supervisor)."""
-
-    hold: Literal["gravity_off", "passive_mode"] = "gravity_off"
-
 #: The phases of a training session (6.1.2) the training Diagram switches between.
 PHASES = ("familiarisation", "guided", "practice", "test")
 
 
 @dataclass
-class TrainingConfig:
-    """The training loop (mode ``training``): the trainer, both controllers and a phase switch.
+class CompleteGuidance:
+    """Complete guidance, the active mode of 3.2.5: the robot replays ``trajectory`` with the
+    computed-torque ``controller`` (eq 3.9) behind the active supervisor."""
+
+    kind: Literal["complete_guidance"] = "complete_guidance"
+    trajectory: TrajectoryConfig = field(default_factory=TrajectoryConfig)
+
+
+@dataclass
+class Passive:
+    """The passive mode of 3.2.5: force control (eq 3.10-3.12) renders ``force_control.desired_force_n``
+    with friction compensation while the user's hand follows ``trajectory``."""
+
+    kind: Literal["passive"] = "passive"
+    trajectory: TrajectoryConfig = field(default_factory=TrajectoryConfig)
+
+
+@dataclass
+class HapticCue:
+    """Haptic cue practice (eq 3.13): the trainee strays from ``trajectory`` (the expert's path)
+    by ``haptic_cue.trainee_deviation_m`` and the cue pulls them back, rendered in the passive mode."""
+
+    kind: Literal["haptic_cue"] = "haptic_cue"
+    trajectory: TrajectoryConfig = field(default_factory=TrajectoryConfig)
+
+
+@dataclass
+class FrictionId:
+    """The friction experiment of 3.4.2 (``experiment``: levels, strokes, speeds, methods)."""
+
+    kind: Literal["friction_id"] = "friction_id"
+    experiment: FrictionIdConfig = field(default_factory=FrictionIdConfig)
+
+
+@dataclass
+class Acquisition:
+    """Acquisition (1.2, 3.2.5): the operator's hand drives the trainer while the recorder records.
+    ``hold``: how the unpowered trainer holds its instruments against gravity -- ``gravity_off``
+    (perfect gravity compensation: the plant without gravity and no actuation; fast) or
+    ``passive_mode`` (force control of eq 3.10-3.12 with zero desired haptic force, friction
+    compensation and the safety supervisor)."""
+
+    kind: Literal["acquisition"] = "acquisition"
+    hold: Literal["gravity_off", "passive_mode"] = "gravity_off"
+
+
+@dataclass
+class Training:
+    """The training loop (6.1.2): both controllers behind a phase switch, the online intention
+    estimator and the intention-aware cue.
 
     ``skill_model``: folder of the expert's learned model (``iras learn``), with per-subtask
     models; it is the guided replay's reference (GMR source) and gives each subtask's cue path.
@@ -119,6 +176,7 @@ class TrainingConfig:
     ``phase``: the phase a fresh context starts in (see :data:`PHASES`).
     """
 
+    kind: Literal["training"] = "training"
     skill_model: str = ""
     recognizer: str = ""
     force_subtask: int = -1
@@ -127,14 +185,14 @@ class TrainingConfig:
     phase: Literal["familiarisation", "guided", "practice", "test"] = "practice"
 
     def __post_init__(self) -> None:
-        check(bool(self.skill_model), "training.skill_model", self.skill_model, "a model folder is required")
-        check(bool(self.recognizer) or self.force_subtask >= 0, "training.recognizer", self.recognizer,
-              "required unless training.force_subtask is set")
-        check(0.0 <= self.min_confidence <= 1.0, "training.min_confidence", self.min_confidence,
+        check(bool(self.skill_model), "mode.skill_model", self.skill_model, "a model folder is required")
+        check(bool(self.recognizer) or self.force_subtask >= 0, "mode.recognizer", self.recognizer,
+              "required unless mode.force_subtask is set")
+        check(0.0 <= self.min_confidence <= 1.0, "mode.min_confidence", self.min_confidence,
               "must be in [0, 1]")
-        check_cost("training.estimator_rate_hz", self.estimator_rate_hz, 0.1, 1000.0, "Hz")
+        check_cost("mode.estimator_rate_hz", self.estimator_rate_hz, 0.1, 1000.0, "Hz")
         check(isinstance(self.force_subtask, int) and -1 <= self.force_subtask <= 1000,
-              "training.force_subtask", self.force_subtask, "must be an integer in [-1, 1000]")
+              "mode.force_subtask", self.force_subtask, "must be an integer in [-1, 1000]")
 
 
 @dataclass
@@ -148,28 +206,35 @@ class StationChoice:
     device: DeviceLinkConfig = field(default_factory=DeviceLinkConfig)
 
 
+
+#: The scenario's mode: a tagged union (the ``kind`` key picks the type; ``build_diagram``
+#: dispatches on the type).
+Mode = CompleteGuidance | Passive | HapticCue | FrictionId | Acquisition | Training
+MODES: dict[str, type] = {m.__dataclass_fields__["kind"].default: m
+                          for m in (CompleteGuidance, Passive, HapticCue, FrictionId, Acquisition, Training)}
+#: Sections that the old form kept at the top level and the new form keeps inside ``mode``.
+OLD_MODE_SECTIONS = ("trajectory", "training", "friction_id", "acquisition")
+
+
 @dataclass
 class Scenario:
     """One simulated experiment; see the section classes for units and defaults.
 
-    ``mode``: ``complete_guidance`` (the active mode: the robot replays ``trajectory`` with the
-    computed-torque ``controller``), ``passive`` (force control renders haptic output while the
-    user operates), ``haptic_cue`` (practice with eq 3.13 cues) or ``friction_id`` (the 3.4.2
-    experiment) -- these three are wired by :mod:`iras_drake.systems.haptics_wiring` -- or
-    ``training`` (the whole loop of issue 9: both controllers behind a phase switch, the
-    intention estimator, the intention-aware cue; needs the ``training`` section).
+    ``mode``: one of :data:`Mode`, written ``mode: {kind: <name>, ...its own fields}`` (e.g.
+    ``mode: {kind: complete_guidance, trajectory: {source: builtin}}``); the controllers' tuning
+    sections (``controller``, ``force_control``, ``compensation``, ``haptic_cue``,
+    ``supervisor``) and the station, hand, patient and recorder sections are shared by the modes.
     ``patient`` (optional) adds the virtual patient; ``recorder`` (optional) the trial recorder;
     ``laparoscope`` (optional) the camera the trainee watches and its video
-    (:class:`~iras_drake.view.scope.LaparoscopeConfig`).
+    (:class:`~iras_drake.view.scope.LaparoscopeConfig`); ``station`` which station the Diagram drives.
     """
 
     name: str = "complete_guidance"
     description: str = ""
-    mode: Mode = "complete_guidance"
+    mode: Mode = field(default_factory=CompleteGuidance)
     plant: PlantConfig = field(default_factory=PlantConfig)
     sensors: SensorConfig = field(default_factory=SensorConfig)
     controller: ComputedTorqueConfig = field(default_factory=ComputedTorqueConfig)
-    trajectory: TrajectoryConfig = field(default_factory=TrajectoryConfig)
     hand: HandConfig = field(default_factory=HandConfig)
     visualizer: VisualizerConfig = field(default_factory=VisualizerConfig)
     logging: LoggingConfig = field(default_factory=LoggingConfig)
@@ -177,17 +242,77 @@ class Scenario:
     compensation: CompensationConfig = field(default_factory=CompensationConfig)
     haptic_cue: HapticCueConfig = field(default_factory=HapticCueConfig)
     supervisor: SupervisorConfig = field(default_factory=SupervisorConfig)
-    friction_id: FrictionIdConfig | None = None
     patient: PatientConfig | None = None
     recorder: RecorderConfig | None = None
-    training: TrainingConfig | None = None
     laparoscope: LaparoscopeConfig | None = None
-    acquisition: AcquisitionConfig = field(default_factory=AcquisitionConfig)
     station: StationChoice = field(default_factory=StationChoice)
+    simulator: SimulatorSettings = field(default_factory=SimulatorSettings)
+
+    def __post_init__(self) -> None:
+        if isinstance(self.mode, str):
+            raise ConfigError(old_form_message(self.mode))
+
+    @property
+    def kind(self) -> str:
+        """The mode's name (``complete_guidance``, ``passive``, ...)."""
+        return self.mode.kind
+
+    @property
+    def trajectory(self) -> TrajectoryConfig:
+        """The mode's reference trajectory (modes that have one)."""
+        if not hasattr(self.mode, "trajectory"):
+            raise AttributeError(f"mode {self.kind!r} has no trajectory")
+        return self.mode.trajectory
+
+    @trajectory.setter
+    def trajectory(self, value: TrajectoryConfig) -> None:
+        if not hasattr(self.mode, "trajectory"):
+            raise AttributeError(f"mode {self.kind!r} has no trajectory")
+        self.mode.trajectory = value
+
+
+def old_form_message(mode) -> str:
+    """The one-line refusal of a scenario in the old form, naming the new one."""
+    return (f"mode = {mode!r} is the old scenario form; write mode: {{kind: {mode}, ...}} with the "
+            f"mode's own sections ({', '.join(OLD_MODE_SECTIONS)}) inside it (see diagrams/*.yaml), or run "
+            "`iras scenario-upgrade FILE`")
+
+
+def upgrade_scenario_dict(data: dict) -> dict:
+    """An old-form scenario mapping in the new form (``mode: {kind: ..., ...}``); new-form data is
+    returned unchanged."""
+    mode = data.get("mode", "complete_guidance")
+    if isinstance(mode, dict):
+        return data
+    out = {k: v for k, v in data.items() if k not in ("mode", *OLD_MODE_SECTIONS)}
+    new: dict = {"kind": mode}
+    if mode in ("complete_guidance", "passive", "haptic_cue") and "trajectory" in data:
+        new["trajectory"] = data["trajectory"]
+    if mode == "friction_id" and data.get("friction_id") is not None:
+        new["experiment"] = data["friction_id"]
+    if mode == "training" and data.get("training") is not None:
+        new.update(data["training"])
+    if mode == "acquisition" and data.get("acquisition") is not None:
+        new.update(data["acquisition"])
+    keys = list(data)
+    first = {k: out[k] for k in keys if k in ("name", "description") and k in out}
+    return {**first, "mode": new, **{k: v for k, v in out.items() if k not in first}}
 
 
 def load_scenario(path: str | Path) -> Scenario:
-    """A scenario from YAML; refuses unknown keys, wrong types and out-of-range values."""
+    """A scenario from YAML; refuses the old form (naming the new one), unknown keys, wrong types
+    and out-of-range values."""
+    import yaml
+
+    path = Path(path)
+    if path.is_file():
+        try:
+            data = yaml.safe_load(path.read_text()) or {}
+        except yaml.YAMLError:
+            data = None  # load_yaml names the error
+        if isinstance(data, dict) and (not isinstance(data.get("mode", {}), dict)
+                                       or any(k in data for k in OLD_MODE_SECTIONS)):
+            raise ConfigError(f"{path}: {old_form_message(data.get('mode', 'complete_guidance'))}")
     return load_yaml(Scenario, path)
 
 

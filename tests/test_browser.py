@@ -1,4 +1,4 @@
-"""Browser check (issue 9, item 5): a person opening the Meshcat page sees the trainer and the patient.
+"""Browser check : a person opening the Meshcat page sees the trainer and the patient.
 
 A complete-guidance Diagram with Meshcat and the virtual patient (``scenario.patient``;
 ``build_diagram(scenario, meshcat=...)``: MeshcatVisualizer draws the trainer, the patient's

@@ -43,7 +43,8 @@ def passive(tmp_path_factory):
     f_des = [0.0] * 10
     f_des[0] = -F_DES
     sc = from_dict(Scenario, {
-        "name": "passive_test", "mode": "passive", "trajectory": {"source": "csv", "path": str(path)},
+        "name": "passive_test",
+        "mode": {"kind": "passive", "trajectory": {"source": "csv", "path": str(path)}},
         "hand": {"mode": "intent", "stiffness": 270.0, "damping": 23.0},
         "logging": {"rate_hz": 1000.0}, "force_control": {"kpf": KPF, "desired_force_n": f_des},
         "compensation": {"method": "none"},
@@ -163,7 +164,8 @@ def test_estop_stops_both_arms(guidance):
 @pytest.fixture(scope="module")
 def cue_run():
     sc = load_scenario(scenarios_dir() / "haptic_cue_practice.yaml")
-    sc = dataclasses.replace(sc, trajectory=dataclasses.replace(sc.trajectory, duration_s=6.0),
+    sc = dataclasses.replace(sc, mode=dataclasses.replace(sc.mode, trajectory=dataclasses.replace(
+                                 sc.trajectory, duration_s=6.0)),
                              logging=dataclasses.replace(sc.logging, rate_hz=200.0))
     built = build_diagram(sc)
     sim = built.simulate(3.0)  # the quiet start and the first cues of the stray (middle third)

@@ -35,7 +35,8 @@ def test_figures_are_written_as_png(exp, tmp_path, capsys):
 
 
 def test_sheather_jones_pilot_over_counts_modes_normal_reference_does_not():
-    """DESIGN.md pitfall: the density-optimal plug-in is too small for counting modes."""
+    """Measured pitfall (docs/architecture.md): the density-optimal plug-in is too small for
+    counting modes."""
     from iras_drake.data.synthetic import cohort
     from iras_drake.learning.bandwidth import normal_reference_bandwidth, sheather_jones_bandwidth
     from iras_drake.learning.meanshift import adaptive_mean_shift

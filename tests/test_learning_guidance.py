@@ -109,12 +109,13 @@ def test_guidance_from_the_gmr_source_tracks_within_one_millimetre(tmp_path, mod
     through :func:`iras_drake.diagram.build_diagram` with ``trajectory.source = skill_model``."""
     from iras_drake.diagram import build_diagram
     from iras_drake.experiments.guidance import run_guidance
-    from iras_drake.scenario import Scenario, TrajectoryConfig
+    from iras_drake.scenario import CompleteGuidance, Scenario, TrajectoryConfig
     from iras_drake.trainer.tracking import tracking_errors
 
     path = str(model.save(tmp_path / "skill"))
     duration = 8.0
-    sc = Scenario(trajectory=TrajectoryConfig(source="skill_model", path=path, duration_s=duration))
+    sc = Scenario(mode=CompleteGuidance(trajectory=TrajectoryConfig(source="skill_model", path=path,
+                                                                    duration_s=duration)))
     sc.hand.mode = "none"
     run = run_guidance(build_diagram(sc), duration)
     q, q_ref = run.q, run.q_ref
@@ -134,5 +135,5 @@ def test_scenario_file_for_skill_guidance_loads_strictly():
     from iras_drake.scenario import load_scenario
 
     sc = load_scenario(repo_root() / "diagrams" / "guidance_skill_model.yaml")
-    assert sc.mode == "complete_guidance" and sc.trajectory.source == "skill_model"
+    assert sc.kind == "complete_guidance" and sc.trajectory.source == "skill_model"
     assert sc.trajectory.path == "models/skills/tissue_division" and sc.trajectory.duration_s > 0

@@ -1,4 +1,4 @@
-"""The chapter notebooks (issue 9, item 4) run top to bottom in test mode without a cell error.
+"""The chapter notebooks run top to bottom in test mode without a cell error.
 
 Each notebook in ``notebooks/`` is executed with nbclient (kernel ``python3``) with
 ``IRAS_TEST_MODE=1`` (shortened runs, see :mod:`iras_drake.notebook_utils`) in a temporary working

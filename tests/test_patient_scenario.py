@@ -23,4 +23,4 @@ def test_operate_on_patient_scenario_loads_as_a_scenario():
     from iras_drake.scenario import load_scenario
 
     s = load_scenario(repo_root() / "diagrams" / "operate_on_patient.yaml")
-    assert s.patient is not None and s.patient.rendering == "direct" and s.mode == "passive"
+    assert s.patient is not None and s.patient.rendering == "direct" and s.kind == "passive"

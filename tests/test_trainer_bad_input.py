@@ -33,8 +33,8 @@ def test_out_of_range_gain_is_named(tmp_path):
 
 
 def test_unknown_mode_is_named(tmp_path):
-    with pytest.raises(ConfigError, match=r"mode = 'teleport'"):
-        load_scenario(write(tmp_path, "mode: teleport\n"))
+    with pytest.raises(ConfigError, match=r"mode.kind = 'teleport'"):
+        load_scenario(write(tmp_path, "mode: {kind: teleport}\n"))
 
 
 def test_missing_scenario_file(tmp_path):
@@ -73,7 +73,8 @@ def test_trajectory_outside_joint_limits_refused_by_build(tmp_path):
     tr.q[12, 6] = 1.5  # right yaw beyond +60 deg
     path = tmp_path / "traj.csv"
     save_trajectory_csv(tr, path)
-    sc = load_scenario(write(tmp_path, f"trajectory:\n  source: csv\n  path: {path}\n"))
+    text = f"mode:\n  kind: complete_guidance\n  trajectory:\n    source: csv\n    path: {path}\n"
+    sc = load_scenario(write(tmp_path, text))
     with pytest.raises(ConfigError, match=r"positions\[12\] right_yaw = 1.5: outside the joint limits"):
         build_diagram(sc)
 

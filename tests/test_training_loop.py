@@ -168,7 +168,7 @@ def test_fresh_context_starts_in_the_scenario_phase_and_runs(models):
     from iras_drake.diagram import PHASE_ROUTES
 
     built = training(models, force_subtask=0)
-    assert built.scenario.training.phase == "practice"
+    assert built.scenario.mode.phase == "practice"
     ctx = built.create_context()
     for sw, choice in zip(built.parts.phases.switches, PHASE_ROUTES["practice"], strict=True):
         c = sw.selector.GetMyContextFromRoot(ctx)

@@ -17,7 +17,8 @@ DESCRIPTION = (
     "PNG plot. (2) The short version of `iras session`: learn the built-in expert's skill, then one "
     "guided replay of it and one practice run of a simulated trainee with intention-aware haptic "
     "cues on the virtual patient; prints the figures and writes the evaluation report. Both parts "
-    "are drawn in Meshcat (URL printed) and saved as self-contained HTML replays in --out; in an "
+    "are drawn in Meshcat (its URL printed while it is served) and saved as self-contained HTML "
+    "replays in --out; in an "
     "interactive terminal Meshcat keeps serving until Ctrl-C (--no-serve exits at once)."
 )
 
@@ -90,6 +91,8 @@ def run(args: argparse.Namespace) -> int:
         from iras_drake.diagram.visualizer import local_meshcat
 
         meshcat = local_meshcat(host=args.host)
+    serving = meshcat is not None and not args.no_serve and sys.stdin.isatty() and sys.stdout.isatty()
+    if serving:  # a live URL only while this process serves it
         print(f"Meshcat: {meshcat.web_url()}", file=sys.stderr, flush=True)
     figs: dict = {"files": {}}
     if args.part in ("all", "tracking"):
@@ -98,17 +101,20 @@ def run(args: argparse.Namespace) -> int:
         figs["session"] = _session(args, meshcat)
     if args.json:
         print(json.dumps(figs))
-    if meshcat is not None:
+    if meshcat is not None and not serving:
+        replays = sorted(str(p) for p in args.out.rglob("*.html"))
+        print(f"replays (open in a browser, press play in the Animation panel): {', '.join(replays)}",
+              file=sys.stderr)
+    if serving:
         print(f"Meshcat: {meshcat.web_url()}  (press play in the Animation panel)", file=sys.stderr)
-        if not args.no_serve and sys.stdin.isatty() and sys.stdout.isatty():
-            print("serving Meshcat; press Ctrl-C to stop", file=sys.stderr, flush=True)
-            try:
-                import time
+        print("serving Meshcat; press Ctrl-C to stop", file=sys.stderr, flush=True)
+        try:
+            import time
 
-                while True:
-                    time.sleep(1.0)
-            except KeyboardInterrupt:
-                print("", file=sys.stderr)
+            while True:
+                time.sleep(1.0)
+        except KeyboardInterrupt:
+            print("", file=sys.stderr)
     return 0
 
 

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from iras_drake.conventions import output_dir
+
 NAME = "evaluate"
 HELP = "score trials against expert HMMs and a composite skill score, beside duration; HTML report"
 DESCRIPTION = """\
@@ -47,7 +49,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="score every trial against models of the same number of experts",
     )
     parser.add_argument(
-        "--out", default="evaluation_report", help="output folder (default: evaluation_report)"
+        "--out", default=str(output_dir("evaluate")), help="output folder (default: %(default)s)"
     )
     parser.add_argument("--builtin", action="store_true", help="use the built-in synthetic cohorts, no files")
     parser.add_argument(

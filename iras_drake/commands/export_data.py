@@ -34,7 +34,7 @@ def run(args: argparse.Namespace) -> int:
 
     from iras_drake.data.dataset import Dataset
     from iras_drake.data.format import load_trial, trial_filename
-    from iras_drake.data.progress import Counter
+    from iras_drake.progress import bar as progress_bar
     from iras_drake.errors import DatasetError
 
     trials, paths = [], []
@@ -62,10 +62,10 @@ def run(args: argparse.Namespace) -> int:
     if args.format == "csv":
         from iras_drake.data.csv_io import write_csv
 
-        bar = Counter("export", len(trials))
+        bar = progress_bar(len(trials), "export", unit="trial")
         for t in trials:
             written.append(str(write_csv(t, out / Path(trial_filename(t.meta)).with_suffix(".csv"))))
-            bar.step()
+            bar.update()
     else:
         from iras_drake.data.jigsaws import export_jigsaws
 

@@ -7,6 +7,7 @@ import dataclasses
 import json
 from pathlib import Path
 
+from iras_drake.conventions import output_dir
 from iras_drake.errors import ConfigError
 
 NAME = "friction-id"
@@ -39,7 +40,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--methods", nargs="+", choices=["none", "motion_based", "dob"], default=None,
                         help="compensation methods ('none' is the identification run; default all)")
     parser.add_argument("--seed", type=int, default=None, help="random seed of the stroke speeds")
-    parser.add_argument("--out", default="friction_id_out", help="output folder for plots and JSON")
+    parser.add_argument("--out", default=str(output_dir("friction_id")),
+                        help="output folder for plots and JSON (default: %(default)s)")
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     parser.add_argument("--json", action="store_true", help="print one JSON object with the figures")
 
@@ -50,9 +52,9 @@ def _config(args):
 
     path = Path(args.scenario) if args.scenario else scenarios_dir() / "friction_identification.yaml"
     scenario = load_scenario(path)
-    if scenario.mode != "friction_id":
-        raise ConfigError(f"scenario {str(path)!r}: mode = {scenario.mode!r}: need 'friction_id'")
-    cfg = scenario.friction_id or FrictionIdConfig()
+    if scenario.kind != "friction_id":
+        raise ConfigError(f"scenario {str(path)!r}: mode.kind = {scenario.kind!r}: need 'friction_id'")
+    cfg = scenario.mode.experiment
     kw = {}
     if args.reps is not None:
         kw["repetitions"] = args.reps
@@ -66,7 +68,7 @@ def _config(args):
         kw["seed"] = args.seed
     # validate through the dataclass (clear errors naming the field)
     cfg = FrictionIdConfig(**{**{f.name: getattr(cfg, f.name) for f in dataclasses.fields(cfg)}, **kw})
-    return dataclasses.replace(scenario, friction_id=cfg)
+    return dataclasses.replace(scenario, mode=dataclasses.replace(scenario.mode, experiment=cfg))
 
 
 def run(args) -> int:
@@ -78,7 +80,7 @@ def run(args) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     res = run_friction_experiment(scenario, progress=True)
-    cfg = scenario.friction_id
+    cfg = scenario.mode.experiment
     save_fit_params(out / "friction_fit.json", res.fits, {"scenario": scenario.name, "seed": cfg.seed})
     files = []
     if not args.no_plots:

@@ -91,7 +91,7 @@ def run(args: argparse.Namespace) -> int:
     import json
 
     from iras_drake.learning.pipeline import LearningConfig, SkillLearner
-    from iras_drake.learning.progress import Progress
+    from iras_drake.progress import stages
 
     try:
         bw = float(args.bandwidth)
@@ -101,7 +101,7 @@ def run(args: argparse.Namespace) -> int:
                          use_pca=not args.no_pca, mixture_covariance=args.mixture_covariance,
                          split_in_time=args.split_in_time)
     trials = load_demonstrations(args.dataset, args.builtin, args.task, args.subject)
-    prog = Progress("learn ", enabled=not args.quiet)
+    prog = stages("learn", enabled=False if args.quiet else None)
     learner = SkillLearner(cfg, progress=prog).fit(trials)
     model = learner.model_
     path = model.save(args.out)

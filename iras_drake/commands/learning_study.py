@@ -35,7 +35,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="split clusters that occupy separate stretches of the aligned time (off: thesis)")
     p.add_argument("--cluster-features", choices=["latent", "time_latent"], default="latent",
                    help="cluster the latent axes only (thesis, default) or time + latent")
-    p.add_argument("--out", default=None, help="PNG path for figures (default <experiment>.png)")
+    p.add_argument("--out", default=None,
+                   help="PNG path for figures (default iras_out/learning_study/<experiment>.png)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
 
@@ -55,7 +56,7 @@ def run(args: argparse.Namespace) -> int:
     from iras_drake.commands.learn import load_demonstrations
     from iras_drake.experiments import learning as ex
     from iras_drake.learning.pipeline import LearningConfig
-    from iras_drake.learning.progress import Progress
+    from iras_drake.progress import stages
 
     builtin = None if args.dataset else args.builtin
     trials = load_demonstrations(args.dataset, builtin, args.task, args.subject)
@@ -65,7 +66,7 @@ def run(args: argparse.Namespace) -> int:
         trials = trials[:args.max_demos]
     cfg = LearningConfig(cluster_features=args.cluster_features, split_in_time=args.split_in_time)
     if args.experiment == "table4-1":
-        res = ex.table_4_1(trials, cfg, progress=None if args.json else Progress("table 4-1 "))
+        res = ex.table_4_1(trials, cfg, progress=None if args.json else stages("table 4-1"))
         if args.json:
             print(json.dumps(res))
         else:
@@ -83,7 +84,11 @@ def run(args: argparse.Namespace) -> int:
             print(f"  latent dimensions kept (95% of variance): {res['n_latent']}")
         return 0
     fn = {"fig4-3": ex.figure_4_3, "fig4-5": ex.figure_4_5, "fig4-6": ex.figure_4_6}[args.experiment]
-    out = fn(args.out or f"{args.experiment}.png", trials, cfg)
+    from iras_drake.conventions import output_dir
+
+    if args.out is None:
+        output_dir("learning_study").mkdir(parents=True, exist_ok=True)
+    out = fn(args.out or str(output_dir("learning_study") / f"{args.experiment}.png"), trials, cfg)
     if args.json:
         print(json.dumps({"figure": str(out)}))
     else:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 
+from iras_drake.conventions import output_dir
 from iras_drake.errors import ConfigError
 
 NAME = "recognition-study"
@@ -51,7 +52,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--n-iter", type=int, default=10, help="EM iterations cap per HMM (default 10)")
     p.add_argument("--n-jobs", type=int, default=2, help="local parallel workers (joblib; default 2)")
     p.add_argument("--scheduler", default=None, help="Dask scheduler address: run the sweep on that cluster")
-    p.add_argument("--out", default="results/recognition", help="output folder (default results/recognition)")
+    p.add_argument("--out", default=str(output_dir("recognition_study")),
+                   help="output folder (default %(default)s)")
     p.add_argument("--dataset", default=None,
                    help="dataset or JIGSAWS-layout folder to study instead of the built-in cohort")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the table")

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from iras_drake.conventions import output_dir
+
 NAME = "recognize"
 HELP = "train the stacked-HMM intention recogniser (thesis ch. 5), save it, print test rates"
 DESCRIPTION = (
@@ -27,7 +29,8 @@ DESCRIPTION = (
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """Register the options."""
-    p.add_argument("--out", default="results/recognition/model", help="model path stem (default %(default)s)")
+    p.add_argument("--out", default=str(output_dir("recognize") / "model"),
+                   help="model path stem (default %(default)s)")
     p.add_argument("--domain", choices=["spatial", "frequency"], default="spatial",
                    help="observation features (default spatial)")
     p.add_argument("--n-hmms", type=int, default=8, help="primitive HMMs per arm (default 8)")

@@ -110,6 +110,7 @@ def _synthetic(args, ds) -> list:
     from iras_drake.data.synthetic import TASKS, generate_trial, make_profile
     from iras_drake.diagram import build_diagram
     from iras_drake.experiments.acquisition import acquire, acquisition_scenario
+    from iras_drake.progress import stages
 
     args.task = args.task or "tissue_division"
     if args.task not in TASKS:
@@ -132,11 +133,10 @@ def _synthetic(args, ds) -> list:
         path = ds.path_for(plan.meta)
         path.parent.mkdir(parents=True, exist_ok=True)
 
-        def progress(t, total, i=i):
-            print(f"trial {i + 1}/{args.trials}: {t:.0f}/{total:.0f} s simulated", end="\r", file=sys.stderr)
-
-        p = acquire(built, plan, path, duration_s=args.duration, progress=progress)
-        print(file=sys.stderr)
+        shown = stages(f"trial {i + 1}/{args.trials}")
+        p = acquire(built, plan, path, duration_s=args.duration,
+                    progress=lambda t, total, shown=shown: shown(f"{t:.0f}/{total:.0f} s simulated",
+                                                                 t / total))
         ds.register(p)
         written.append(p)
     return written

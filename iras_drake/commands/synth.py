@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 
 from iras_drake.errors import ConfigError
 
@@ -63,8 +62,8 @@ def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from iras_drake.data.dataset import Dataset
-    from iras_drake.data.progress import Counter
     from iras_drake.data.synthetic import COHORTS, cohort_profiles, generate_trial
+    from iras_drake.progress import bar as progress_bar
 
     if args.rate is not None and not args.rate > 0:
         raise ConfigError(f"--rate = {args.rate!r}: must be > 0 Hz")
@@ -83,7 +82,7 @@ def run(args: argparse.Namespace) -> int:
         jobs = [(prof, i, task) for prof, n, task in cohort_profiles(name) for i in range(n)]
         if args.limit:
             jobs = jobs[: args.limit]
-        bar = Counter(f"synth {name}", len(jobs))
+        bar = progress_bar(len(jobs), f"synth {name}", unit="trial")
         frames = 0
         dur = 0.0
         acqs: dict = {}  # one acquisition Diagram per task and hold, a fresh context per trial
@@ -98,7 +97,7 @@ def run(args: argparse.Namespace) -> int:
                 ds.add(trial, overwrite=args.overwrite)
                 frames += trial.n_frames
                 dur += trial.duration_s
-            bar.step()
+            bar.update()
         summary[name] = {"folder": str(root), "trials": len(jobs), "frames": frames, "duration_s": dur}
     if args.json:
         print(json.dumps({"cohorts": summary, "acquired": bool(args.acquire)}))
@@ -149,6 +148,7 @@ def _acquire_one(ds, task, prof, i, rate, overwrite, via="fast", acqs=None):
     from iras_drake.data.synthetic import TASKS, generate_trial
     from iras_drake.diagram import build_diagram
     from iras_drake.experiments.acquisition import acquire, acquisition_scenario
+    from iras_drake.progress import stages
 
     plan = generate_trial(task, prof, i, 100.0)
     rate = rate or TASKS[task].rate_hz
@@ -163,9 +163,7 @@ def _acquire_one(ds, task, prof, i, rate, overwrite, via="fast", acqs=None):
     path.parent.mkdir(parents=True, exist_ok=True)
     if path.exists() and overwrite:
         path.unlink()
-    def progress(t, total):
-        print(f"  {plan.meta.subject} #{i}: {t:.0f}/{total:.0f} s simulated", end="\r", file=sys.stderr)
-
-    p = acquire(built, plan, path, progress=progress)
-    print(file=sys.stderr)
+    shown = stages(f"{plan.meta.subject} #{i}")
+    p = acquire(built, plan, path,
+                progress=lambda t, total: shown(f"{t:.0f}/{total:.0f} s simulated", t / total))
     return p

@@ -13,7 +13,7 @@ Units: per-axis forces are N at each axis' contact radius (pitch/yaw: the arc ra
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
@@ -284,18 +284,7 @@ class FrictionIdConfig:
         check_nonneg("friction_id.seed", self.seed)
 
 
-@dataclass
-class HapticsConfig:
-    """All haptic sections together (convenience for tests and the CLI)."""
-
-    force_control: ForceControlConfig = field(default_factory=ForceControlConfig)
-    compensation: CompensationConfig = field(default_factory=CompensationConfig)
-    haptic_cue: HapticCueConfig = field(default_factory=HapticCueConfig)
-    supervisor: SupervisorConfig = field(default_factory=SupervisorConfig)
-    friction_id: FrictionIdConfig | None = None
-
-
 __all__ = [
     "COMPENSATION_METHODS", "ForceControlConfig", "CompensationConfig", "HapticCueConfig",
-    "SupervisorConfig", "FrictionIdConfig", "HapticsConfig",
+    "SupervisorConfig", "FrictionIdConfig",
 ]

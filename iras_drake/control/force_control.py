@@ -39,16 +39,6 @@ def cartesian_to_joint(q10, force_world) -> np.ndarray:
     return tau
 
 
-def joint_to_axis(tau, radii) -> np.ndarray:
-    """Generalized forces (N*m, N) -> per-axis forces at the contact (N)."""
-    return np.asarray(tau, dtype=float) / radii
-
-
-def axis_to_joint(f_axis, radii) -> np.ndarray:
-    """Per-axis forces at the contact (N) -> generalized forces (N*m, N)."""
-    return np.asarray(f_axis, dtype=float) * radii
-
-
 class ForceControlLaw:
     """Force controller of eq 3.11 with ``f_des' = f_des'' = 0`` (the implemented form, Fig 3-8).
 
@@ -108,4 +98,4 @@ class ForceControlLaw:
         return tau
 
 
-__all__ = ["axis_radii", "cartesian_to_joint", "joint_to_axis", "axis_to_joint", "ForceControlLaw"]
+__all__ = ["axis_radii", "cartesian_to_joint", "ForceControlLaw"]

@@ -231,11 +231,6 @@ class DisturbanceObserverCompensator(FrictionCompensator):
         if self.model is not None:
             self.model.set_state(vec[1 + 4 * n:])
 
-    @property
-    def disturbance_accel(self) -> np.ndarray:
-        """Current estimate of the disturbance acceleration (rad/s^2, m/s^2), (n,)."""
-        return np.zeros_like(self.radii) if self._x is None else self._x[2].copy()
-
     def step(self, inputs: CompensatorInputs) -> np.ndarray:
         """Update on this period's position; return ``f_model - d_hat / R`` (N per axis)."""
         dt = self.dt

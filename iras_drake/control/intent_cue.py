@@ -28,7 +28,7 @@ class IntentAwareCueLaw:
 
     def __init__(self, config: HapticCueConfig, paths: Mapping[int, ReferencePath],
                  n_subtasks: int, min_confidence: float = 0.6) -> None:
-        check(0.0 <= min_confidence <= 1.0, "training.min_confidence", min_confidence, "must be in [0, 1]")
+        check(0.0 <= min_confidence <= 1.0, "mode.min_confidence", min_confidence, "must be in [0, 1]")
         for k in paths:
             check(0 <= k < n_subtasks, "subtask path index", k, f"must be in [0, {n_subtasks})")
         self.config = config
@@ -44,6 +44,28 @@ class IntentAwareCueLaw:
         self.force = np.zeros((2, 3))
         self.active = -1
         self.deviation = np.zeros(2)
+
+    @property
+    def state_size(self) -> int:
+        """Length of :meth:`get_state`'s vector."""
+        return HapticCueLaw.STATE_SIZE * len(self.laws) + 6 + 1 + 2
+
+    def get_state(self) -> np.ndarray:
+        """``[each subtask law's state (by subtask index) | force (6) | active (1) | deviation (2)]``,
+        for a Drake discrete state."""
+        laws = [self.laws[k].get_state() for k in sorted(self.laws)]
+        return np.concatenate([*laws, self.force.ravel(), [float(self.active)], self.deviation])
+
+    def set_state(self, x) -> None:
+        """Restore :meth:`get_state`'s vector."""
+        x = np.asarray(x, dtype=float)
+        n = HapticCueLaw.STATE_SIZE
+        for i, k in enumerate(sorted(self.laws)):
+            self.laws[k].set_state(x[i * n:(i + 1) * n])
+        o = n * len(self.laws)
+        self.force = x[o:o + 6].reshape(2, 3).copy()
+        self.active = int(x[o + 6])
+        self.deviation = x[o + 7:o + 9].copy()
 
     def step(self, t: float, tips, posterior) -> np.ndarray:
         """Forces (2, 3) at the tips, N, world frame; ``active`` is the subtask used (-1: none)."""

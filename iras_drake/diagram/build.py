@@ -21,7 +21,7 @@ import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
-from pydrake.systems.analysis import Simulator
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
 from pydrake.systems.framework import Diagram, DiagramBuilder, OutputPort
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, PassThrough
 
@@ -54,7 +54,15 @@ from iras_drake.diagram.sources import (
 from iras_drake.diagram.station import DeviceStation, SimulatedStation, StationHandles, add_station
 from iras_drake.diagram.visualizer import VisualizerHandles, add_visualizer, local_meshcat
 from iras_drake.errors import ConfigError, ModelError
-from iras_drake.scenario import Scenario
+from iras_drake.scenario import (
+    Acquisition,
+    CompleteGuidance,
+    FrictionId,
+    HapticCue,
+    Passive,
+    Scenario,
+    Training,
+)
 from iras_drake.systems.trial_player import TrialPlan
 from iras_drake.trainer.trajectory import JointTrajectory
 
@@ -148,6 +156,8 @@ class BuiltDiagram:
         """How long a run lasts by default (the reference's duration), s."""
         if self.trajectory is not None:
             return self.trajectory.duration_s
+        if self.skill_model is not None:
+            return float(self.skill_model.duration_s)
         return self.scenario.trajectory.duration_s
 
     def initial_q(self, context=None) -> np.ndarray:
@@ -176,14 +186,14 @@ class BuiltDiagram:
     def set_plan(self, context, plan: TrialPlan) -> None:
         """Play ``plan`` (the operator's intent, tools, footswitch, labels) in ``context``."""
         if self.parts.plan is None:
-            raise ValueError(f"mode = {self.scenario.mode!r}: this Diagram plays no plan")
+            raise ValueError(f"mode.kind = {self.scenario.kind!r}: this Diagram plays no plan")
         player = self.parts.plan.system
         player.set_plan(player.GetMyMutableContextFromRoot(context), plan)
 
     def set_phase(self, context, phase: str) -> None:
         """Route a training Diagram's ``context`` to ``phase`` (see ``phase.PHASE_ROUTES``)."""
         if self.parts.phases is None:
-            raise ValueError(f"mode = {self.scenario.mode!r}: only a training Diagram has phases")
+            raise ValueError(f"mode.kind = {self.scenario.kind!r}: only a training Diagram has phases")
         set_phase(self.parts.phases, context, phase)
 
     def create_context(self, plan: TrialPlan | None = None, phase: str | None = None, q0=None):
@@ -195,14 +205,24 @@ class BuiltDiagram:
         if plan is not None:
             self.set_plan(ctx, plan)
         if self.parts.phases is not None:
-            self.set_phase(ctx, phase or self.scenario.training.phase)
+            self.set_phase(ctx, phase or self.scenario.mode.phase)
         self.set_q0(ctx, self.initial_q(ctx) if q0 is None else q0)
         return ctx
 
+    def simulator(self, context=None) -> Simulator:
+        """A Simulator of ``context`` (default: a fresh one) with the scenario's integrator settings
+        (``simulator`` section, through Drake's ``ApplySimulatorConfig``)."""
+        sim = Simulator(self.diagram, context if context is not None else self.create_context())
+        s = self.scenario.simulator
+        ApplySimulatorConfig(SimulatorConfig(
+            integration_scheme=s.integration_scheme, max_step_size=s.max_step_size, accuracy=s.accuracy,
+            use_error_control=s.use_error_control, target_realtime_rate=s.target_realtime_rate,
+            publish_every_time_step=s.publish_every_time_step), sim)
+        return sim
+
     def simulate(self, duration_s: float | None = None, context=None) -> Simulator:
         """Run from a fresh context (or ``context``) for ``duration_s`` (default: the reference)."""
-        ctx = context if context is not None else self.create_context()
-        sim = Simulator(self.diagram, ctx)
+        sim = self.simulator(context)
         sim.Initialize()
         sim.AdvanceTo(self.duration_s if duration_s is None else duration_s)
         return sim
@@ -211,7 +231,7 @@ class BuiltDiagram:
 # --- the modes ----------------------------------------------------------------------------------
 
 
-def _complete_guidance(builder, sc: Scenario, p: Parts, estop) -> _Wired:
+def _complete_guidance(builder, sc: Scenario, p: Parts, estop, operator=None) -> _Wired:
     traj = reference_trajectory(sc.trajectory)
     p.reference = add_reference(builder, traj)
     p.position = add_position_controller(builder, sc.controller, p.station, p.reference,
@@ -283,7 +303,7 @@ def _passive_chain(builder, sc: Scenario, p: Parts, estop, f_des: OutputPort) ->
 
 
 def _haptic(builder, sc: Scenario, p: Parts, estop, operator=None) -> _Wired:
-    mode = sc.mode
+    mode = sc.kind
     if p.hand.intended_state is None and mode == "friction_id":
         raise ConfigError(f"hand.mode = {sc.hand.mode!r}: the friction_id mode needs 'intent' "
                          "(the simulated user pushes the handle)")
@@ -327,7 +347,7 @@ def _acquisition(builder, sc: Scenario, p: Parts, estop, operator=None) -> _Wire
     if p.hand.intended_state is None:
         raise ConfigError(f"hand.mode = {sc.hand.mode!r}: acquisition needs the 'intent' mode")
     _intent_from_plan(builder, p, TrialPlan.still(np.zeros(N_JOINTS)), operator)
-    if sc.acquisition.hold == "gravity_off":  # the unpowered trainer, gravity perfectly compensated
+    if sc.mode.hold == "gravity_off":  # the unpowered trainer, gravity perfectly compensated
         return _Wired(None, None)
     zero = builder.AddNamedSystem("no_haptic_force", ConstantVectorSource(np.zeros(N_JOINTS)))
     wired = _passive_chain(builder, sc, p, estop, zero.get_output_port())
@@ -338,19 +358,17 @@ def _training(builder, sc: Scenario, p: Parts, estop, operator=None) -> _Wired:
     from iras_drake.conventions import resolve_path
     from iras_drake.learning.pipeline import SkillModel
 
-    cfg = sc.training
-    if cfg is None:
-        raise ConfigError("mode = 'training' needs a training: section (skill_model, recognizer)")
+    cfg = sc.mode
     if p.hand.intended_state is None:
         raise ConfigError(f"hand.mode = {sc.hand.mode!r}: the training loop needs 'intent' "
                          "(the simulated trainee's hand)")
     skill_path = resolve_path(cfg.skill_model)
     if not skill_path.exists():
-        raise ModelError(f"training.skill_model = {cfg.skill_model!r}: no model folder there")
+        raise ModelError(f"mode.skill_model = {cfg.skill_model!r}: no model folder there")
     model = SkillModel.load(skill_path)
     names = tuple(model.meta.get("subtask_names") or model.subtasks.keys())
     if not model.subtasks:
-        raise ModelError(f"training.skill_model = {cfg.skill_model!r}: the model has no subtasks "
+        raise ModelError(f"mode.skill_model = {cfg.skill_model!r}: the model has no subtasks "
                          f"(task {model.task!r}); the training loop needs one model per subtask")
     st = p.station
     # guided replay: GMR reference -> computed torque -> active supervisor
@@ -394,9 +412,9 @@ def _training(builder, sc: Scenario, p: Parts, estop, operator=None) -> _Wired:
     return _Wired(control.output, p.force.rendered, log, None, model, names)
 
 
-#: mode -> its composition.
-COMPOSERS = {"complete_guidance": _complete_guidance, "passive": _haptic, "haptic_cue": _haptic,
-             "friction_id": _haptic, "acquisition": _acquisition, "training": _training}
+#: The mode's type -> its composition.
+COMPOSERS = {CompleteGuidance: _complete_guidance, Passive: _haptic, HapticCue: _haptic,
+             FrictionId: _haptic, Acquisition: _acquisition, Training: _training}
 
 
 def build_diagram(scenario: Scenario, meshcat=None, operator=None) -> BuiltDiagram:
@@ -411,19 +429,16 @@ def build_diagram(scenario: Scenario, meshcat=None, operator=None) -> BuiltDiagr
     folder, ...) raises before anything is simulated.
     """
     sc = scenario
-    if sc.mode not in COMPOSERS:
-        raise ConfigError(f"scenario.mode = {sc.mode!r}: must be one of {sorted(COMPOSERS)}")
-    if sc.controller.inner_pd and sc.mode != "complete_guidance":
+    compose = COMPOSERS.get(type(sc.mode))
+    if compose is None:
+        raise ConfigError(f"mode = {sc.mode!r}: not a mode (one of {[m.__name__ for m in COMPOSERS]})")
+    if sc.controller.inner_pd and not isinstance(sc.mode, CompleteGuidance):
         raise ConfigError("the multi-rate inner PD loop is composed for complete guidance only",
-                          field="controller.inner_pd", value=f"true (mode {sc.mode!r})")
-    if sc.mode == "friction_id" and sc.friction_id is None:
-        from iras_drake.control.config import FrictionIdConfig
-
-        sc = dataclasses.replace(sc, friction_id=FrictionIdConfig())
+                          field="controller.inner_pd", value=f"true (mode {sc.kind!r})")
     check_budget(sc)  # steps and memory of the run, before anything is built
     builder = DiagramBuilder()
     plant_cfg = sc.plant
-    if sc.mode == "acquisition" and sc.acquisition.hold == "gravity_off":
+    if isinstance(sc.mode, Acquisition) and sc.mode.hold == "gravity_off":
         plant_cfg = dataclasses.replace(plant_cfg, gravity=False)
     if sc.station.kind == "device":
         station = add_station(builder, DeviceStation(sc.station.device, plant_cfg))
@@ -453,9 +468,7 @@ def build_diagram(scenario: Scenario, meshcat=None, operator=None) -> BuiltDiagr
         builder.Connect(estop_out, both.get_input_port(0))
         builder.Connect(station.estop, both.get_input_port(1))
         estop_out = both.get_output_port()
-    compose = COMPOSERS[sc.mode]
-    wired = (compose(builder, sc, p, estop_out) if sc.mode == "complete_guidance"
-             else compose(builder, sc, p, estop_out, operator))
+    wired = compose(builder, sc, p, estop_out, operator)
     zeros = {}
 
     def zero(size: int):
@@ -510,8 +523,10 @@ def build_diagram(scenario: Scenario, meshcat=None, operator=None) -> BuiltDiagr
     if p.intention is not None:
         exports["subtask_posterior"] = p.intention.subtask_posterior
         exports["cue_force"] = p.intention.cue_force
+        exports["active_subtask"] = p.intention.active_subtask
         if p.intention.estimator_fault is not None:
             exports["estimator_fault"] = p.intention.estimator_fault
+            exports["primitive"] = p.intention.primitive
     if p.patient is not None:
         exports["tissue_force"] = p.patient.tissue_force
         exports["patient_events"] = p.patient.events

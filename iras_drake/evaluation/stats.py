@@ -65,12 +65,6 @@ def mean_sd(x) -> tuple[float, float]:
     return float(a.mean()), float(a.std(ddof=1)) if a.size > 1 else 0.0
 
 
-def format_mean_sd(x, scale: float = 1.0, digits: int = 1) -> str:
-    """``"247.6 +- 70.9"`` of ``x * scale``."""
-    m, s = mean_sd(np.asarray(x, dtype=float) * scale)
-    return f"{m:.{digits}f} \u00b1 {s:.{digits}f}"
-
-
 def auc(positive, negative) -> float:
     """Area under the ROC curve: P(score of a positive > score of a negative), ties count half."""
     p = np.asarray(positive, dtype=float).ravel()

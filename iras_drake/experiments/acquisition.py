@@ -7,7 +7,6 @@ import dataclasses
 from pathlib import Path
 
 import numpy as np
-from pydrake.systems.analysis import Simulator
 
 from iras_drake.data.trial import Event, Trial, TrialMeta
 from iras_drake.diagram import BuiltDiagram, TrialPlan
@@ -19,13 +18,13 @@ def acquisition_scenario(rate_hz: float = 100.0, hold: str | None = None,
     """``diagrams/acquisition.yaml`` (or ``base``, which must be an acquisition scenario) with the
     recorder at ``rate_hz`` and, if given, ``hold`` (``gravity_off`` or ``passive_mode``)."""
     sc = base if base is not None else load_scenario(scenarios_dir() / "acquisition.yaml")
-    if sc.mode != "acquisition":
+    if sc.kind != "acquisition":
         from iras_drake.errors import ConfigError
 
-        raise ConfigError(f"mode = {sc.mode!r}: acquisition needs an acquisition scenario "
-                          "(mode: acquisition; see diagrams/acquisition.yaml)", field="mode", value=sc.mode)
-    acq = sc.acquisition if hold is None else dataclasses.replace(sc.acquisition, hold=hold)
-    return dataclasses.replace(sc, acquisition=acq, recorder=RecorderConfig(rate_hz=rate_hz))
+        raise ConfigError("acquisition needs an acquisition scenario (mode: {kind: acquisition}; see "
+                          "diagrams/acquisition.yaml)", field="mode.kind", value=sc.kind)
+    acq = sc.mode if hold is None else dataclasses.replace(sc.mode, hold=hold)
+    return dataclasses.replace(sc, mode=acq, recorder=RecorderConfig(rate_hz=rate_hz))
 
 
 def acquire(built: BuiltDiagram, plan: Trial, path: str | Path, meta: TrialMeta | None = None,
@@ -43,7 +42,7 @@ def acquire(built: BuiltDiagram, plan: Trial, path: str | Path, meta: TrialMeta 
     m.extra["plan_rate_hz"] = plan.meta.rate_hz
     m.extra.pop("segments", None)  # frame numbers of the plan do not apply at the recorder's rate
     ctx = built.create_context(TrialPlan.of_trial(plan))
-    sim = Simulator(built.diagram, ctx)
+    sim = built.simulator(ctx)
     rec.start(path, m, labels=True)
     try:
         sim.Initialize()

@@ -33,7 +33,6 @@ def run_browser_session(channel, dataset, subject: str, task: str = "free", skil
     simulated time); ``auto_start`` starts the first trial without a click; ``realtime`` paces the
     simulation to the wall clock (off in tests).
     """
-    from pydrake.systems.analysis import Simulator
 
     from iras_drake.data.trial import TrialMeta
     from iras_drake.diagram import build_diagram
@@ -42,7 +41,7 @@ def run_browser_session(channel, dataset, subject: str, task: str = "free", skil
     teleop = BrowserTeleop(channel)
     acq = build_diagram(acquisition_scenario(rate_hz), meshcat=meshcat, operator=teleop)
     ctx = acq.create_context(q0=np.asarray(teleop.start_q, float))
-    sim = Simulator(acq.diagram, ctx)
+    sim = acq.simulator(ctx)
     lap = acq.parts.laparoscope
     video = lap.video if lap is not None else None
     video_codec = acq.scenario.laparoscope.video.codec if video is not None else "h264"

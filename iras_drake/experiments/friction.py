@@ -11,7 +11,6 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-from pydrake.systems.analysis import Simulator
 from pydrake.trajectories import PiecewisePolynomial
 
 from iras_drake.control.force_control import axis_radii
@@ -42,9 +41,8 @@ def run_friction_method(built: BuiltDiagram, progress: bool = True) -> dict[str,
     samples per axis (speeds m/s at the contact, forces N at the contact).
     """
     scenario = built.scenario
-    cfg = scenario.friction_id
+    cfg = scenario.mode.experiment
     hand_cfg = scenario.hand
-    diagram = built.diagram
     model = built.parts.station.model
     radii = axis_radii(scenario.compensation.axes())
     fdes_src = built.parts.haptic_source
@@ -78,7 +76,7 @@ def run_friction_method(built: BuiltDiagram, progress: bool = True) -> dict[str,
             stroke = PiecewisePolynomial.FirstOrderHold(t_grid, q_int.T)
             ctx = built.create_context(TrialPlan.of(t_grid, q_int, path=stroke), q0=q0)
             fdes_src.get_mutable_source_value(fdes_src.GetMyMutableContextFromRoot(ctx)).set_value(f_des)
-            sim = Simulator(diagram, ctx)
+            sim = built.simulator(ctx)
             sim.Initialize()
             sim.AdvanceTo(t_total)
             st = logs["state"].FindLog(ctx)
@@ -133,9 +131,10 @@ class FrictionExperimentResult:
 
 def run_friction_experiment(scenario, progress: bool = True, compensation_params: dict | None = None
                             ) -> FrictionExperimentResult:
-    """All methods of ``scenario.friction_id``: identify with ``none``, fit eq 3.17, then run the
-    compensated methods with the identified parameters; volume reduction and maximum residual
-    per method and axis (3.4.2), fit statistics (Table 3-3), fit error against the plant's truth.
+    """All methods of the scenario's experiment (``mode.experiment``): identify with ``none``,
+    fit eq 3.17, then run the compensated methods with the identified parameters; volume
+    reduction and maximum residual per method and axis (3.4.2), fit statistics (Table 3-3), fit
+    error against the plant's truth.
 
     ``compensation_params`` (axis -> StribeckParams) makes the compensated runs use those instead
     of this run's fit (e.g. a model identified before the friction changed with wear)."""
@@ -148,12 +147,7 @@ def run_friction_experiment(scenario, progress: bool = True, compensation_params
         volume_reduction_pct,
     )
 
-    cfg = scenario.friction_id
-    if cfg is None:
-        from iras_drake.control.config import FrictionIdConfig
-
-        cfg = FrictionIdConfig()
-        scenario = dataclasses.replace(scenario, friction_id=cfg)
+    cfg = scenario.mode.experiment
     truth_axes = scenario.plant.friction.per_arm()
     truth = {"pitch": truth_axes[0], "yaw": truth_axes[1]}
     samples, surfaces, fits = {}, {}, {}

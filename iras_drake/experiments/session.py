@@ -224,15 +224,14 @@ def train_default_recognizer(path: str | Path, experts=None, n_trainee_trials: i
 
 def training_scenario(cfg: SessionConfig, skill_path: str, rec_path: str, force_subtask: int = -1):
     """The training scenario (``diagrams/training_session.yaml`` or ``cfg.scenario``) with the models."""
-    from iras_drake.scenario import Scenario, TrainingConfig, scenarios_dir
+    from iras_drake.scenario import load_scenario, scenarios_dir
 
     path = cfg.scenario or scenarios_dir() / "training_session.yaml"
-    sc = load_yaml(Scenario, path)
-    if sc.mode != "training":
-        raise ConfigError(f"{path}: mode = {sc.mode!r}, the session needs 'training'")
-    base = sc.training or TrainingConfig(skill_model=skill_path, recognizer=rec_path)
-    sc.training = dataclasses.replace(base, skill_model=skill_path, recognizer=rec_path,
-                                      force_subtask=force_subtask)
+    sc = load_scenario(path)
+    if sc.kind != "training":
+        raise ConfigError(f"{path}: mode.kind = {sc.kind!r}, the session needs 'training'")
+    sc.mode = dataclasses.replace(sc.mode, skill_model=skill_path, recognizer=rec_path,
+                                  force_subtask=force_subtask)
     if cfg.meshcat:
         sc.visualizer.enabled = True
     if cfg.video:  # the laparoscope's video beside every trial (the scenario's laparoscope, or the default)
@@ -264,7 +263,6 @@ def run_trial(built, phase: str, plan, path: Path, meta, reference=None, progres
               max_s: float = 0.0) -> dict:
     """Simulate one trial of ``phase`` (at most ``max_s`` s if > 0) and record it to ``path``;
     returns its figures."""
-    from pydrake.systems.analysis import Simulator
 
     from iras_drake.diagram import TrialPlan
 
@@ -291,7 +289,7 @@ def run_trial(built, phase: str, plan, path: Path, meta, reference=None, progres
     record_view = built.visualizer is not None and phase == "guided"
     if record_view:
         built.visualizer.StartRecording()
-    sim = Simulator(built.diagram, ctx)
+    sim = built.simulator(ctx)
     sim.Initialize()
     wall0 = time.perf_counter()
     steps = max(1, int(duration // 10))

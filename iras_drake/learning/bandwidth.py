@@ -6,7 +6,7 @@ Two plug-in rules, both for a Gaussian kernel and one scalar bandwidth in the la
   normal density into the AMISE-optimal bandwidth (Silverman 1986, eq 4.14).
 * :func:`sheather_jones_bandwidth`: the "solve-the-equation" plug-in of Sheather & Jones (1991)
   per latent axis, combined by the geometric mean. Density-optimal, and measured too small for
-  counting modes (DESIGN.md: 227 modes for 5 true clusters), so it is an option only.
+  counting modes (measured: 227 modes for 5 true clusters; docs/architecture.md), so it is an option only.
 
 Both run in well under a millisecond to a few milliseconds on 8,538 rows: the pairwise sums of
 Sheather-Jones are evaluated on linearly binned data by FFT convolution.

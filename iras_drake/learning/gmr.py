@@ -1,6 +1,7 @@
 """Gaussian mixture regression, vectorised over components and query points (thesis 4.1.3.2).
 
-Conditional covariance with the minus sign (DESIGN.md errata for eq 4.11). The covariance of the
+Conditional covariance with the minus sign (the thesis text prints a plus in eq 2.11 / 4.11;
+docs/architecture.md, Errata). The covariance of the
 mixture is by default the law of total covariance,
 ``sum_k beta_k (Sigma_k + mu_k mu_k^T) - mu mu^T``; ``mixture_covariance="thesis"`` gives the
 thesis' ``sum_k beta_k^2 Sigma_k`` (eq 4.13, after Calinon 2007), which is much narrower.

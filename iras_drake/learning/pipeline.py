@@ -27,7 +27,7 @@ from iras_drake.conventions import ARMS, JOINTS, N_ARM_JOINTS, PRISMATIC, ROTATI
 from iras_drake.errors import DatasetError, ModelError
 from iras_drake.learning.bandwidth import initial_bandwidth
 from iras_drake.learning.dtw import align_segments
-from iras_drake.learning.gmm import GaussianMixture, fit_gmm, project_back
+from iras_drake.learning.gmm import fit_gmm, project_back
 from iras_drake.learning.gmr import gmr
 from iras_drake.learning.meanshift import MeanShiftResult, adaptive_mean_shift, merge_small_clusters
 from iras_drake.learning.pca import fit_pca
@@ -582,7 +582,3 @@ def fit_skill(trials: Sequence, config: LearningConfig | None = None) -> SkillMo
     """Shortcut: ``SkillLearner(config).fit(trials).model_``."""
     return SkillLearner(config).fit(trials).model_
 
-
-def project_latent_gmm(model: ArmSkill) -> GaussianMixture:
-    """The arm's latent GMM as a :class:`GaussianMixture` (for figures)."""
-    return GaussianMixture(model.priors, model.latent_means, model.latent_covariances)

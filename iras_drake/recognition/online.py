@@ -32,6 +32,10 @@ def log_emission_frame(bank: HmmBank, x: np.ndarray) -> np.ndarray:
     return mx + np.log(np.exp(comp - mx[..., None]).sum(-1))
 
 
+def _copy(v):
+    return v.copy() if isinstance(v, np.ndarray) else v
+
+
 class OnlineBank:
     """Staggered scaled forward recursions giving every HMM's ``width``-frame window log-likelihood."""
 
@@ -49,6 +53,15 @@ class OnlineBank:
         self.alpha[:] = self.pi[:, None, :]
         self.logc[:] = 0.0
         self.t = 0
+
+    def get_state(self) -> tuple:
+        """The recursion's state (copies): ``(alpha, logc, t)``."""
+        return self.alpha.copy(), self.logc.copy(), self.t
+
+    def set_state(self, state: tuple) -> None:
+        """Restore :meth:`get_state`'s value (copied in)."""
+        alpha, logc, t = state
+        self.alpha, self.logc, self.t = np.array(alpha, float), np.array(logc, float), int(t)
 
     def step(self, log_b: np.ndarray) -> np.ndarray | None:
         """Advance by one frame of log emissions ``(H, N)``; the window log-likelihoods ``(H,)`` or None.
@@ -122,6 +135,27 @@ class OnlineEstimator:
         self.subtask = -1
         self.subtask_posterior = np.full(self.n_sub, 1.0 / max(self.n_sub, 1))
         self.fault = False
+
+    #: What changes from frame to frame (besides the banks' recursions).
+    _STATE = ("t", "_p_prev", "_v_prev", "_hist", "primitive", "primitive_loglik", "subtask",
+              "subtask_posterior", "fault")
+
+    def get_state(self) -> dict:
+        """Everything a new trial resets, as copies (for a Drake abstract state): the estimator
+        is then a pure function of (state, sample)."""
+        out = {k: _copy(getattr(self, k)) for k in self._STATE}
+        out["prim"] = self.prim.get_state()
+        if self.sub_bank is not None:
+            out["sub"] = self.sub.get_state()
+        return out
+
+    def set_state(self, state: dict) -> None:
+        """Restore :meth:`get_state`'s value (copied in)."""
+        for k in self._STATE:
+            setattr(self, k, _copy(state[k]))
+        self.prim.set_state(state["prim"])
+        if self.sub_bank is not None:
+            self.sub.set_state(state["sub"])
 
     def _features(self, p: np.ndarray) -> np.ndarray:
         if self.domain == "spatial":

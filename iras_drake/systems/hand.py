@@ -3,10 +3,27 @@
 from __future__ import annotations
 
 import numpy as np
+from pydrake.common.containers import namedview
 from pydrake.systems.framework import LeafSystem
 
 from iras_drake.conventions import N_JOINTS
 from iras_drake.operator.hand import HandConfig, hand_forces, present
+
+#: The hand's discrete state, one name per element: the held joint force (10), the held handle
+#: wrench (12), presence per handle (2), the pose the hand pulls towards (10: the lagging intent
+#: or the target), and whether the first sample has been taken.
+HandState = namedview("HandState", [f"force_{i}" for i in range(N_JOINTS)]
+                      + [f"wrench_{i}" for i in range(12)] + ["presence_left", "presence_right"]
+                      + [f"intent_q_{i}" for i in range(N_JOINTS)] + ["started"])
+
+
+def _span(prefix: str) -> slice:
+    """The slice of :data:`HandState` fields named ``prefix_<i>`` (or ``prefix_left/right``)."""
+    idx = [i for i, f in enumerate(HandState.get_fields()) if f.startswith(prefix + "_")]
+    return slice(idx[0], idx[-1] + 1)
+
+
+FORCE, WRENCH, PRESENCE, INTENT_Q = _span("force"), _span("wrench"), _span("presence"), _span("intent_q")
 
 
 class SimulatedHand(LeafSystem):
@@ -25,17 +42,14 @@ class SimulatedHand(LeafSystem):
         self._state = self.DeclareVectorInputPort("state", 2 * N_JOINTS)
         self._intent = (self.DeclareVectorInputPort("intended_state", 2 * N_JOINTS)
                         if cfg.mode == "intent" else None)
-        # discrete state: [hand_force 10 | wrench 12 | presence 2 | lagging intent q 10 | started 1]
-        x0 = np.zeros(35)
-        x0[22:24] = 1.0 if present(cfg, 0.0) else 0.0  # the presence sensors read "on" from the start
-        self._x = self.DeclareDiscreteState(x0)
+        x0 = HandState(np.zeros(len(HandState.get_fields())))
+        on = 1.0 if present(cfg, 0.0) else 0.0  # the presence sensors read "on" from the start
+        x0.presence_left = x0.presence_right = on
+        self._x = self.DeclareDiscreteState(x0[:])
         self.DeclarePeriodicDiscreteUpdateEvent(self._dt, 0.0, self._update)
-        self.DeclareVectorOutputPort("hand_force", N_JOINTS, lambda c, o: o.SetFromVector(
-            c.get_discrete_state(self._x).get_value()[:10]))
-        self.DeclareVectorOutputPort("hand_wrench", 12, lambda c, o: o.SetFromVector(
-            c.get_discrete_state(self._x).get_value()[10:22]))
-        self.DeclareVectorOutputPort("presence", 2, lambda c, o: o.SetFromVector(
-            c.get_discrete_state(self._x).get_value()[22:24]))
+        for name, part in (("hand_force", FORCE), ("hand_wrench", WRENCH), ("presence", PRESENCE)):
+            self.DeclareVectorOutputPort(name, part.stop - part.start, lambda c, o, part=part:
+                                         o.SetFromVector(c.get_discrete_state(self._x).get_value()[part]))
 
     @property
     def config(self) -> HandConfig:
@@ -46,25 +60,25 @@ class SimulatedHand(LeafSystem):
         cfg = self._cfg
         x = self._state.Eval(context)
         q, v = x[:N_JOINTS], x[N_JOINTS:]
-        old = context.get_discrete_state(self._x).get_value()
-        lag_q = old[24:34] if old[34] > 0 else q
-        new = np.zeros(35)
-        new[34] = 1.0
+        old = HandState(context.get_discrete_state(self._x).get_value().copy())
+        lag_q = old[INTENT_Q] if old.started > 0 else q
+        new = HandState(np.zeros(len(HandState.get_fields())))
+        new.started = 1.0
         if not present(cfg, context.get_time()):
-            new[24:34] = q
-            discrete_state.get_mutable_vector(self._x).SetFromVector(new)
+            new[INTENT_Q] = q
+            discrete_state.get_mutable_vector(self._x).SetFromVector(new[:])
             return
-        new[22:24] = 1.0
+        new.presence_left = new.presence_right = 1.0
         if cfg.mode == "passive":
             tau, wrench = hand_forces(cfg, q, v)
-            new[24:34] = q
+            new[INTENT_Q] = q
         elif cfg.mode == "lagging":
             lag_q = lag_q + (self._dt / cfg.lag_s) * (q - lag_q)
             tau, wrench = hand_forces(cfg, q, v, target_q=lag_q)
-            new[24:34] = lag_q
+            new[INTENT_Q] = lag_q
         else:
             target = self._intent.Eval(context)[:N_JOINTS]
             tau, wrench = hand_forces(cfg, q, v, target_q=target)
-            new[24:34] = target
-        new[:10], new[10:22] = tau, wrench
-        discrete_state.get_mutable_vector(self._x).SetFromVector(new)
+            new[INTENT_Q] = target
+        new[FORCE], new[WRENCH] = tau, wrench
+        discrete_state.get_mutable_vector(self._x).SetFromVector(new[:])

@@ -16,7 +16,8 @@ class IntentAwareCue(LeafSystem):
     estimator); outputs ``haptic_force_desired`` (10: per-axis N for the force controller),
     ``cue_force`` (6: per arm world-frame tip force, N), ``active_subtask`` (1: the subtask whose
     model gave the reference, -1 none) and ``deviation`` (2: |t_m - t_n| per arm, m). Sampled every
-    ``config.period_s``; the laws' progress is kept in the law object and reset by :meth:`reset`.
+    ``config.period_s``; the laws' progress along each subtask path is discrete state (a fresh
+    context starts every path at its beginning), the law object only computes.
     """
 
     def __init__(self, law: IntentAwareCueLaw, radii=None) -> None:
@@ -26,8 +27,9 @@ class IntentAwareCue(LeafSystem):
         self._state = self.DeclareVectorInputPort("measured_state", 2 * N_JOINTS)
         self._post = self.DeclareVectorInputPort("subtask_posterior", law.n_subtasks)
         self._x = self.DeclareDiscreteState(N_JOINTS + 6 + 1 + 2)
+        law.reset()
+        self._law_state = self.DeclareDiscreteState(law.get_state())
         self.DeclarePeriodicDiscreteUpdateEvent(law.config.period_s, 0.0, self._update)
-        self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
         dep = {self.xd_ticket()}
 
         def out(lo, hi):
@@ -41,21 +43,17 @@ class IntentAwareCue(LeafSystem):
 
     @property
     def law(self) -> IntentAwareCueLaw:
-        """The pure law (its per-subtask progress lives here)."""
+        """The pure law (its state is loaded from the context at every update)."""
         return self._law
-
-    def reset(self) -> None:
-        """Start a new trial: every subtask's progress back to its start."""
-        self._law.reset()
-
-    def _initialize(self, context, discrete_state) -> None:
-        self._law.reset()
 
     def _update(self, context, discrete_state) -> None:
         q = self._state.Eval(context)[:N_JOINTS]
         if not np.all(np.isfinite(q)):
             return
-        f = self._law.step(context.get_time(), tip_position_world(q), self._post.Eval(context))
+        law = self._law
+        law.set_state(context.get_discrete_state(self._law_state).get_value())
+        f = law.step(context.get_time(), tip_position_world(q), self._post.Eval(context))
         f_axis = cartesian_to_joint(q, f) / self._radii
         discrete_state.get_mutable_vector(self._x).SetFromVector(
-            np.concatenate([f_axis, f.ravel(), [self._law.active], self._law.deviation]))
+            np.concatenate([f_axis, f.ravel(), [law.active], law.deviation]))
+        discrete_state.get_mutable_vector(self._law_state).SetFromVector(law.get_state())

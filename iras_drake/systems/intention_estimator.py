@@ -11,13 +11,15 @@ change only at the update times):
 * ``subtask`` (1): recognised subtask (-1 until the first full window),
 * ``estimator_fault`` (1): 1 when the last sample was NaN/inf (the estimate is held), else 0.
 
-The recursion state lives in the estimator object owned by this system (a Python object; it is
-reset by the system's initialization event), so use one Context per system.
+The recursion state (the staggered forward variables, the feature history) is an abstract state
+of the Context, loaded into the pure estimator at each update and stored back: a fresh context is
+a fresh trial, and contexts of one Diagram run side by side.
 """
 
 from __future__ import annotations
 
 import numpy as np
+from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 
@@ -43,21 +45,16 @@ class IntentionEstimator(LeafSystem):
         self.DeclareStateOutputPort("subtask_posterior", self._g_post)
         self.DeclareStateOutputPort("subtask", self._g_sub)
         self.DeclareStateOutputPort("estimator_fault", self._g_fault)
-        self.DeclarePeriodicUnrestrictedUpdateEvent(1.0 / rate_hz, 0.0, self._update)
-        self.DeclareInitializationUnrestrictedUpdateEvent(self._reset)
-
-    @property
-    def estimator(self):
-        """The pure online estimator this system drives."""
-        return self._est
-
-    def _reset(self, context, state):
         self._est.reset()
+        self._recursion = self.DeclareAbstractState(AbstractValue.Make(self._est.get_state()))
+        self.DeclarePeriodicUnrestrictedUpdateEvent(1.0 / rate_hz, 0.0, self._update)
 
     def _update(self, context, state):
         x = self._state_port.Eval(context)
         est = self._est
+        est.set_state(context.get_abstract_state(self._recursion).get_value())
         est.step_joints(x[:10])
+        state.get_mutable_abstract_state(self._recursion).set_value(est.get_state())
         ds = state.get_mutable_discrete_state()
         ds.get_mutable_vector(self._g_prim).SetFromVector(est.primitive.astype(float))
         if est.n_sub:

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from iras_drake.conventions import ENCODER_RESOLUTION, FORCE_RESOLUTION_N, TORQUE_RESOLUTION_NM
+from iras_drake.conventions import FORCE_RESOLUTION_N, TORQUE_RESOLUTION_NM
 
 
 def quantise(x, resolution) -> np.ndarray:
@@ -20,11 +20,6 @@ def quantise(x, resolution) -> np.ndarray:
         return np.round(np.asarray(x, dtype=float) / r) * r
     safe = np.where(r > 0, r, 1.0)
     return np.where(r > 0, np.round(np.asarray(x, dtype=float) / safe) * safe, x)
-
-
-def encoder_positions(q, resolution=ENCODER_RESOLUTION) -> np.ndarray:
-    """Joint positions as the encoders report them (rad, m), Table 3-1."""
-    return quantise(q, resolution)
 
 
 #: Per-arm wrench resolution [fx, fy, fz, tx, ty, tz] of the Nano17 (N, N*m), both arms.
