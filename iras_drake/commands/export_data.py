@@ -34,8 +34,8 @@ def run(args: argparse.Namespace) -> int:
 
     from iras_drake.data.dataset import Dataset
     from iras_drake.data.format import load_trial, trial_filename
-    from iras_drake.progress import bar as progress_bar
     from iras_drake.errors import DatasetError
+    from iras_drake.progress import bar as progress_bar
 
     trials, paths = [], []
     for s in args.source:

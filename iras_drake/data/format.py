@@ -381,6 +381,11 @@ class TrialWriter:
 
     # -- appending --
 
+
+    @property
+    def n_frames(self) -> int:
+        """Frames appended so far (flushed or buffered)."""
+        return self.n_written + self._nbuf
     def _grow(self, need: int) -> None:
         """Enlarge the in-memory frame table; ``_bufs`` are per-field views into it."""
         if need > self._cap:

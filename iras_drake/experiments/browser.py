@@ -69,7 +69,8 @@ def run_browser_session(channel, dataset, subject: str, task: str = "free", skil
         path = dataset.path_for(meta)
         path.parent.mkdir(parents=True, exist_ok=True)
         t_start = sim.get_context().get_time()
-        acq.recorder.start(path, meta, t0=None)  # the first recorded frame is time 0
+        # the first recorded frame is time 0
+        acq.recorder.start(path, meta, t0=None, context=sim.get_mutable_context())
         if video is not None:  # the laparoscope's video beside the trial, frame 0 at the start
             from iras_drake.view.video import video_path_for
 

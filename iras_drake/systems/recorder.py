@@ -29,7 +29,13 @@ from iras_drake.data.trial import Event, TrialMeta
 
 
 class Recorder(LeafSystem):
-    """Samples the plant at ``rate_hz`` and writes frames; see the module docstring for ports."""
+    """Samples the plant at ``rate_hz`` and writes frames; see the module docstring for ports.
+
+    The run state (the time origin of the frames, how many patient events are written) is
+    discrete state of the Context, advanced by a periodic update; the periodic publish at the same
+    times only writes (the file is the recorder's output). The only member outside the Context is
+    the open trial (:meth:`start` ... :meth:`stop`); start it before each fresh context is run.
+    """
 
     def __init__(self, rate_hz: float = 100.0) -> None:
         super().__init__()
@@ -43,36 +49,52 @@ class Recorder(LeafSystem):
         self._subtask = self.DeclareVectorInputPort("subtask", 1)
         self._prim = self.DeclareVectorInputPort("primitive", 2)
         self._events = self.DeclareAbstractInputPort("events", AbstractValue.Make(()))
+        # [time origin t0 (s; NaN until the first frame fixes it), events written before this
+        #  frame, events written up to this frame]
+        self._run = self.DeclareDiscreteState(np.array([np.nan, 0.0, 0.0]))
+        self.DeclarePeriodicDiscreteUpdateEvent(1.0 / self.rate_hz, 0.0, self._advance)
+        self.DeclareInitializationDiscreteUpdateEvent(self._advance)  # the publish at t0 sees it
         self.DeclarePeriodicPublishEvent(1.0 / self.rate_hz, 0.0, self._sample)
-        self._writer: TrialWriter | None = None
-        self._n_events = 0
-        self._t0 = 0.0
-        self.frames_recorded = 0
+        self._trial: tuple[TrialWriter, float | None] | None = None  # (writer, requested t0)
 
     @property
     def writer(self) -> TrialWriter | None:
         """The writer of the trial being recorded (None between trials)."""
-        return self._writer
+        return self._trial[0] if self._trial is not None else None
+
+    @property
+    def frames_recorded(self) -> int:
+        """Frames of the trial being recorded (or of the last one, until the next :meth:`start`)."""
+        return self._last_frames if self._trial is None else self._trial[0].n_frames
+
+    _last_frames = 0
 
     def start(self, path: str | Path, meta: TrialMeta, labels: bool = False, t0: float | None = 0.0,
-              **writer_kw) -> TrialWriter:
+              context=None, **writer_kw) -> TrialWriter:
         """Begin a trial at ``path``; ``labels`` records the ``subtask``/``primitive`` inputs; frame
-        times are simulation time minus ``t0`` (s); ``t0=None``: the first recorded frame is time 0."""
-        if self._writer is not None:
-            raise RuntimeError(f"a trial is being recorded to {self._writer.path}; stop it first")
+        times are simulation time minus ``t0`` (s); ``t0=None``: the first recorded frame is time 0.
+        ``context`` (the root context), for a trial that starts in a context already run: its
+        recorder state starts over, and with ``t0=None`` the context's next frame is time 0 (a
+        fresh context needs none)."""
+        if self._trial is not None:
+            raise RuntimeError(f"a trial is being recorded to {self._trial[0].path}; stop it first")
         meta = dataclasses.replace(meta, rate_hz=self.rate_hz, extra=dict(meta.extra))
         optional = ("subtask", "primitive") if labels else ()
-        self._writer = TrialWriter(path, meta, optional=optional, **writer_kw)
-        self._n_events = 0
-        self._t0 = None if t0 is None else float(t0)
-        self.frames_recorded = 0
-        return self._writer
+        writer = TrialWriter(path, meta, optional=optional, **writer_kw)
+        if context is not None:
+            mine = self.GetMyMutableContextFromRoot(context)
+            mine.get_mutable_discrete_state(self._run).SetFromVector([np.nan, 0.0, 0.0])
+            if t0 is None:  # the context has published its frame at its time: the next one is time 0
+                t0 = (np.floor(context.get_time() * self.rate_hz + 1e-9) + 1.0) / self.rate_hz
+        self._trial = (writer, None if t0 is None else float(t0))
+        return writer
 
     def stop(self, meta: TrialMeta | None = None, events: list[Event] | None = None) -> Path:
         """Finish the trial (extra ``events`` are added first); returns its path."""
-        if self._writer is None:
+        if self._trial is None:
             raise RuntimeError("no trial is being recorded")
-        w, self._writer = self._writer, None
+        w = self._trial[0]
+        self._trial, self._last_frames = None, w.n_frames
         if meta is not None:
             meta = dataclasses.replace(meta, rate_hz=self.rate_hz)
         for e in events or ():
@@ -81,13 +103,27 @@ class Recorder(LeafSystem):
 
     def abort(self) -> None:
         """Stop without marking the trial complete."""
-        if self._writer is not None:
-            self._writer.abort()
-            self._writer = None
+        if self._trial is not None:
+            self._trial[0].abort()
+            self._trial = None
+
+    def _advance(self, context, discrete_state) -> None:
+        """The run state of this frame: the time origin and the events written up to it."""
+        if self._trial is None:
+            return
+        t0, _, written = context.get_discrete_state(self._run).get_value()
+        if np.isnan(t0):
+            requested = self._trial[1]
+            t0 = context.get_time() if requested is None else requested
+        n = len(self._events.Eval(context)) if self._events.HasValue(context) else 0
+        discrete_state.get_mutable_vector(self._run).SetFromVector([t0, written, n])
 
     def _sample(self, context) -> None:
-        w = self._writer
-        if w is None:
+        if self._trial is None:
+            return
+        w = self._trial[0]
+        t0, before, upto = context.get_discrete_state(self._run).get_value()
+        if np.isnan(t0):
             return
         x = self._state.Eval(context)
         q, v = x[:N_JOINTS], x[N_JOINTS:]
@@ -99,19 +135,12 @@ class Recorder(LeafSystem):
             has_s, has_p = self._subtask.HasValue(context), self._prim.HasValue(context)
             extra["subtask"] = np.rint(self._subtask.Eval(context)[0]) if has_s else -1
             extra["primitive"] = np.rint(self._prim.Eval(context)) if has_p else (-1, -1)
-        if self._t0 is None:
-            self._t0 = context.get_time()
-        if self._events.HasValue(context):
-            evs = self._events.Eval(context)
-            for e in list(evs)[self._n_events:]:
-                w.add_event(Event(float(e.time) - self._t0, str(e.kind), str(getattr(e, "arm", "")),
+        if upto > before:
+            for e in list(self._events.Eval(context))[int(before):int(upto)]:
+                w.add_event(Event(float(e.time) - t0, str(e.kind), str(getattr(e, "arm", "")),
                                   tuple(float(p) for p in getattr(e, "position", (0.0, 0.0, 0.0))),
                                   dict(getattr(e, "info", {}) or {})))
-            self._n_events = len(evs)
-        if self._t0 is None:
-            self._t0 = context.get_time()
-        t = context.get_time() - self._t0
+        t = context.get_time() - t0
         if t < -1e-12:
             return
         w.append(t, q, v, cp_from_js(q[None])[0], wrench, foot, tool, **extra)
-        self.frames_recorded += 1
