@@ -60,14 +60,14 @@ class PatientScene(LeafSystem):
         self._model = PatientModel(scene, self._cfg)
         self._root = f"/{prefix}"
         self._in = self.DeclareAbstractInputPort("patient_state", AbstractValue.Make(InteractionState()))
+        # What this run has drawn, in the Context (a fresh context redraws its own run):
+        # [started, marks, clips, tool left, tool right] before this frame, then the same up to it.
+        self._drawn = self.DeclareDiscreteState(np.array([0.0, 0, 0, -1, -1] * 2, dtype=float))
+        self.DeclarePeriodicDiscreteUpdateEvent(self._cfg.scene_period_s, 0.0, self._advance)
+        self.DeclareInitializationDiscreteUpdateEvent(self._advance)
         self.DeclarePeriodicPublishEvent(self._cfg.scene_period_s, 0.0, self._publish)
         self.DeclareInitializationPublishEvent(self._publish)
         self.DeclareForcedPublishEvent(self._publish)
-        self._n_marks = 0
-        self._n_clips = 0
-        self._last_t = -np.inf
-        self._duct_segments = 0
-        self._tools: list[int | None] = [None, None]
         self._setup()
 
     # -- static drawing ---------------------------------------------------------------------
@@ -103,6 +103,10 @@ class PatientScene(LeafSystem):
                 c, r = s.bound()
                 mc.SetObject(path, MSphere(r), Rgba(*organ.color[:3], 0.3))
                 mc.SetTransform(path, RigidTransform(c))
+        color = Rgba(*self._scene.organs[DUCT].color)
+        for k in range(2):  # the duct, and its second part once divided
+            mc.SetObject(f"{root}/duct/segment_{k}/body", Cylinder(self._scene.duct().radius, 1.0), color)
+            mc.SetProperty(f"{root}/duct/segment_{k}", "visible", False)
         smoke = f"{root}/smoke"
         for k in range(SMOKE_PUFFS):
             mc.SetObject(f"{smoke}/puff_{k}", MSphere(0.002 + 0.001 * k), Rgba(0.85, 0.85, 0.85, 0.45))
@@ -110,10 +114,6 @@ class PatientScene(LeafSystem):
 
     def _duct_segment(self, k: int, a: np.ndarray, b: np.ndarray, t: float) -> None:
         mc, path = self._meshcat, f"{self._root}/duct/segment_{k}"
-        radius = self._scene.duct().radius
-        if k >= self._duct_segments:
-            mc.SetObject(f"{path}/body", Cylinder(radius, 1.0), Rgba(*self._scene.organs[DUCT].color))
-            self._duct_segments = k + 1
         axis = b - a
         length = max(float(np.linalg.norm(axis)), 1e-6)
         mc.SetTransform(path, RigidTransform(_z_to(axis), 0.5 * (a + b)), t)
@@ -127,25 +127,31 @@ class PatientScene(LeafSystem):
 
     # -- per frame ---------------------------------------------------------------------------
 
+    def _advance(self, context, discrete_state) -> None:
+        """What is drawn up to this frame (the publish at this time draws the difference)."""
+        s: InteractionState = self._in.Eval(context)
+        old = context.get_discrete_state(self._drawn).get_value()
+        now = [1.0, sum(e.kind in MARK_COLORS for e in s.events), len(s.clips), *s.tools]
+        discrete_state.get_mutable_vector(self._drawn).SetFromVector(np.concatenate([old[5:], now]))
+
     def _publish(self, context) -> None:
         s: InteractionState = self._in.Eval(context)
         t = context.get_time()
         mc, root = self._meshcat, self._root
-        n_marks = sum(e.kind in MARK_COLORS for e in s.events)
-        if t < self._last_t or n_marks < self._n_marks or len(s.clips) < self._n_clips:
-            # A new run (the simulator was reset): clear the previous run's marks and clips.
+        drawn = context.get_discrete_state(self._drawn).get_value()
+        started, n_marks, n_clips = drawn[0] > 0, int(drawn[1]), int(drawn[2])
+        tools_drawn = drawn[3:5] if started else (-1, -1)
+        if not started:  # this context's first frame: clear what another run drew
             mc.Delete(f"{root}/marks")
             mc.Delete(f"{root}/clips")
-            self._n_marks = self._n_clips = 0
-        self._last_t = t
+            n_marks = n_clips = 0
         disp = s.displacement
         mc.SetTransform(f"{root}/gallbladder", RigidTransform(disp), t)
         duct = self._model.duct_now(disp)
         ab = duct.b - duct.a
         if s.divided_at is None:
             self._duct_segment(0, duct.a, duct.b, t)
-            if self._duct_segments > 1:
-                mc.SetProperty(f"{root}/duct/segment_1", "visible", False, t)
+            mc.SetProperty(f"{root}/duct/segment_1", "visible", False, t)  # one part until divided
         else:
             cut = duct.a + s.divided_at * ab
             gap = DUCT_GAP_M * ab / max(float(np.linalg.norm(ab)), 1e-9)
@@ -153,20 +159,18 @@ class PatientScene(LeafSystem):
             self._duct_segment(1, cut + gap, duct.b, t)
         for k, clip in enumerate(s.clips):
             path = f"{root}/clips/{k}"
-            if k >= self._n_clips:
+            if k >= n_clips:
                 mc.SetObject(path, MBox(0.0015, 0.009, 0.0015), Rgba(0.75, 0.75, 0.8, 1.0))
                 self._appear(path, clip.time)
-                self._n_clips = k + 1
             mc.SetTransform(path, RigidTransform(_z_to(ab), duct.a + clip.s * ab), t)
         marks = [e for e in s.events if e.kind in MARK_COLORS]
-        for j in range(self._n_marks, len(marks)):
+        for j in range(n_marks, len(marks)):
             e = marks[j]
             k = sum(m.kind == e.kind for m in marks[:j])  # the k-th mark of its kind
             path = f"{root}/marks/{e.kind}_{k}"
             mc.SetObject(path, MSphere(0.0015), MARK_COLORS[e.kind])
             mc.SetTransform(path, RigidTransform(np.asarray(e.position, float)), t)
             self._appear(path, e.time)
-        self._n_marks = len(marks)
         mc.SetProperty(f"{root}/smoke", "visible", bool(s.smoke), t)
         if s.smoke:  # puffs rising from the burning hook
             for k in range(SMOKE_PUFFS):
@@ -176,9 +180,8 @@ class PatientScene(LeafSystem):
         for i, arm in enumerate(ARMS):
             path = f"{root}/tips/{arm}"
             tool = tool_by_id(s.tools[i])
-            if self._tools[i] != s.tools[i]:
+            if tools_drawn[i] != s.tools[i]:
                 self._draw_tool(path, tool)
-                self._tools[i] = s.tools[i]
             mc.SetTransform(path, RigidTransform(RotationMatrix(poses[i, :3, :3]), s.tips[i]), t)
             # Jaws open by jaw_ratio x the handle angle (Tool.jaw_angle).
             if tool.jaw_ratio > 0:
