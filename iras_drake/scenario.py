@@ -81,10 +81,10 @@ class SimulatorSettings:
     publish_every_time_step: bool = False
 
     def __post_init__(self) -> None:
-        check_positive("simulator.max_step_size", self.max_step_size)
-        check_positive("simulator.accuracy", self.accuracy)
-        check(self.target_realtime_rate >= 0, "simulator.target_realtime_rate", self.target_realtime_rate,
-              "must be >= 0 (0: as fast as possible)")
+        check_range("simulator.max_step_size", self.max_step_size, 1e-7, 10.0, "s")
+        check_range("simulator.accuracy", self.accuracy, 1e-12, 1.0, "")
+        check_range("simulator.target_realtime_rate", self.target_realtime_rate, 0.0, 1e3,
+                    "(0: as fast as possible)")
 
 
 @dataclass
