@@ -47,7 +47,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--skill", type=float, default=0.8, help="synthetic: skill 0 (novice) .. 1 (expert)")
     g.add_argument("--seed", type=int, default=0, help="synthetic: subject seed")
     g.add_argument("--scenario", default=None,
-                   help="synthetic: an acquisition scenario YAML (mode: {kind: acquisition}, e.g. with a patient; "
+                   help="synthetic: an acquisition scenario YAML (mode: {kind: acquisition}, e.g. with a "
+                        "patient; "
                         "default diagrams/acquisition.yaml); --via and --rate override its hold and recorder")
     g.add_argument("--duration", type=float, default=None, help="synthetic: record at most this long, s")
     g.add_argument("--via", choices=["diagram", "fast"], default="diagram",

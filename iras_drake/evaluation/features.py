@@ -37,6 +37,7 @@ import numpy as np
 
 from iras_drake.data.landmarks import Landmarks, default_landmarks
 from iras_drake.data.trial import Trial
+from iras_drake.trainer.kinematics import quaternion_axes
 
 #: Feature groups of eq 6.1 in order, with their column counts.
 GROUPS: tuple[tuple[str, int], ...] = (
@@ -132,14 +133,9 @@ class FeatureConfig:
 
 
 def shaft_axis(quat_wxyz: np.ndarray) -> np.ndarray:
-    """Unit z axis of the tip frame (the instrument shaft) from unit quaternions ``[..., 4]`` (w x y z).
-
-    This is the third column of the rotation matrix of the quaternion.
-    """
-    q = np.asarray(quat_wxyz, dtype=float)
-    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
-    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    return np.stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)], axis=-1)
+    """Unit z axis of the tip frame (the instrument shaft) from unit quaternions ``[..., 4]`` (w x y z):
+    the third column of the quaternion's rotation matrix."""
+    return quaternion_axes(quat_wxyz)[1]
 
 
 def subtask_name(trial: Trial, index: int) -> str:

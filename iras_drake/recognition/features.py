@@ -21,6 +21,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from iras_drake.trainer.kinematics import quaternion_axes
+
 #: Names of the ``p`` features of one arm, in order.
 POSITION_FEATURES: tuple[str, ...] = (
     "rel_x", "rel_y", "rel_z", "shaft_x", "shaft_y", "shaft_z", "tipx_x", "tipx_y", "tipx_z", "grasp",
@@ -37,14 +39,8 @@ def spatial_feature_names() -> tuple[str, ...]:
             + tuple(f"dd_{n}" for n in POSITION_FEATURES))
 
 
-def quat_to_axes(quat_wxyz: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Unit quaternions (w, x, y, z) ``[..., 4]`` -> rotation columns ``x^`` and ``z^`` ``[..., 3]``."""
-    q = np.asarray(quat_wxyz, dtype=float)
-    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
-    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    xc = np.stack([1 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y)], axis=-1)
-    zc = np.stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)], axis=-1)
-    return xc, zc
+#: Rotation columns x^ and z^ of unit quaternions (w, x, y, z): the one helper of the package.
+quat_to_axes = quaternion_axes
 
 
 def position_features(tip: np.ndarray, x_axis: np.ndarray, z_axis: np.ndarray, grasp: np.ndarray,

@@ -170,3 +170,14 @@ def arm_jacobian_world(q5) -> np.ndarray:
     j = np.zeros(q5.shape[:-1] + (3, 5))
     j[..., :, :4] = R_WORLD_TROCAR @ jacobian_eq32(q5)[..., :3, :]
     return j
+
+
+def quaternion_axes(quat_wxyz) -> tuple[np.ndarray, np.ndarray]:
+    """Unit quaternions (w, x, y, z) ``[..., 4]`` -> the rotation's columns ``x^`` and ``z^``
+    ``[..., 3]`` (``z^`` is the instrument shaft of a tip frame)."""
+    q = np.asarray(quat_wxyz, dtype=float)
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    xc = np.stack([1 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y)], axis=-1)
+    zc = np.stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)], axis=-1)
+    return xc, zc
