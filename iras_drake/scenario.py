@@ -302,17 +302,13 @@ def upgrade_scenario_dict(data: dict) -> dict:
 def load_scenario(path: str | Path) -> Scenario:
     """A scenario from YAML; refuses the old form (naming the new one), unknown keys, wrong types
     and out-of-range values."""
-    import yaml
+    from iras_drake.config import read_yaml
 
     path = Path(path)
-    if path.is_file():
-        try:
-            data = yaml.safe_load(path.read_text()) or {}
-        except yaml.YAMLError:
-            data = None  # load_yaml names the error
-        if isinstance(data, dict) and (not isinstance(data.get("mode", {}), dict)
-                                       or any(k in data for k in OLD_MODE_SECTIONS)):
-            raise ConfigError(f"{path}: {old_form_message(data.get('mode', 'complete_guidance'))}")
+    data = read_yaml(path)  # refuses a missing, binary or malformed file, naming it
+    if isinstance(data, dict) and (not isinstance(data.get("mode", {}), dict)
+                                   or any(k in data for k in OLD_MODE_SECTIONS)):
+        raise ConfigError(f"{path}: {old_form_message(data.get('mode', 'complete_guidance'))}")
     return load_yaml(Scenario, path)
 
 
