@@ -41,9 +41,9 @@ def run(args: argparse.Namespace) -> int:
     check_positive("--duration", args.duration)
     check_positive("--bound-ms", args.bound_ms)
     sc = load_scenario(args.scenario or scenarios_dir() / "complete_guidance.yaml")
-    if sc.mode != "complete_guidance":
-        raise ConfigError("iras device-run replays a reference: mode must be complete_guidance",
-                          file=args.scenario, field="mode", value=sc.mode)
+    if sc.kind != "complete_guidance":
+        raise ConfigError("iras device-run replays a reference: mode.kind must be complete_guidance",
+                          file=args.scenario, field="mode.kind", value=sc.kind)
     sc = device_scenario(sc, args.endpoint, str(args.key_file or ""), status_bound_s=args.bound_ms * 1e-3)
     meta = None
     if args.record is not None:
