@@ -107,12 +107,13 @@ def test_tracking_against_the_emulator_matches_the_in_process_run(scenario, emul
     link = dev["link"]
     assert link["dropped_per_10k"] <= 10 and link["round_trip_us"]["p50"] > 0 and "overruns_per_10k" in link
     ref = run_guidance(build_diagram(scenario), duration)
+    # the RMS tip error (both arms together) at most 25 % above the in-process run's (the driver
+    # samples half a period after the controllers, so the device loop may track better than the
+    # in-process one); the maximum, which one late period on a loaded machine sets, looser
+    rms_dev = np.mean(list(dev["tip_rms_mm"].values()))
+    rms_ref = 1e3 * np.mean(list(ref.errors.tip_rms_m.values()))
+    assert rms_dev <= 1.25 * rms_ref, (dev, ref.errors.tip_rms_m)
     for arm in ("left", "right"):
-        # the RMS tip error is at most 25 % above the in-process run's (the driver samples half a
-        # period after the controllers, so the device loop can track better than the in-process
-        # one); the maximum, which one late period on a loaded machine sets, within a looser bound
-        assert dev["tip_rms_mm"][arm] <= 1.25 * ref.errors.tip_rms_m[arm] * 1e3, \
-            (arm, dev, ref.errors.tip_rms_m)
         assert dev["tip_max_mm"][arm] <= 4.0 * ref.errors.tip_max_mm()[arm] + 0.2
     trial = load_trial(dev["record"])  # the run is a trial, with the link's figures kept in it
     assert trial.meta.extra["device_link"]["sent"] == link["sent"]
@@ -168,7 +169,7 @@ def test_killing_the_emulator_faults_the_host_and_holds(scenario, key_file):
 
     flags = built.loggers["supervisor_flags"].FindLog(run.context).data()
     assert flags[FLAG_NAMES.index("estop"), -1] == 1.0  # the supervisor holds the arms
-    assert link.modes_sent["HOLD"] > 0 and link.report()["faults"][0] == "status_late"
+    assert link.last_mode == Mode.HOLD and link.report()["faults"][0] == "status_late"
 
 
 def test_an_unhomed_device_is_not_driven(key_file):

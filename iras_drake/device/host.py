@@ -88,7 +88,8 @@ class HostLink:
         self.fault_reason = ""
         self.fault_ns: int | None = None
         self.stats = LinkStats(cfg.period_s)
-        self.modes_sent = {m.name: 0 for m in Mode}
+        self.modes_sent = {m.name: 0 for m in Mode}  # commands sent, per mode
+        self.last_mode: Mode | None = None  # the mode of the last command (sent or not)
         self._limit = np.full(N_JOINTS, cfg.effort_limit)
         self._sent_ns: dict[int, int] = {}
         self.started = False
@@ -107,7 +108,10 @@ class HostLink:
         self.seq += 1
         now = self.clock()
         tau = np.zeros(N_JOINTS) if effort is None else np.clip(effort, -self._limit, self._limit)
-        self.client.send(encode_command(Command(self.seq, now, mode, tau, self._limit)))
+        self.last_mode = mode
+        if not self.client.send(encode_command(Command(self.seq, now, mode, tau, self._limit))):
+            self.stats.unsent += 1  # no device connected: nothing was queued
+            return
         self.stats.sent += 1
         self.stats.send_ns.append(now)
         self.modes_sent[mode.name] += 1

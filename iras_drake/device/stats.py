@@ -42,6 +42,7 @@ class LinkStats:
     round_trip_ns: list[int] = field(default_factory=list)
     send_ns: list[int] = field(default_factory=list)
     sent: int = 0
+    unsent: int = 0  # commands not sent: no device connected (ZeroMQ queues nothing then)
     answered: int = 0
     late: int = 0
     overruns: int = 0
@@ -61,7 +62,7 @@ class LinkStats:
             "round_trip_us": {"p50": pct(50), "p99": pct(99), "max": pct(100)},
             "period_jitter_us": {"std": float(d.std()) if d.size else float("nan"),
                                  "p99_abs": float(np.percentile(np.abs(d), 99)) if d.size else float("nan")},
-            "sent": self.sent, "answered": self.answered, "late": self.late,
+            "sent": self.sent, "unsent": self.unsent, "answered": self.answered, "late": self.late,
             "dropped_per_10k": 1e4 * self.dropped() / max(self.sent, 1),
             "overruns_per_10k": 1e4 * self.overruns / max(self.steps, 1),
             "behind_ms": {"p50": float(np.percentile(self.behind_s, 50)) * 1e3 if self.behind_s else 0.0,
