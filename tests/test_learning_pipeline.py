@@ -205,7 +205,7 @@ def test_cli_learn_builtin_json(tmp_path, capsys):
     assert set(s["primitives"]) == {"left", "right"}
     assert {"rotational_deg", "translation_mm"} <= set(s["rms"]["left"])
     assert {"dtw", "pca", "bandwidth", "clustering", "gmm", "gmr"} <= set(s["timings_s"])
-    assert "100%" in cap.err  # progress on stderr
+    assert "100%" not in cap.err  # the progress bar is quiet when stderr is not a terminal
     assert SkillModel.load(out).n_primitives() == s["primitives"]
 
 
