@@ -56,11 +56,11 @@ class SafetySupervisor(LeafSystem):
         x = self._state.Eval(context)
         q = x[:N_JOINTS]
         inertia = None
-        if self._model is not None and np.all(np.isfinite(q)):
+        if self._model is not None:
             model = self._model
 
-            def inertia():
-                return model.inertia(q)
+            def inertia():  # called off the fast path only: a non-finite q gives the default
+                return model.inertia(q) if np.isfinite(q).all() else None
         health = self._health.Eval(context) if self._health.HasValue(context) else None
         out = self._law.step(self._cmd.Eval(context), q, x[N_JOINTS:], self._presence.Eval(context),
                              float(self._estop.Eval(context)[0]), self._bias.Eval(context), inertia, health)
