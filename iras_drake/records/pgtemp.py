@@ -2,7 +2,8 @@
 
 ``TemporaryPostgres()`` runs Debian's ``initdb`` and ``pg_ctl`` (``/usr/lib/postgresql/*/bin``)
 on a data folder in a temporary directory, listening on a Unix socket in that directory only
-(no TCP port). ``initdb`` refuses to run as root, so as root the server runs as the unprivileged
+(no TCP port); a detached watchdog stops it if the process that started it ends without
+:meth:`stop`. ``initdb`` refuses to run as root, so as root the server runs as the unprivileged
 ``postgres`` system user (or ``nobody``) via ``runuser``, and the temporary directory is given to
 that user. ``url`` is the SQLAlchemy URL (psycopg 3); :meth:`stop` ends the server and removes
 the folder.
@@ -15,6 +16,7 @@ import os
 import pwd
 import shutil
 import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -89,8 +91,45 @@ class TemporaryPostgres:
             env,
         )
         self.running = True
+        self._watchdog(env)
         self._run([str(bindir / "createdb"), "-h", str(self.sock), "-U", "iras", dbname], env)
         self.url = f"postgresql+psycopg://iras@/{dbname}?host={self.sock}"
+
+    def _watchdog(self, env: dict) -> None:
+        """A detached process that stops the server and removes its folder once this process is
+        gone (a test worker ended by a timeout skips its fixtures' teardown)."""
+        stop = self.prefix + [
+            str(self.bindir / "pg_ctl"),
+            "-D",
+            str(self.data),
+            "-m",
+            "immediate",
+            "-w",
+            "stop",
+        ]
+        script = (
+            "import os, shutil, subprocess, sys, time\n"
+            "owner = int(sys.argv[1])\n"
+            "while True:\n"
+            "    try:\n"
+            "        os.kill(owner, 0)\n"
+            "    except ProcessLookupError:\n"
+            "        break\n"
+            "    if not os.path.isdir(sys.argv[2]):\n"
+            "        sys.exit(0)\n"
+            "    time.sleep(1.0)\n"
+            "env = {'PATH': os.environ.get('PATH', '/usr/bin:/bin')}\n"
+            "subprocess.run(sys.argv[3:], env=env, capture_output=True)\n"
+            "shutil.rmtree(os.path.dirname(sys.argv[2]), ignore_errors=True)\n"
+        )
+        subprocess.Popen(
+            [sys.executable, "-c", script, str(os.getpid()), str(self.data), *stop],
+            env=env,
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+            start_new_session=True,
+        )
 
     def _run(self, cmd: list[str], env: dict) -> None:
         r = subprocess.run(
