@@ -30,6 +30,7 @@ RIGHT_RGB = (0.95, 0.50, 0.05)  # material right_colour
 ORGAN_RGB = [c[:3] for n, c in TISSUE_COLORS.items()]
 TRIAL_S = 2.0
 RATE_HZ = 10.0
+SHOT_SIZE = (800, 500)  # px: the 1280 x 800 window's aspect, a quarter of its pixels for software WebGL
 
 
 def organ_mask(img: np.ndarray) -> np.ndarray:
@@ -37,21 +38,30 @@ def organ_mask(img: np.ndarray) -> np.ndarray:
     return any_colour_mask(img, ORGAN_RGB, hue_tol_deg=10.0, min_sat=0.3)
 
 
-def organ_fraction_of_screenshot(html: Path, png: Path) -> float:
-    """Share of a 1280 x 800 Chromium screenshot of ``html`` showing organ tissue colours."""
-    return float(organ_mask(_shot(html.as_uri(), png, lambda img: organ_mask(img).mean() > 0.01)).mean())
+def organ_fraction_of_screenshot(html: Path, png: Path, size=(1280, 800)) -> float:
+    """Share of a Chromium screenshot (``size`` px) of ``html`` showing organ tissue colours."""
+    drawn = lambda img: organ_mask(img).mean() > 0.01  # noqa: E731
+    return float(organ_mask(_shot(html.as_uri(), png, drawn, size)).mean())
 
 
-def _shot(url: str, png: Path, drawn=None) -> np.ndarray:
-    """A 1280 x 800 screenshot with tests/test_browser.py's Chromium (flags, profile, timeout);
-    a short virtual-time budget first (software WebGL renders every animation frame of it), a
-    longer one when ``drawn(img)`` says the scene had not arrived yet (a busy machine)."""
+def _shot(url: str, png: Path, drawn=None, size=SHOT_SIZE) -> np.ndarray:
+    """A screenshot with tests/test_browser.py's Chromium (flags, profile, timeout) at ``size``
+    (the 1280 x 800 window's aspect; the view's vertical field of view is the scope's whatever
+    the size). A short virtual-time budget first (software WebGL renders every animation frame of
+    it), a longer one when ``drawn(img)`` says the scene had not arrived or the browser was cut
+    off (a busy machine)."""
     import test_browser
 
-    test_browser.WIDTH, test_browser.HEIGHT = 1280, 800
+    test_browser.WIDTH, test_browser.HEIGHT = size
     try:
+        img = None
         for k, budget in enumerate((800, 3000)):
-            img = test_browser.screenshot(url, png.with_name(f"{png.stem}_{k}.png"), budget_ms=budget)
+            try:
+                img = test_browser.screenshot(url, png.with_name(f"{png.stem}_{k}.png"), budget_ms=budget)
+            except AssertionError:  # chromium killed at its timeout: try once more
+                if k == 1:
+                    raise
+                continue
             if drawn is None or drawn(img):
                 break
         return img

@@ -442,8 +442,15 @@ def run_session(cfg: SessionConfig, stop_after: int | None = None, progress=_pro
     tests = [t for ph in cfg.evaluate_phases for t in recorded.get(ph, [])]
     progress(f"evaluating {len(tests)} {'/'.join(cfg.evaluate_phases)} trial(s) against the expert's HMMs")
     ev = evaluate(experts, tests, {cfg.trainee: "trainee"}, progress=lambda m: progress(m))
+    notes = ["The trainee is simulated: a synthetic surgeon of the stated skill."]
+    from iras_drake.view.video import find_video
+
+    videos = [v for v in (find_video(c["file"]) for c in result.trials) if v is not None]
+    if videos:  # the laparoscope's view of each trial, beside its file
+        notes.append("Laparoscope video of each trial (frame k at k / rate s): "
+                     + ", ".join(os.path.relpath(v, out / "report") for v in videos))
     result.report = write_report(ev, out / "report", title=f"IRAS training session: {cfg.trainee}",
-                                 notes=["The trainee is simulated: a synthetic surgeon of the stated skill."])
+                                 notes=notes)
     model = SkillModel.load(skill_path)
     dev = {ph: float(np.mean([deviation_from_model(t, model) for t in ts])) * 1e3
            for ph, ts in recorded.items() if ph != "guided"}
