@@ -54,11 +54,15 @@ with realtime_priority(prio):
 """
 
 
+RUNNING: list = []  # emulators started here, stopped on the way out whatever happens
+
+
 class Emulator:
     def __init__(self, key: str, prio: int) -> None:
         self.proc = subprocess.Popen([sys.executable, "-m", "iras_drake.cli", "device-emulator", "--endpoint",
                                       "tcp://127.0.0.1:0", "--key-file", key, "--rt-priority", str(prio)],
-                                     stdout=subprocess.PIPE, text=True)
+                                     stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+        RUNNING.append(self)
         self.events: list[dict] = []
         ready = threading.Event()
 
@@ -172,4 +176,9 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    try:
+        main()
+    finally:
+        for emu in RUNNING:
+            if emu.proc.poll() is None:
+                emu.proc.kill()
