@@ -528,21 +528,29 @@ class ExpertModel:
     @classmethod
     def load(cls, path: str | Path) -> ExpertModel:
         """Read a model file written by :meth:`save`; a wrong schema is a :class:`ModelError`."""
+        from iras_drake.checks import guard, numeric
+
         hmms, info, arrays = load_hmms(path)
-        if info.get("schema") != SCHEMA:
-            raise ModelError(f"expected {SCHEMA!r}", file=path, field="schema", value=info.get("schema"))
-        c = dict(info["config"])
-        c["features"] = FeatureConfig.from_json(c["features"])
-        c["candidate_states"] = tuple(c["candidate_states"])
-        cfg = ExpertModelConfig(**c)
-        models = {}
-        for u in info["units"]:
-            k = int(u["index"])
-            models[k] = SubtaskModel(k, u["name"], np.asarray(arrays[f"unit_{k}_mean"], float),
-                                     np.asarray(arrays[f"unit_{k}_std"], float), hmms[f"unit_{k}"],
-                                     int(u["n_frames_trained"]), bool(u["converged"]), int(u["n_iter_run"]),
-                                     {int(kk): float(v) for kk, v in u["cv_table"].items()})
-        return cls(models, cfg, info["training_subjects"], info.get("skipped"))
+        if not isinstance(info, dict) or info.get("schema") != SCHEMA:
+            raise ModelError(f"expected {SCHEMA!r}", file=path, field="schema",
+                             value=info.get("schema") if isinstance(info, dict) else info)
+        with guard(ModelError, path, "expert model"):  # a damaged header: named, never a KeyError
+            c = dict(info["config"])
+            c["features"] = FeatureConfig.from_json(c["features"])
+            c["candidate_states"] = tuple(c["candidate_states"])
+            cfg = ExpertModelConfig(**c)
+            models = {}
+            for u in info["units"]:
+                k = int(u["index"])
+                mean = numeric(arrays[f"unit_{k}_mean"], f"unit_{k}_mean", ModelError, path)
+                std = numeric(arrays[f"unit_{k}_std"], f"unit_{k}_std", ModelError, path)
+                if (std <= 0).any():
+                    raise ModelError("must be > 0 (a normalisation scale)", file=path, field=f"unit_{k}_std")
+                models[k] = SubtaskModel(k, u["name"], mean, std, hmms[f"unit_{k}"],
+                                         int(u["n_frames_trained"]), bool(u["converged"]),
+                                         int(u["n_iter_run"]),
+                                         {int(kk): float(v) for kk, v in u["cv_table"].items()})
+            return cls(models, cfg, info["training_subjects"], info.get("skipped"))
 
 
 # --- ranking (Table 6-1) ---------------------------------------------------------------------------

@@ -445,6 +445,19 @@ def save_hmms(path: str | Path, hmms: dict[str, HmmParams], info: dict | None = 
     return path
 
 
+def check_hmm_params(h: HmmParams, name: str, file) -> None:
+    """One HMM read from a file: start, transition and mixture probabilities sum to 1, means
+    finite, covariances positive definite; else a :class:`~iras_drake.errors.ModelError`."""
+    from iras_drake.checks import covariances, numeric, probabilities
+    from iras_drake.errors import ModelError
+
+    probabilities(h.startprob, f"{name}.startprob", ModelError, file)
+    probabilities(h.transmat, f"{name}.transmat", ModelError, file)
+    probabilities(h.weights, f"{name}.weights", ModelError, file)
+    numeric(h.means, f"{name}.means", ModelError, file)
+    covariances(h.covars, f"{name}.covars", ModelError, file)
+
+
 def load_hmms(path: str | Path) -> tuple[dict[str, HmmParams], dict, dict[str, np.ndarray]]:
     """Read a :func:`save_hmms` file: ``(hmms, info, arrays)``; a wrong file is a ModelError."""
     from iras_drake.errors import ModelError
@@ -469,13 +482,17 @@ def load_hmms(path: str | Path) -> tuple[dict[str, HmmParams], dict, dict[str, n
     if not isinstance(ver, int) or ver > HMM_SET_VERSION:
         raise ModelError(f"this code reads versions <= {HMM_SET_VERSION}", file=path,
                          field="schema_version", value=ver)
+    from iras_drake.checks import guard
+
     hmms = {}
-    for name in header["names"]:
-        try:
-            hmms[name] = HmmParams(*(np.asarray(data[f"hmm/{name}/{k}"], float) for k in _FIELDS))
-        except KeyError as exc:
-            raise ModelError("missing array", file=path, field=str(exc.args[0])) from None
-    arrays = {k: data[f"array/{k}"] for k in header.get("arrays", [])}
+    with guard(ModelError, path, "HMM set"):
+        for name in header["names"]:
+            try:
+                hmms[name] = HmmParams(*(np.asarray(data[f"hmm/{name}/{k}"], float) for k in _FIELDS))
+            except KeyError as exc:
+                raise ModelError("missing array", file=path, field=str(exc.args[0])) from None
+            check_hmm_params(hmms[name], f"hmm/{name}", path)
+        arrays = {k: data[f"array/{k}"] for k in header.get("arrays", [])}
     return hmms, header.get("info", {}), arrays
 
 

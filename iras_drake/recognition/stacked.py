@@ -23,11 +23,11 @@ from typing import Literal
 
 import numpy as np
 
-from iras_drake.checks import covariances, guard, load_npz, numeric, probabilities, read_json
+from iras_drake.checks import guard, load_npz, numeric, read_json
 from iras_drake.config import ConfigError, check, check_positive, from_dict, to_dict
 from iras_drake.errors import ModelError
 from iras_drake.recognition import features as F
-from iras_drake.recognition.hmm import FitReport, HmmBank, HmmParams, fit_hmm, window_loglik
+from iras_drake.recognition.hmm import FitReport, HmmBank, HmmParams, check_hmm_params, fit_hmm, window_loglik
 
 SCHEMA = "iras_drake.recognition.stacked_hmm"
 SCHEMA_VERSION = 1
@@ -604,7 +604,7 @@ class StackedHMM:
                     raise ModelError("must be in [1, 1000]", file=jp, field=f"n_primitive_hmms[{a}]", value=k)
                 hmms = [HmmParams.from_arrays(arr, f"prim{a}_{i}_") for i in range(k)]
                 for i, h in enumerate(hmms):
-                    _check_hmm(h, f"prim{a}_{i}", npz)
+                    check_hmm_params(h, f"prim{a}_{i}", npz)
                 banks.append(HmmBank(hmms))
                 labels.append(numeric(arr[f"plabels{a}"], f"plabels{a}", ModelError, npz).astype(int))
             for name in ("norm_mean", "norm_std", "organ_point", "p_mean", "p_std", "centres0", "centres1"):
@@ -623,7 +623,7 @@ class StackedHMM:
                 labs = numeric(arr["sublabels"], "sublabels", ModelError, npz).astype(int)
                 subs = [HmmParams.from_arrays(arr, f"sub_{i}_") for i in range(len(labs))]
                 for i, h in enumerate(subs):
-                    _check_hmm(h, f"sub_{i}", npz)
+                    check_hmm_params(h, f"sub_{i}", npz)
                 model.subtask_bank = HmmBank(subs)
                 model.subtask_labels = labs
                 model.sub_mean = numeric(arr["sub_mean"], "sub_mean", ModelError, npz)
@@ -699,11 +699,3 @@ def subtask_rate(pred: np.ndarray, truth: np.ndarray, n_samples: int) -> float:
     m = pure_window_mask(truth, n_samples) & (pred >= 0)
     return float(np.mean(pred[m] == truth[m])) if m.any() else float("nan")
 
-
-def _check_hmm(h: HmmParams, name: str, file: Path) -> None:
-    """One saved HMM: probabilities sum to 1, means finite, covariances positive definite."""
-    probabilities(h.startprob, f"{name}.startprob", ModelError, file)
-    probabilities(h.transmat, f"{name}.transmat", ModelError, file)
-    probabilities(h.weights, f"{name}.weights", ModelError, file)
-    numeric(h.means, f"{name}.means", ModelError, file)
-    covariances(h.covars, f"{name}.covars", ModelError, file)
