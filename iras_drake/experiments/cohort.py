@@ -71,6 +71,8 @@ class CohortConfig:
         check(self.max_trial_s >= 0, "max_trial_s", self.max_trial_s, "must be >= 0 (0: whole trials)")
         check(self.tests >= 1 or not self.report, "tests", self.tests,
               "the report scores the tests: need at least one (or --no-report)")
+        check(self.max_trial_s == 0 or not self.report, "max_trial_s", self.max_trial_s,
+              "the report scores whole trials: use 0 (whole trials) or --no-report")
 
     def trainee_specs(self) -> list[dict]:
         """One plain dict per trainee (name, skill, seed): what a task needs besides the models."""
