@@ -65,11 +65,15 @@ def test_a_host_drives_an_lcm_device_through_the_bridge(bridged):
                     DeviceLinkConfig(endpoint=ep, status_bound_s=1.0, reply_wait_s=0.01))
     try:
         assert link.start() is not None
-        for _ in range(50):
+        # 50 effort commands answered through the bridge (this tests the relay, not its timing: a
+        # command the ZeroMQ pipe could not take at once on a loaded machine is sent at the next step)
+        deadline = time.monotonic() + 20.0
+        while link.report()["answered"] < 51 and time.monotonic() < deadline:
             assert link.step(np.zeros(10)) is not None, link.report()
             time.sleep(0.001)
-        assert link.ok and link.report()["answered"] >= 49
-        assert core.counts["effort_commands"] == 50 and bridge.counts["statuses"] >= 51
+        assert link.ok and link.report()["answered"] >= 51, link.report()
+        assert link.modes_sent["EFFORT"] >= core.counts["effort_commands"] >= 50
+        assert bridge.counts["statuses"] >= 51
         link.hold()
     finally:
         link.client.close()

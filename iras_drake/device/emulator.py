@@ -120,6 +120,9 @@ class DeviceCore:
             self.counts["refused"] += 1
             self._brake(Fault.COMMAND_SEQUENCE, f"command.sequence = {cmd.sequence} after {self.expect}")
             return self.status()
+        if self.mode == Mode.EFFORT and self.cfg.broken != "no_watchdog" and self.watchdog.late(now):
+            # a command that comes after the bound is late whether or not a tick saw the gap first
+            self._brake(Fault.COMMAND_LATE, f"a command after more than {self.cfg.bound_s * 1e3:.0f} ms")
         self.expect = cmd.sequence
         self.echo = (cmd.sequence, cmd.host_time_ns)
         self.watchdog.feed(now)
