@@ -207,18 +207,7 @@ def load_yaml(cls: type[T], path: str | Path) -> T:
         raise ConfigError("nested too deeply", file=path) from None
 
 
-def dump_yaml(obj: Any, path: str | Path) -> None:
-    """Write a dataclass (tree) to a YAML file."""
-    import io
-
-    yaml = YAML(typ="safe", pure=True)
-    yaml.default_flow_style = False
-    buf = io.StringIO()
-    yaml.dump(to_dict(obj), buf)
-    Path(path).write_text(buf.getvalue())
-
-
 __all__ = [
     "ConfigError", "check", "check_positive", "check_nonneg", "from_dict", "to_dict",
-    "load_yaml", "dump_yaml", "read_yaml", "check_range",
+    "load_yaml", "read_yaml", "check_range",
 ]

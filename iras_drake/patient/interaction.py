@@ -226,51 +226,16 @@ class PatientModel:
     def update(self, s: InteractionState, t: float, x: np.ndarray, footswitch: bool,
                tools: tuple[int, int]) -> InteractionState:
         """The state after the sample at time ``t`` (s) with joint state ``x`` (20) and inputs."""
-        cfg = self.config
-        x = np.asarray(x, float)
-        if x.shape != (2 * N_JOINTS,) or not np.isfinite(x).all():
-            raise ValueError(f"state = {x.tolist()}: must be 20 finite numbers (q, v in project order)")
-        q, v = x[:N_JOINTS], x[N_JOINTS:]
-        if not all(np.isfinite(float(i)) for i in tools):
-            raise ValueError(f"tool_id = {list(tools)}: must be finite tool indices")
-        tools = tuple(int(round(float(i))) for i in tools)
+        q, v, tools = _checked_inputs(x, tools)
         tool_objs = [self._tools[i] if 0 <= i < len(self._tools) else tool_by_id(i) for i in tools]
         jacs = arm_jacobian_world(q.reshape(2, N_ARM_JOINTS))  # (2, 3, 5)
         # Eq 3.1: E = q4 * (c1 s2, -s1, c1 c2), which is q4 times the translation column of eq 3.2.
         tips = self._trocar_array + q[[3, 8], None] * jacs[:, :, 3]
-        events: list[Event] = []
-        active: set[str] = set()
-        holds = list(s.holds)
-        armed = list(s.armed)
-        clips = list(s.clips)
-        divided_at = s.divided_at
-        dt = t - s.time if s.time >= 0 else 0.0
-
-        def emit(kind: str, arm: str, pos, **info) -> None:
-            events.append(Event(float(t), kind, arm, tuple(float(c) for c in pos), info))
-
-        def rising(key: str, cond: bool, hold: bool | None = None) -> bool:
-            """True when ``cond`` starts; the trigger stays latched while ``hold`` (default ``cond``)."""
-            was = key in s.active
-            if cond or (was and (cond if hold is None else hold)):
-                active.add(key)
-            return cond and not was
-
-        for i, arm in enumerate(ARMS):
-            if s.time >= 0 and tools[i] != s.tools[i]:
-                emit("tool_change", arm, tips[i], **{"from": TOOLS[s.tools[i]], "to": TOOLS[tools[i]]})
-                if holds[i] is not None:
-                    emit("release", arm, tips[i], tissue=holds[i].organ, reason="tool_change")
-                    holds[i] = None
-                armed[i] = False
-
-        # Displacement of the gallbladder group by whichever arm holds it (mean if both).
-        disp = self._displacement(tips, holds)
-
+        acc = _Sample(s, float(t))
+        self._tool_changes(acc, tips, tools)
+        disp = self._displacement(tips, acc.holds)  # by whichever arm holds the gallbladder
         wrench = np.zeros((2, 3))
         tau = np.zeros(N_JOINTS)
-        smoke, smoke_at = False, s.smoke_at
-        zone_time = s.zone_time_s
         for i, arm in enumerate(ARMS):
             tool = tool_objs[i]
             sl = slice(i * N_ARM_JOINTS, (i + 1) * N_ARM_JOINTS)
@@ -278,126 +243,243 @@ class PatientModel:
             vtip = jac @ v[sl]
             p = tips[i]
             handle = float(q[i * N_ARM_JOINTS + 4])
-            prev_handle = s.handle[i]
-            hold = holds[i]
+            hold = acc.holds[i]  # as at the start of this arm's sample (before its release)
             skip_group = self._groups.get(hold.organ) or None if hold else None
             contacts = self._contacts(p, tool, disp, skip_group, hold.organ if hold else None)
-            f = np.zeros(3)
-            for c in self._union_by_group(contacts):
-                tissue = self.scene.organs[c.organ].tissue
-                f += contact_force(c.d, c.n, vtip, tool.tip_radius_m, tissue.stiffness_n_per_m,
-                                   tissue.damping_ns_per_m)
-            f_contact = saturate(f, cfg.force_limit_n)
-            if hold is not None:
-                tissue = self.scene.organs[hold.organ].tissue
-                f += hold_force(p, hold.anchor, vtip, tissue.hold_stiffness_n_per_m, tissue.damping_ns_per_m)
-            f = saturate(f, cfg.force_limit_n)
+            f, f_contact = self._tip_force(p, vtip, tool, contacts, hold)
             wrench[i] = f
             tau[sl] = jac.T @ f
             touching = [c for c in contacts if c.delta > 0]
             deepest = max(touching, key=lambda c: c.delta) if touching else None
-
-            # Grasp and release.
             if tool.action == "grasp":
-                if hold is None:
-                    # A closing stroke: armed while open; below the threshold the jaws take hold as
-                    # soon as they bite into tissue while still closing; a finished stroke disarms.
-                    if handle >= cfg.grasp_close_rad:
-                        armed[i] = True
-                    elif armed[i]:
-                        near = [c for c in contacts if self.scene.organs[c.organ].tissue.graspable
-                                and c.delta >= cfg.grasp_bite_m]
-                        if handle >= prev_handle:
-                            armed[i] = False
-                        elif near:
-                            c = min(near, key=lambda c: c.d)
-                            holds[i] = Hold(c.organ, p.copy())
-                            armed[i] = False
-                            emit("grasp", arm, p, tissue=c.organ)
-                else:
-                    pulled = _norm3(p - hold.anchor)
-                    if handle > cfg.release_open_rad or pulled > cfg.slip_m:
-                        reason = "open" if handle > cfg.release_open_rad else "slip"
-                        emit("release", arm, p, tissue=hold.organ, reason=reason)
-                        holds[i] = None
-
-            # Cautery with the footswitch.
+                self._grasp_release(acc, i, p, handle, s.handle[i], hold, contacts)
             if tool.action == "cautery":
-                in_zone = _norm3(p - self.zone_centre) <= self.zone_radius
-                near_zone = _norm3(p - self.zone_centre) <= 1.2 * self.zone_radius
-                if rising(f"cautery:{arm}", footswitch and in_zone, footswitch and near_zone):
-                    emit("cautery", arm, p, zone_time_s=zone_time)
-                if rising(f"cautery_outside:{arm}", footswitch and not in_zone):
-                    emit("cautery_outside", arm, p, tissue=deepest.organ if deepest else "")
-                if footswitch and in_zone and f"cautery:{arm}" in s.active:
-                    zone_time += dt  # time burnt in the zone since the previous sample
-                if footswitch and (in_zone or deepest is not None):
-                    smoke, smoke_at = True, p.copy()
-
-            # Clip and cut: arm by opening, act on closing.
+                self._cautery(acc, arm, p, footswitch, deepest)
             if tool.action in ("clip", "cut"):
-                open_rad = cfg.clip_open_rad if tool.action == "clip" else cfg.cut_open_rad
-                if handle > open_rad:
-                    armed[i] = True
-                elif armed[i] and handle < cfg.grasp_close_rad:
-                    armed[i] = False
-                    # The jaws: a segment from the tip back along the shaft; the duct is between
-                    # them when it passes within duct_capture_m of that segment.
-                    duct = self.duct_now(disp)
-                    shaft = p - self._trocars[i]
-                    heel = p - tool.jaw_length_m * shaft / max(_norm3(shaft), 1e-9)
-                    gap, _, s_duct = segment_segment(heel, p, duct.a, duct.b)
-                    on_duct = gap - duct.radius < cfg.duct_capture_m
-                    axis_pt = duct.a + s_duct * (duct.b - duct.a)
-                    if tool.action == "clip":
-                        if on_duct:
-                            site = min(self._clip_sites, key=lambda n: _norm3(self._clip_sites[n] - axis_pt))
-                            dist = _norm3(self._clip_sites[site] - axis_pt)
-                            clips.append(Clip(s_duct, arm, float(t)))
-                            emit("clip", arm, axis_pt, s=s_duct, site=site, site_distance_m=dist)
-                        else:
-                            emit("clip_missed", arm, p)
-                    elif on_duct:
-                        gb = sum(c.s < s_duct for c in clips)
-                        cd = sum(c.s > s_duct for c in clips)
-                        cut_d = _norm3(self._cut_site - axis_pt) if self._cut_site is not None else 0.0
-                        emit("cut", arm, axis_pt, s=s_duct, between_clips=bool(gb and cd),
-                             clips_gallbladder_side=int(gb), clips_common_side=int(cd),
-                             cut_site_distance_m=cut_d, divides=divided_at is None)
-                        if divided_at is None:
-                            divided_at = s_duct
+                self._clip_cut(acc, i, p, handle, tool, disp)
+            self._collision_bleeding(acc, arm, p, tool, footswitch, contacts, hold)
+            self._handle_bleeding(acc, arm, p, handle, tool, hold, deepest)
+            self._perfusion(acc, arm, p, f_contact, tool, deepest)
+        disp = self._displacement(tips, acc.holds)  # after this sample's releases
+        return InteractionState(
+            time=float(t), tools=tools, handle=(float(q[4]), float(q[9])), armed=tuple(acc.armed),
+            holds=tuple(acc.holds), clips=tuple(acc.clips), divided_at=acc.divided_at,
+            active=frozenset(acc.active),
+            events=s.events + tuple(acc.events) if acc.events else s.events, zone_time_s=acc.zone_time,
+            tissue_force=tau, tissue_wrench=wrench, tips=tips, q=q.copy(), displacement=disp,
+            duct_strain=self._duct_strain(disp), smoke=acc.smoke, smoke_at=acc.smoke_at,
+        )
 
-            # Bleeding and perfusion triggers.
-            traumatic = tool.sharp or tool.action == "cautery"
-            depth = cfg.collision_depth_m if traumatic else cfg.blunt_collision_depth_m
-            if tool.action == "cautery" and footswitch:
-                depth = 0.0  # an energised hook burns any vascular tissue it touches
-            for c in contacts:
-                if self.scene.organs[c.organ].tissue.vascular and (traumatic or hold is None):
-                    if rising(f"collision:{arm}:{c.organ}", c.delta > depth, c.delta > 0):
-                        emit("bleeding", arm, p - c.d * c.n, trigger="collision", tissue=c.organ)
-            in_tissue = deepest is not None or hold is not None
-            # Only jaws that hold or spread tissue tear it: scissors and clip applicator open
-            # wide around the duct by design.
-            opened = tool.action == "grasp" and handle > cfg.handle_open_threshold_rad and in_tissue
-            hyst = cfg.handle_open_threshold_rad - np.radians(5.0)
-            if rising(f"handle:{arm}", opened, tool.action == "grasp" and handle > hyst and in_tissue):
-                organ = hold.organ if hold is not None else deepest.organ
-                emit("bleeding", arm, p, trigger="handle_opening", tissue=organ)
-            pressure = contact_pressure(_norm3(f_contact), tool.tip_radius_m)
-            if rising(f"pressure:{arm}", pressure > cfg.pressure_threshold_pa and deepest is not None,
+    def _tool_changes(self, acc: _Sample, tips: np.ndarray, tools: tuple[int, int]) -> None:
+        """``tool_change`` per arm whose tool differs from the previous sample's; a held grasp is
+        released (``reason`` ``tool_change``) and the arm disarmed."""
+        s = acc.prev
+        for i, arm in enumerate(ARMS):
+            if s.time >= 0 and tools[i] != s.tools[i]:
+                acc.emit("tool_change", arm, tips[i], **{"from": TOOLS[s.tools[i]], "to": TOOLS[tools[i]]})
+                if acc.holds[i] is not None:
+                    acc.emit("release", arm, tips[i], tissue=acc.holds[i].organ, reason="tool_change")
+                    acc.holds[i] = None
+                acc.armed[i] = False
+
+    def _tip_force(self, p: np.ndarray, vtip: np.ndarray, tool: Tool, contacts: list[_Contact],
+                   hold: Hold | None) -> tuple[np.ndarray, np.ndarray]:
+        """Tissue force on one tip (N, world) and its contact part for the pressure (N).
+
+        The sum of the contact laws over the organ groups (one body per group), plus the hold's
+        spring to its anchor, saturated at ``force_limit_n``. The contact part shares its array
+        with the sum when it is not saturated (so it then includes the hold force).
+        """
+        cfg = self.config
+        f = np.zeros(3)
+        for c in self._union_by_group(contacts):
+            tissue = self.scene.organs[c.organ].tissue
+            f += contact_force(c.d, c.n, vtip, tool.tip_radius_m, tissue.stiffness_n_per_m,
+                               tissue.damping_ns_per_m)
+        f_contact = saturate(f, cfg.force_limit_n)
+        if hold is not None:
+            tissue = self.scene.organs[hold.organ].tissue
+            f += hold_force(p, hold.anchor, vtip, tissue.hold_stiffness_n_per_m, tissue.damping_ns_per_m)
+        return saturate(f, cfg.force_limit_n), f_contact
+
+    def _grasp_release(self, acc: _Sample, i: int, p: np.ndarray, handle: float, prev_handle: float,
+                       hold: Hold | None, contacts: list[_Contact]) -> None:
+        """``grasp`` / ``release`` of a grasp tool on arm ``i`` (handle angles in rad).
+
+        A closing stroke: armed while open; below ``grasp_close_rad`` the jaws take hold as soon
+        as they bite ``grasp_bite_m`` into graspable tissue while still closing; a finished stroke
+        disarms. A hold is released when opened beyond ``release_open_rad`` or pulled beyond
+        ``slip_m`` from its anchor.
+        """
+        cfg = self.config
+        arm = ARMS[i]
+        if hold is None:
+            if handle >= cfg.grasp_close_rad:
+                acc.armed[i] = True
+            elif acc.armed[i]:
+                near = [c for c in contacts if self.scene.organs[c.organ].tissue.graspable
+                        and c.delta >= cfg.grasp_bite_m]
+                if handle >= prev_handle:
+                    acc.armed[i] = False
+                elif near:
+                    c = min(near, key=lambda c: c.d)
+                    acc.holds[i] = Hold(c.organ, p.copy())
+                    acc.armed[i] = False
+                    acc.emit("grasp", arm, p, tissue=c.organ)
+        else:
+            pulled = _norm3(p - hold.anchor)
+            if handle > cfg.release_open_rad or pulled > cfg.slip_m:
+                reason = "open" if handle > cfg.release_open_rad else "slip"
+                acc.emit("release", arm, p, tissue=hold.organ, reason=reason)
+                acc.holds[i] = None
+
+    def _cautery(self, acc: _Sample, arm: str, p: np.ndarray, footswitch: bool,
+                 deepest: _Contact | None) -> None:
+        """``cautery`` (hook inside the dissection zone, latched to 1.2 zone radii) and
+        ``cautery_outside`` with the footswitch; the time burnt in the zone (s) and the smoke."""
+        in_zone = _norm3(p - self.zone_centre) <= self.zone_radius
+        near_zone = _norm3(p - self.zone_centre) <= 1.2 * self.zone_radius
+        if acc.rising(f"cautery:{arm}", footswitch and in_zone, footswitch and near_zone):
+            acc.emit("cautery", arm, p, zone_time_s=acc.zone_time)
+        if acc.rising(f"cautery_outside:{arm}", footswitch and not in_zone):
+            acc.emit("cautery_outside", arm, p, tissue=deepest.organ if deepest else "")
+        if footswitch and in_zone and f"cautery:{arm}" in acc.prev.active:
+            acc.zone_time += acc.dt  # time burnt in the zone since the previous sample
+        if footswitch and (in_zone or deepest is not None):
+            acc.smoke, acc.smoke_at = True, p.copy()
+
+    def _clip_cut(self, acc: _Sample, i: int, p: np.ndarray, handle: float, tool: Tool,
+                  disp: np.ndarray) -> None:
+        """``clip`` / ``clip_missed`` / ``cut`` on arm ``i``: armed by opening past
+        ``clip_open_rad`` / ``cut_open_rad``, acting on closing below ``grasp_close_rad`` (rad)."""
+        cfg = self.config
+        arm = ARMS[i]
+        open_rad = cfg.clip_open_rad if tool.action == "clip" else cfg.cut_open_rad
+        if handle > open_rad:
+            acc.armed[i] = True
+            return
+        if not (acc.armed[i] and handle < cfg.grasp_close_rad):
+            return
+        acc.armed[i] = False
+        on_duct, s_duct, axis_pt = self._jaws_on_duct(i, p, tool, disp)
+        if tool.action == "clip":
+            if on_duct:
+                site = min(self._clip_sites, key=lambda n: _norm3(self._clip_sites[n] - axis_pt))
+                dist = _norm3(self._clip_sites[site] - axis_pt)
+                acc.clips.append(Clip(s_duct, arm, acc.t))
+                acc.emit("clip", arm, axis_pt, s=s_duct, site=site, site_distance_m=dist)
+            else:
+                acc.emit("clip_missed", arm, p)
+        elif on_duct:
+            gb = sum(c.s < s_duct for c in acc.clips)
+            cd = sum(c.s > s_duct for c in acc.clips)
+            cut_d = _norm3(self._cut_site - axis_pt) if self._cut_site is not None else 0.0
+            acc.emit("cut", arm, axis_pt, s=s_duct, between_clips=bool(gb and cd),
+                     clips_gallbladder_side=int(gb), clips_common_side=int(cd),
+                     cut_site_distance_m=cut_d, divides=acc.divided_at is None)
+            if acc.divided_at is None:
+                acc.divided_at = s_duct
+
+    def _jaws_on_duct(self, i: int, p: np.ndarray, tool: Tool,
+                      disp: np.ndarray) -> tuple[bool, float, np.ndarray]:
+        """Whether the (stretched) duct is between the jaws of arm ``i``, where along it (0..1
+        from the gallbladder end) and its nearest axis point (world, m).
+
+        The jaws: a segment of ``jaw_length_m`` from the tip back along the shaft; the duct is
+        between them when it passes within ``duct_capture_m`` of that segment.
+        """
+        duct = self.duct_now(disp)
+        shaft = p - self._trocars[i]
+        heel = p - tool.jaw_length_m * shaft / max(_norm3(shaft), 1e-9)
+        gap, _, s_duct = segment_segment(heel, p, duct.a, duct.b)
+        on_duct = gap - duct.radius < self.config.duct_capture_m
+        return on_duct, s_duct, duct.a + s_duct * (duct.b - duct.a)
+
+    def _collision_bleeding(self, acc: _Sample, arm: str, p: np.ndarray, tool: Tool, footswitch: bool,
+                            contacts: list[_Contact], hold: Hold | None) -> None:
+        """``bleeding`` (``collision``): a tip deeper than ``collision_depth_m`` (sharp tools, hook)
+        or ``blunt_collision_depth_m`` (blunt, not while holding) in vascular tissue; the
+        energised hook at any depth. Latched while in contact."""
+        cfg = self.config
+        traumatic = tool.sharp or tool.action == "cautery"
+        depth = cfg.collision_depth_m if traumatic else cfg.blunt_collision_depth_m
+        if tool.action == "cautery" and footswitch:
+            depth = 0.0  # an energised hook burns any vascular tissue it touches
+        for c in contacts:
+            if self.scene.organs[c.organ].tissue.vascular and (traumatic or hold is None):
+                if acc.rising(f"collision:{arm}:{c.organ}", c.delta > depth, c.delta > 0):
+                    acc.emit("bleeding", arm, p - c.d * c.n, trigger="collision", tissue=c.organ)
+
+    def _handle_bleeding(self, acc: _Sample, arm: str, p: np.ndarray, handle: float, tool: Tool,
+                         hold: Hold | None, deepest: _Contact | None) -> None:
+        """``bleeding`` (``handle_opening``): a grasp tool's handle opened beyond
+        ``handle_open_threshold_rad`` with the jaws in tissue (5 degrees of hysteresis).
+
+        Only jaws that hold or spread tissue tear it: scissors and clip applicator open wide
+        around the duct by design.
+        """
+        cfg = self.config
+        in_tissue = deepest is not None or hold is not None
+        opened = tool.action == "grasp" and handle > cfg.handle_open_threshold_rad and in_tissue
+        hyst = cfg.handle_open_threshold_rad - np.radians(5.0)
+        if acc.rising(f"handle:{arm}", opened, tool.action == "grasp" and handle > hyst and in_tissue):
+            organ = hold.organ if hold is not None else deepest.organ
+            acc.emit("bleeding", arm, p, trigger="handle_opening", tissue=organ)
+
+    def _perfusion(self, acc: _Sample, arm: str, p: np.ndarray, f_contact: np.ndarray, tool: Tool,
+                   deepest: _Contact | None) -> None:
+        """``perfusion``: the contact pressure (Pa, force over the tip's cross-section) beyond
+        ``pressure_threshold_pa`` while touching; re-armed below half of it."""
+        cfg = self.config
+        pressure = contact_pressure(_norm3(f_contact), tool.tip_radius_m)
+        if acc.rising(f"pressure:{arm}", pressure > cfg.pressure_threshold_pa and deepest is not None,
                       pressure > 0.5 * cfg.pressure_threshold_pa):
-                emit("perfusion", arm, p - deepest.d * deepest.n, trigger="pressure",
+            acc.emit("perfusion", arm, p - deepest.d * deepest.n, trigger="pressure",
                      tissue=deepest.organ, pressure_pa=pressure)
 
-        disp = self._displacement(tips, holds)  # after this sample's releases
+    def _duct_strain(self, disp: np.ndarray) -> float:
+        """Axial strain (1) of the cystic duct stretched by the gallbladder's ``disp`` (m)."""
         duct = self.duct_now(disp)
         length0 = _norm3(self.duct0.b - self.duct0.a)
-        strain = _norm3(duct.b - duct.a) / length0 - 1.0
-        return InteractionState(
-            time=float(t), tools=tools, handle=(float(q[4]), float(q[9])), armed=tuple(armed),
-            holds=tuple(holds), clips=tuple(clips), divided_at=divided_at, active=frozenset(active),
-            events=s.events + tuple(events) if events else s.events, zone_time_s=zone_time,
-            tissue_force=tau, tissue_wrench=wrench, tips=tips, q=q.copy(), displacement=disp,
-            duct_strain=strain, smoke=smoke, smoke_at=smoke_at,
-        )
+        return _norm3(duct.b - duct.a) / length0 - 1.0
+
+
+def _checked_inputs(x: np.ndarray, tools) -> tuple[np.ndarray, np.ndarray, tuple[int, ...]]:
+    """Joint positions and velocities (10 + 10, project order) and the rounded tool indices;
+    ``ValueError`` for a state that is not 20 finite numbers or a tool index that is not finite."""
+    x = np.asarray(x, float)
+    if x.shape != (2 * N_JOINTS,) or not np.isfinite(x).all():
+        raise ValueError(f"state = {x.tolist()}: must be 20 finite numbers (q, v in project order)")
+    if not all(np.isfinite(float(i)) for i in tools):
+        raise ValueError(f"tool_id = {list(tools)}: must be finite tool indices")
+    return x[:N_JOINTS], x[N_JOINTS:], tuple(int(round(float(i))) for i in tools)
+
+
+class _Sample:
+    """What one sample builds from the previous state ``prev``: its events and the triggers
+    latched this sample (``active``), and working copies of holds, arming, clips, division,
+    zone time (s) and smoke. Local to one :meth:`PatientModel.update` call."""
+
+    def __init__(self, prev: InteractionState, t: float):
+        self.prev = prev
+        self.t = t
+        self.dt = t - prev.time if prev.time >= 0 else 0.0
+        self.events: list[Event] = []
+        self.active: set[str] = set()
+        self.holds = list(prev.holds)
+        self.armed = list(prev.armed)
+        self.clips = list(prev.clips)
+        self.divided_at = prev.divided_at
+        self.zone_time = prev.zone_time_s
+        self.smoke, self.smoke_at = False, prev.smoke_at
+
+    def emit(self, kind: str, arm: str, pos, **info) -> None:
+        """Append an event at this sample's time (``pos`` world, m)."""
+        self.events.append(Event(self.t, kind, arm, tuple(float(c) for c in pos), info))
+
+    def rising(self, key: str, cond: bool, hold: bool | None = None) -> bool:
+        """True when ``cond`` starts; the trigger stays latched while ``hold`` (default ``cond``)."""
+        was = key in self.prev.active
+        if cond or (was and (cond if hold is None else hold)):
+            self.active.add(key)
+        return cond and not was
