@@ -231,7 +231,7 @@ class PatientModel:
         jacs = arm_jacobian_world(q.reshape(2, N_ARM_JOINTS))  # (2, 3, 5)
         # Eq 3.1: E = q4 * (c1 s2, -s1, c1 c2), which is q4 times the translation column of eq 3.2.
         tips = self._trocar_array + q[[3, 8], None] * jacs[:, :, 3]
-        acc = _Sample(s, float(t))
+        acc = _Sample(s, t)
         self._tool_changes(acc, tips, tools)
         disp = self._displacement(tips, acc.holds)  # by whichever arm holds the gallbladder
         wrench = np.zeros((2, 3))
@@ -462,8 +462,8 @@ class _Sample:
 
     def __init__(self, prev: InteractionState, t: float):
         self.prev = prev
-        self.t = t
-        self.dt = t - prev.time if prev.time >= 0 else 0.0
+        self.t = float(t)
+        self.dt = t - prev.time if prev.time >= 0 else 0.0  # keeps the type of ``t``
         self.events: list[Event] = []
         self.active: set[str] = set()
         self.holds = list(prev.holds)
