@@ -106,12 +106,21 @@ def test_tracking_against_the_emulator_matches_the_in_process_run(scenario, emul
     # can lose periods to other processes; the typical figure under load is the benchmark's. One
     # stall beyond the 20 ms bound faults a run (correctly: see the fault tests), so a faulted run
     # is one of the three as well.
-    runs = []
-    for attempt in range(3):
-        run = _device_run(emulator, key_file, tmp_path / f"run{attempt}.h5", capsys, duration)
-        runs.append(run)
-        if not run["link"]["faults"] and np.mean(list(run["tip_rms_mm"].values())) <= 1.25 * rms_ref:
-            break
+    # A run ends where the reference ends, and a replay starts only from the reference's start pose,
+    # so each further run gets an emulator of its own (started at that pose).
+    runs, spares = [], []
+    try:
+        for attempt in range(3):
+            emu = emulator if attempt == 0 else Emulator(key_file)
+            if attempt:
+                spares.append(emu)
+            run = _device_run(emu, key_file, tmp_path / f"run{attempt}.h5", capsys, duration)
+            runs.append(run)
+            if not run["link"]["faults"] and np.mean(list(run["tip_rms_mm"].values())) <= 1.25 * rms_ref:
+                break
+    finally:
+        for emu in spares:
+            emu.stop()
     clean = [r for r in runs if not r["link"]["faults"]]
     assert clean, [r["link"] for r in runs]
     dev = min(clean, key=lambda r: np.mean(list(r["tip_rms_mm"].values())))
