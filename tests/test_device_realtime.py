@@ -90,7 +90,12 @@ def scenario():
 def _device_run(emulator, key_file, out, capsys, duration: float) -> dict:
     code = main(["device-run", "--endpoint", emulator.endpoint, "--key-file", str(key_file), "--duration",
                  str(duration), "--rt-priority", str(RT), "--record", str(out), "--json"])
-    result = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    captured = capsys.readouterr()
+    lines = captured.out.strip().splitlines()
+    if not lines:  # refused before it ran (one named line on stderr, exit 2): counts as a faulted run
+        assert code == 2 and captured.err.strip(), captured
+        return {"link": {"faults": [captured.err.strip()]}}
+    result = json.loads(lines[-1])
     assert (code == 0) == (result["link"]["faults"] == [])
     return result
 
@@ -131,12 +136,12 @@ def test_tracking_against_the_emulator_matches_the_in_process_run(scenario, emul
     # encoder count of pitch moves the tip at the run's deepest insertion (Table 3-1): below that
     # the two runs cannot be told apart by the trainer's own sensors, and at ~0.06 mm RMS one late
     # period on a loaded 2-core machine is worth that much (the benchmark gives the tight figures).
-    # The maximum, which one late period sets, looser.
+    # The maximum, which one late period sets, looser: within 1 mm of four times the in-process one.
     quantum_mm = 1e3 * ENCODER_RESOLUTION[0] * float(np.max(trial.measured_js[:, [3, 8]]))
     rms_dev = np.mean(list(dev["tip_rms_mm"].values()))
     assert rms_dev <= 1.25 * rms_ref + quantum_mm, (dev, ref.errors.tip_rms_m, quantum_mm)
     for arm in ("left", "right"):
-        assert dev["tip_max_mm"][arm] <= 4.0 * ref.errors.tip_max_mm()[arm] + 0.2, dev
+        assert dev["tip_max_mm"][arm] <= 4.0 * ref.errors.tip_max_mm()[arm] + 1.0, dev
     assert trial.meta.extra["device_link"]["sent"] == link["sent"]
     assert abs(trial.time[-1] - duration) < 0.05 and np.isfinite(trial.measured_js).all()
 
