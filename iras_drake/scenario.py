@@ -163,6 +163,17 @@ class Acquisition:
 
 
 @dataclass
+class EstimatorChoice:
+    """The training loop's online intention estimator: ``kind`` ``stacked_hmm`` (the thesis'
+    stacked HMM, 5.1-5.2; ``mode.recognizer`` a folder of ``StackedHMM.save``) or ``segmental``
+    (the causal segmental recogniser; ``mode.recognizer`` the ``.npz`` of a model fitted with
+    ``causal=True`` on the ``subtask`` labels, e.g. ``iras recognize --dataset DIR --labels subtask
+    --online --out FILE``; see docs/architecture.md, "Real recordings and recognition")."""
+
+    kind: Literal["stacked_hmm", "segmental"] = "stacked_hmm"
+
+
+@dataclass
 class Training:
     """The training loop (6.1.2): both controllers behind a phase switch, the online intention
     estimator and the intention-aware cue.
@@ -173,7 +184,8 @@ class Training:
     ``force_subtask`` >= 0 the estimator is replaced by a constant posterior on that subtask
     (to test wrong recognition). ``min_confidence``: the subtask posterior below which no cue is
     given. ``estimator_rate_hz``: the data rate the estimator runs at (thesis: 42 Hz).
-    ``phase``: the phase a fresh context starts in (see :data:`PHASES`).
+    ``phase``: the phase a fresh context starts in (see :data:`PHASES`). ``estimator``: which
+    online estimator reads ``recognizer`` (:class:`EstimatorChoice`; default the stacked HMM).
     """
 
     kind: Literal["training"] = "training"
@@ -183,6 +195,7 @@ class Training:
     min_confidence: float = 0.6
     estimator_rate_hz: float = 42.0
     phase: Literal["familiarisation", "guided", "practice", "test"] = "practice"
+    estimator: EstimatorChoice = field(default_factory=EstimatorChoice)
 
     def __post_init__(self) -> None:
         check(bool(self.skill_model), "mode.skill_model", self.skill_model, "a model folder is required")

@@ -163,7 +163,8 @@ def test_causal_variant_online_equals_batch_and_uses_only_the_past(small):
     cfg = SegmentalConfig(causal=True, emission_weights=(0.5,), inner_folds=2)
     model = SegmentalRecognizer(cfg, names).fit(rt[2:])
     t = rt[0]
-    batch = model.predict(t)
+    batch = model._decode(model.decoder, model.clf, t, model.notes.emission_weight)  # inner-CV path
+    assert np.array_equal(model.predict(t), batch)  # predict steps CausalRecognizer
     est = CausalRecognizer(model, t.rate_hz)
     online = np.array([est.step_features(x) for x in t.features])
     assert np.array_equal(online, batch)

@@ -166,6 +166,7 @@ def trainee_plan(cfg: SessionConfig, index: int, own=None):
 def learn_models(cfg: SessionConfig, experts, out: Path) -> tuple[str, str]:
     """Skill model and recogniser folders: the given ones, or learned from the expert now."""
     from iras_drake.learning.pipeline import SkillModel, fit_skill
+    from iras_drake.scenario import load_scenario, scenarios_dir
 
     models = out / "models"
     skill_path = cfg.skill_model
@@ -179,6 +180,10 @@ def learn_models(cfg: SessionConfig, experts, out: Path) -> tuple[str, str]:
             fit_skill(experts).save(skill_path)
     from iras_drake.recognition.stacked import StackedHMM
 
+    sc_path = cfg.scenario or scenarios_dir() / "training_session.yaml"
+    mode = load_scenario(sc_path).mode
+    if getattr(getattr(mode, "estimator", None), "kind", "") == "segmental":  # the scenario's model
+        return skill_path, cfg.recognizer or mode.recognizer  # checked when the Diagram is built
     rec_path = cfg.recognizer or str(default_recognizer_path())
     if not model_exists(rec_path):
         rec_path = str(models / "recognizer")

@@ -77,7 +77,8 @@ def instrument_kinematics(trial: Trial) -> dict[str, np.ndarray]:
     """Per-arm ``pos (N, 2, 3)``, ``rot (N, 2, 3, 3)``, ``vel``, ``angvel (N, 2, 3)``, ``grip (N, 2)``.
 
     From the recorded patient-side blocks when the trial has them (imported recordings), else from
-    the trainer's tool-tip poses (``measured_cp``) and grasp joints, velocities by differences.
+    the trainer's tool-tip poses (``measured_cp``) and grasp joints, velocities by backward
+    differences (0 at the first frame).
     """
     n = trial.n_frames
     dt = 1.0 / float(trial.meta.rate_hz)
@@ -100,9 +101,10 @@ def instrument_kinematics(trial: Trial) -> dict[str, np.ndarray]:
 
 
 def _backward_diff(x: np.ndarray, dt: float) -> np.ndarray:
-    """``(x[t] - x[t-1]) / dt`` with the first frame's rate taken from the second."""
+    """``(x[t] - x[t-1]) / dt``; 0 at the first frame (nothing before it), so the online stream
+    (:meth:`iras_drake.recognition.online.CausalRecognizer.step_joints`) computes the same."""
     d = np.diff(x, axis=0) / dt
-    return np.concatenate([d[:1], d], axis=0)
+    return np.concatenate([np.zeros_like(d[:1]), d], axis=0)
 
 
 def trial_features(trial: Trial) -> np.ndarray:

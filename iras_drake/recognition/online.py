@@ -224,10 +224,18 @@ class CausalRecognizer:
     """The causal variant of :class:`iras_drake.recognition.segmental.SegmentalRecognizer`, one
     frame at a time: set-up-invariant features, running normalisation, past-only context means,
     window posteriors, and the grammar/duration decoder's scaled forward filter. A model fitted
-    with ``causal=True`` gives the same labels here as its batch ``predict`` (tested).
+    with ``causal=True`` gives the same labels here as its batch ``predict`` (which runs this
+    class: the law the Diagram's segmental estimator wraps).
 
     ``step(pos (2, 3), rot (2, 3, 3), vel (2, 3), angvel (2, 3), grip (2,))`` (SI, the recording's
-    frame) returns the label index decided at this frame.
+    frame) returns the label index decided at this frame; ``step_joints(q10)`` does the same from
+    the trainer's 10 joint positions (tool-tip poses by the forward kinematics, eq 3.1, velocities
+    by backward differences at the data rate, as
+    :func:`~iras_drake.recognition.kinematic.instrument_kinematics` computes them for a trainer
+    trial). After each call: :attr:`label`, :attr:`posterior` (over the decoder's classes, in the
+    order of ``model.decoder.classes``) and :attr:`fault` (the last frame was NaN/inf: it was
+    skipped and the estimate held). :meth:`get_state` / :meth:`set_state`
+    move the whole run state in and out (a Drake abstract state).
     """
 
     def __init__(self, model, rate_hz: float):
@@ -235,6 +243,8 @@ class CausalRecognizer:
 
         if not model.config.causal:
             raise ValueError("CausalRecognizer needs a model fitted with causal=True")
+        if not (np.isfinite(rate_hz) and rate_hz > 0):
+            raise ValueError(f"rate_hz = {rate_hz!r}: must be a finite number > 0")
         self.model = model
         self.rate_hz = float(rate_hz)
         self._K = K
@@ -245,6 +255,7 @@ class CausalRecognizer:
         col = {int(c): i for i, c in enumerate(clf["classes"])}
         self._cols = np.array([col[int(c)] for c in dec.classes])
         self.weight = float(model.notes.emission_weight)
+        self.classes = np.asarray(dec.classes, int)
         self.reset()
 
     def reset(self) -> None:
@@ -258,6 +269,27 @@ class CausalRecognizer:
         self.total = np.zeros(self._K.N_FEATURES)
         self.alpha = None
         self.label = -1
+        self.posterior = np.full(len(self.classes), 1.0 / len(self.classes))
+        self.fault = False
+        self.prev_pose = None
+
+    #: What changes from frame to frame (the normaliser's ``n``, ``mean``, ``m2`` besides).
+    _STATE = ("t", "first", "prev_grip", "csum", "total", "alpha", "label", "posterior", "fault",
+              "prev_pose")
+
+    def get_state(self) -> dict:
+        """Everything :meth:`reset` sets, as copies: the recogniser is then a pure function of
+        (state, frame)."""
+        out = {k: _deep_copy(getattr(self, k)) for k in self._STATE}
+        out["norm"] = (self.norm.n, self.norm.mean.copy(), self.norm.m2.copy())
+        return out
+
+    def set_state(self, state: dict) -> None:
+        """Restore :meth:`get_state`'s value (copied in)."""
+        for k in self._STATE:
+            setattr(self, k, _deep_copy(state[k]))
+        n, mean, m2 = state["norm"]
+        self.norm.n, self.norm.mean, self.norm.m2 = float(n), np.array(mean, float), np.array(m2, float)
 
     def _features(self, pos, rot, vel, angvel, grip) -> np.ndarray:
         K = self._K
@@ -273,15 +305,42 @@ class CausalRecognizer:
         self.prev_grip = grip.copy()
         return x
 
+    def step_joints(self, q10: np.ndarray) -> int:
+        """Advance one frame from the trainer's 10 joint positions (project order); a NaN/inf
+        frame is skipped (estimate held, :attr:`fault` raised)."""
+        from iras_drake.trainer.kinematics import tip_pose_world
+
+        q10 = np.asarray(q10, float)
+        if q10.shape != (10,) or not np.all(np.isfinite(q10)):
+            self.fault = True
+            return self.label
+        pose = tip_pose_world(q10)  # (2, 4, 4)
+        pos, rot = pose[:, :3, 3], pose[:, :3, :3]
+        if self.prev_pose is None:
+            vel = angvel = np.zeros((2, 3))
+        else:
+            vel = (pos - self.prev_pose[0]) * self.rate_hz
+            w = np.einsum("aij,akj->aik", (rot - self.prev_pose[1]) * self.rate_hz, rot)
+            angvel = 0.5 * np.stack([w[:, 2, 1] - w[:, 1, 2], w[:, 0, 2] - w[:, 2, 0],
+                                     w[:, 1, 0] - w[:, 0, 1]], axis=-1)
+        self.prev_pose = (pos, rot)
+        return self.step(pos, rot, vel, angvel, q10[[4, 9]])
+
     def step(self, pos, rot, vel, angvel, grip) -> int:
         """Advance one frame; the label index decided now (past frames only)."""
-        x = self._features(np.asarray(pos, float), np.asarray(rot, float), np.asarray(vel, float),
-                           np.asarray(angvel, float), np.asarray(grip, float))
-        return self.step_features(x)
+        args = [np.asarray(a, float) for a in (pos, rot, vel, angvel, grip)]
+        if not all(np.all(np.isfinite(a)) for a in args):
+            self.fault = True
+            return self.label
+        return self.step_features(self._features(*args))
 
     def step_features(self, x: np.ndarray) -> int:
         """Advance one frame given its raw features ``(39,)``; the label index decided now."""
-        z = self.norm.step(np.asarray(x, float))
+        x = np.asarray(x, float)
+        if not np.all(np.isfinite(x)):
+            self.fault = True
+            return self.label
+        z = self.norm.step(x)
         t = self.t
         self.total = self.total + z
         self.csum[t % self.depth] = self.total  # cumulative sum through frame t
@@ -300,7 +359,48 @@ class CausalRecognizer:
         v = le + np.log(np.maximum(prior, 1e-300))
         v = np.exp(v - v.max())
         self.alpha = v / v.sum()
-        post = np.bincount(dec.owner, weights=self.alpha, minlength=len(dec.classes))
-        self.label = int(dec.classes[int(np.argmax(post))])
+        self.posterior = np.bincount(dec.owner, weights=self.alpha, minlength=len(dec.classes))
+        self.label = int(dec.classes[int(np.argmax(self.posterior))])
+        self.fault = False
         self.t += 1
         return self.label
+
+    def run_features(self, x: np.ndarray) -> np.ndarray:
+        """Labels ``(N,)`` of a whole trial's raw features ``(N, 39)``, frame by frame from a fresh
+        start (what the Diagram's estimator decides on that stream)."""
+        self.reset()
+        return np.array([self.step_features(f) for f in np.asarray(x, float)], int)
+
+
+def _deep_copy(v):
+    if isinstance(v, tuple):
+        return tuple(_copy(a) for a in v)
+    return _copy(v)
+
+
+def subtask_columns(model, subtask_names: tuple[str, ...], where: str = "mode.recognizer",
+                    file=None) -> np.ndarray:
+    """Which of a segmental model's decoder classes is each of the cue's subtasks: positions
+    ``(S,)`` into ``model.decoder.classes`` (matched by name).
+
+    The model must recognise the subtask layer (its saved ``info["labels"]``, when recorded, is
+    ``"subtask"``) and decode every one of ``subtask_names``; otherwise a :class:`ModelError`
+    naming what is missing. Labels of the model that are no subtask of the cue keep their share
+    of the posterior (no cue while they win).
+    """
+    from iras_drake.errors import ModelError
+
+    layer = (getattr(model, "info", None) or {}).get("labels")
+    if layer is not None and layer != "subtask":
+        raise ModelError(f"the segmental model recognises {layer!r} labels; the cue selects subtasks, so "
+                         "the model must be fitted on the 'subtask' layer", file=file, field=where,
+                         value=layer)
+    names = [model._name(int(c)) for c in model.decoder.classes]
+    missing = [s for s in subtask_names if s not in names]
+    if missing:
+        backed = sorted(set(missing) & set(model.notes.backed_off))
+        raise ModelError(f"the segmental model's labels {names} cannot drive the scenario's subtasks "
+                         f"{list(subtask_names)}: missing {missing}"
+                         + (f" (backed off in training: {backed})" if backed else ""),
+                         file=file, field=where, value=list(subtask_names))
+    return np.array([names.index(s) for s in subtask_names], int)

@@ -304,3 +304,47 @@ def run_dataset(trials: list, layer: str, split: str, config: SegmentalConfig | 
         out[task] = {s: run_stream(rt, names, split, cfg, seed, progress, n_jobs=n_jobs)
                      for s, rt in streams.items()}
     return {"tasks": out, "notes": notes}
+
+
+def fit_layer_model(trials: list, layer: str, config: SegmentalConfig | None = None,
+                    info: dict | None = None) -> SegmentalRecognizer:
+    """One :class:`SegmentalRecognizer` on every trial of one task, on ``layer``'s labels (one
+    label per frame); the model records the layer in ``info["labels"]`` (the online estimator
+    maps a ``subtask`` model's labels onto the cue's subtasks by name)."""
+    streams, names, _ = label_streams(trials, layer)
+    if "frame" not in streams:
+        raise DatasetError(f"the {layer!r} labels are per arm; one model per frame needs one label "
+                           "per frame", field="labels", value=layer)
+    tasks = sorted({str(t.meta.task) for t in trials})
+    if len(tasks) != 1:
+        raise DatasetError("trials of several tasks: fit one model per task", field="task", value=tasks)
+    model = SegmentalRecognizer(config or SegmentalConfig(), names).fit(streams["frame"])
+    model.info = {"labels": layer, "task": tasks[0], **(info or {})}
+    return model
+
+
+def default_segmental_path() -> Path:
+    """The causal segmental subtask recogniser shipped for the training loop
+    (``models/recognizer/cholecystectomy_segmental.npz``)."""
+    from iras_drake.conventions import models_dir
+
+    return models_dir() / "recognizer" / "cholecystectomy_segmental.npz"
+
+
+def train_default_segmental(path: str | Path | None = None, n_trainee_trials: int = 24,
+                            seed: int = 0) -> Path:
+    """Fit the shipped causal segmental recogniser on the built-in cholecystectomy expert and
+    ``n_trainee_trials`` random trainee trials (subtask labels, 42 Hz) and save it at ``path``."""
+    from iras_drake.data.synthetic import cohort
+
+    experts = list(cohort("cholecystectomy_expert"))
+    trainees = cohort("cholecystectomy_trainees")
+    pick = np.random.default_rng(seed).permutation(len(trainees))[:n_trainee_trials]
+    trials = experts + [trainees[int(i)] for i in sorted(pick)]
+    from iras_drake.threads import pinned
+
+    with pinned():
+        model = fit_layer_model(trials, "subtask", SegmentalConfig(causal=True, seed=seed),
+                                info={"trained_on": f"cholecystectomy_expert + {len(pick)} trainee trials "
+                                                    f"(seed {seed})"})
+    return model.save(path or default_segmental_path())

@@ -255,6 +255,10 @@ class SegmentalRecognizer:
         self.config = config or SegmentalConfig()
         self.label_names = tuple(label_names)
         self.notes = FitNotes()
+        #: the training trials' data rate, Hz (durations of the decoder are counted in its frames)
+        self.rate_hz: float | None = None
+        #: what the saved file recorded about the model (e.g. ``labels``: the label layer)
+        self.info: dict = {}
 
     # -- pieces --
 
@@ -358,6 +362,8 @@ class SegmentalRecognizer:
             self._prior_var = np.mean([np.var(t.features, axis=0) for t in trials], axis=0)
             self._prior_var = np.where(self._prior_var > 1e-12, self._prior_var, 1.0)
         self._fits = [0, 0]
+        rates = sorted({float(t.rate_hz) for t in trials})
+        self.rate_hz = rates[0] if len(rates) == 1 else None
         classes, rare = self._trainable(trials)
         if len(classes) < 2:
             raise DatasetError(f"only {len(classes)} label(s) with >= {cfg.min_train_frames} training "
@@ -400,7 +406,14 @@ class SegmentalRecognizer:
         return self
 
     def predict(self, trial: RecTrial) -> np.ndarray:
-        """Label per frame ``(N,)`` (global label indices)."""
+        """Label per frame ``(N,)`` (global label indices). The causal variant steps
+        :class:`iras_drake.recognition.online.CausalRecognizer` through the trial frame by frame:
+        the same law the Diagram's segmental estimator runs (its batch filter, equal, serves the
+        inner cross-validation)."""
+        if self.config.causal:
+            from iras_drake.recognition.online import CausalRecognizer
+
+            return CausalRecognizer(self, trial.rate_hz).run_features(trial.features)
         return self._decode(self.decoder, self.clf, trial, self.notes.emission_weight)
 
     # -- saved form --
@@ -411,7 +424,8 @@ class SegmentalRecognizer:
         path = path if path.suffix == ".npz" else path.with_name(path.name + ".npz")
         header = {"schema": SCHEMA, "schema_version": SCHEMA_VERSION, "config": asdict(self.config),
                   "label_names": list(self.label_names), "emission_weight": self.notes.emission_weight,
-                  "backed_off": self.notes.backed_off, "info": info or {}}
+                  "backed_off": self.notes.backed_off, "rate_hz": self.rate_hz,
+                  "info": {**self.info, **(info or {})}}
         arrays = {f"clf/{k}": np.asarray(v) for k, v in self.clf.items()}
         arrays.update({f"dec/{k}": v for k, v in self.decoder.arrays().items()})
         if self._prior_var is not None:
@@ -444,6 +458,8 @@ class SegmentalRecognizer:
         m.decoder = GrammarDecoder(dec["classes"], dec["start"], dec["trans"], dec["stages"], dec["stay"])
         m._prior_var = d.get("prior_var")
         m.notes = FitNotes(emission_weight=float(header["emission_weight"]), backed_off=header["backed_off"])
+        m.rate_hz = None if header.get("rate_hz") is None else float(header["rate_hz"])
+        m.info = dict(header.get("info") or {})
         return m
 
 

@@ -23,6 +23,19 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 
+def declare_estimator_ports(system: LeafSystem, n_sub: int) -> tuple:
+    """The ports every online intention estimator has (module docstring): input ``state`` (20)
+    and the discrete states behind ``primitive`` (2), ``subtask_posterior`` (``n_sub``, uniform),
+    ``subtask`` (1) and ``estimator_fault`` (1); returns (input port, the four state indices)."""
+    port = system.DeclareVectorInputPort("state", BasicVector(20))
+    g = (system.DeclareDiscreteState(np.array([-1.0, -1.0])),
+         system.DeclareDiscreteState(np.full(n_sub, 1.0 / n_sub)),
+         system.DeclareDiscreteState(np.array([-1.0])), system.DeclareDiscreteState(np.array([0.0])))
+    for name, i in zip(("primitive", "subtask_posterior", "subtask", "estimator_fault"), g, strict=True):
+        system.DeclareStateOutputPort(name, i)
+    return (port, *g)
+
+
 class IntentionEstimator(LeafSystem):
     """Thin adapter around :class:`~iras_drake.recognition.online.OnlineEstimator`."""
 
@@ -36,15 +49,8 @@ class IntentionEstimator(LeafSystem):
         self._est = OnlineEstimator(model, rate_hz)
         n_sub = max(self._est.n_sub, 1)
         self._n_sub = n_sub
-        self._state_port = self.DeclareVectorInputPort("state", BasicVector(20))
-        self._g_prim = self.DeclareDiscreteState(np.array([-1.0, -1.0]))
-        self._g_post = self.DeclareDiscreteState(np.full(n_sub, 1.0 / n_sub))
-        self._g_sub = self.DeclareDiscreteState(np.array([-1.0]))
-        self._g_fault = self.DeclareDiscreteState(np.array([0.0]))
-        self.DeclareStateOutputPort("primitive", self._g_prim)
-        self.DeclareStateOutputPort("subtask_posterior", self._g_post)
-        self.DeclareStateOutputPort("subtask", self._g_sub)
-        self.DeclareStateOutputPort("estimator_fault", self._g_fault)
+        self._state_port, self._g_prim, self._g_post, self._g_sub, self._g_fault = declare_estimator_ports(
+            self, n_sub)
         self._est.reset()
         self._recursion = self.DeclareAbstractState(AbstractValue.Make(self._est.get_state()))
         self.DeclarePeriodicUnrestrictedUpdateEvent(1.0 / rate_hz, 0.0, self._update)
