@@ -3,8 +3,9 @@
 The built-in trajectory in complete guidance, controller model mismatched (robot inertias +10%,
 friction estimate 20% off), encoder quantisation on, controller at 1 kHz; once without and once
 with the user's hand. Then the real-time factor of the two-arm scenario without visualizer at
-1 kHz and with the controller at the thesis' 20 kHz, and against the same plant driven by Drake's
-C++ InverseDynamicsController, measured in the same run. Last line: one JSON object.
+1 kHz and with the controller at the thesis' 20 kHz, and against the same Diagram with the
+position controller swapped for Drake's C++ InverseDynamicsController (``cpp_rtf``), measured in
+the same run; the earlier bare-plant reference (``cpp_bare_rtf``) goes to stderr. Last line: one JSON object.
 
 Usage: python benchmarks/tracking.py [--speed-duration S]
 """
@@ -29,11 +30,12 @@ def mismatched() -> object:
     return sc
 
 
-def timed_rtf(diagram, context, duration: float) -> float:
-    """Simulated seconds per wall second of ``duration`` s of simulation (after initialisation)."""
+def timed_rtf(diagram, context, duration: float, built=None) -> float:
+    """Simulated seconds per wall second of ``duration`` s of simulation (after initialisation);
+    with ``built``, under the scenario's simulator settings (``BuiltDiagram.simulator``)."""
     from pydrake.systems.analysis import Simulator
 
-    sim = Simulator(diagram, context)
+    sim = Simulator(diagram, context) if built is None else built.simulator(context)
     sim.Initialize()
     t0 = time.perf_counter()
     sim.AdvanceTo(duration)
@@ -52,8 +54,33 @@ def ours_rtf(rate_hz: float, duration: float) -> float:
 
 
 def cpp_rtf(duration: float) -> float:
-    """The same plant (friction, 1 kHz discrete step, reference) driven by Drake's C++
-    InverseDynamicsController with the same gains, without model mismatch."""
+    """The same 3.4.1 Diagram as :func:`ours_rtf` at 1 kHz (plant, friction, encoders, force
+    sensors, supervisor, reference, loggers) with only the position controller swapped for
+    Drake's C++ InverseDynamicsController (``controller.implementation = "drake_idc"``: same
+    gains, same mismatched model; a C++ gravity compensation for the supervisor's hold)."""
+    sc = mismatched()
+    sc.hand.mode = "none"
+    sc.controller.implementation = "drake_idc"
+    # its integral is a continuous state: one fixed explicit step per plant step (the discrete sum
+    # our controller keeps), not the default error-controlled RK3, which would slow it down
+    sc.simulator.integration_scheme = "explicit_euler"
+    sc.simulator.use_error_control = False
+    sc.simulator.max_step_size = sc.plant.time_step_s
+    built = build_diagram_of(sc)
+    return timed_rtf(built.diagram, built.create_context(), duration, built)
+
+
+def build_diagram_of(sc):
+    """``build_diagram(sc)`` (imported late: the benchmark's help needs no Drake)."""
+    from iras_drake.diagram import build_diagram
+
+    return build_diagram(sc)
+
+
+def cpp_bare_rtf(duration: float) -> float:
+    """The earlier reference, kept for comparison: a bare plant (friction, 1 kHz discrete step,
+    reference) driven by Drake's C++ InverseDynamicsController with the same gains, without
+    encoders, supervisor, force sensors or model mismatch."""
     from pydrake.multibody.plant import MultibodyPlant
     from pydrake.systems.controllers import InverseDynamicsController
     from pydrake.systems.framework import DiagramBuilder
@@ -109,6 +136,8 @@ def main() -> None:
     print("real-time factors ...", file=sys.stderr, flush=True)
     rtf_1k = max(ours_rtf(1000.0, d) for _ in range(args.repeats))
     rtf_cpp = max(cpp_rtf(d) for _ in range(args.repeats))
+    print(f"bare-plant C++ reference (no encoders, supervisor): rtf {cpp_bare_rtf(d):.2f}",
+          file=sys.stderr, flush=True)
     rtf_20k = max(ours_rtf(20000.0, d / 5) for _ in range(max(1, args.repeats - 1)))
     out = {
         "tip_error_mm": {lab: r.errors.tip_max_mm() for lab, r in runs.items()},

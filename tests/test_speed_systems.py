@@ -141,3 +141,49 @@ def test_supervisor_fast_path_equals_its_full_path():
         assert fast._fast(args["cmd"], args["q"], args["v"], (1.0, 1.0), 0.0, args["bias"]) is None
     assert fast._fast(cmd, q, v, (1.0, np.nan), 0.0, bias) is None
     assert fast._fast(cmd, q, v, (1.0, 1.0), np.nan, bias) is None
+
+
+def test_supervisor_fast_path_on_the_state_vector_equals_the_full_law():
+    """The adapter's in-place all-clear path (:meth:`SupervisorLaw.fast_into`) gives bit for bit
+    what restoring the law from the state vector, stepping the full law and saving it gives, and
+    writes nothing (returns False) wherever the full law has work to do: a hand off, braking or
+    holding, an e-stop, a fault, an unhealthy monitor, a non-finite entry."""
+    from iras_drake.control.supervisor import FLAG_NAMES, SupervisorLaw
+
+    rng = np.random.default_rng(7)
+    law, full = SupervisorLaw(mode="active"), SupervisorLaw(mode="active")
+    full._fast = lambda *a: None  # the full law only
+    lo, hi = law.soft_lower, law.soft_upper
+    x = None
+    taken = {True: 0, False: 0}
+    for k in range(400):
+        u = rng.uniform(0.0, 1.0, 10)
+        if k % 3 == 0:
+            u = np.where(rng.uniform(size=10) < 0.5, 0.01 * u, 1.0 - 0.01 * u)
+        q = lo + (hi - lo) * np.clip(u, 1e-6, 1 - 1e-6)
+        v = law._fast_v * rng.uniform(-0.99, 0.99, 10)
+        cmd = rng.normal(0.0, 2.0, 10) * (3.0 if k % 7 == 0 else 1.0)
+        bias = rng.normal(0.0, 0.1, 10)
+        presence = np.array([1.0, 0.0]) if k % 50 == 10 else np.array([1.0, 1.0])
+        estop = 1.0 if k % 97 == 40 else 0.0
+        health = None if k % 11 else np.array([1.0 if k % 22 == 0 else 0.0])
+        if k % 13 == 5:
+            (cmd if k % 2 else q)[2] = np.nan
+        if x is None:
+            full.step(cmd, q, v, presence, estop, bias)
+            x = full.get_state()
+            continue
+        xf, out, flags = x.copy(), np.full(10, -7.0), np.full(len(FLAG_NAMES), -7.0)
+        ok = law.fast_into(xf, cmd, q, v, presence, estop, bias, health, out, flags)
+        full.set_state(x)
+        want = full.step(cmd, q, v, presence, estop, bias, None, health)
+        taken[ok] += 1
+        if ok:
+            np.testing.assert_array_equal(out, want)
+            np.testing.assert_array_equal(flags, full.flags)
+            np.testing.assert_array_equal(xf, full.get_state())
+        else:
+            np.testing.assert_array_equal(xf, x)
+            assert (out == -7.0).all() and (flags == -7.0).all()
+        x = full.get_state()
+    assert taken[True] > 150 and taken[False] > 30, taken

@@ -35,6 +35,11 @@ class ComputedTorqueConfig:
     joint-level inner loop at the plant's rate (Drake C++ primitives, gains
     :func:`inner_pd_gain`), and the controller at ``rate_hz`` computes only the model terms
     ``D(q) (qdd_d + Ki integral) + C v + g + damping + f_dis``.
+
+    ``implementation``: ``"eq39"`` (the project's controller); ``"drake_idc"`` swaps in Drake's
+    C++ InverseDynamicsController with the same gains and the same (mismatched) model, and a C++
+    gravity-compensation InverseDynamics for the supervisor's hold: the speed benchmark's
+    reference only (no friction estimate, no integral limit, a continuous integral state).
     """
 
     rate_hz: float = 1000.0
@@ -47,6 +52,7 @@ class ComputedTorqueConfig:
     friction_scale: float = 1.0
     friction_velocity: str = "desired"
     inner_pd: bool = False
+    implementation: str = "eq39"
 
     def __post_init__(self) -> None:
         # 10 Hz .. 100 kHz (the thesis' controller ran at 20 kHz)
@@ -66,6 +72,10 @@ class ComputedTorqueConfig:
         check_range("controller.friction_scale", self.friction_scale, 0.0, 5.0)
         check(self.friction_velocity in ("desired", "measured"), "controller.friction_velocity",
               self.friction_velocity, "must be 'desired' or 'measured'")
+        check(self.implementation in ("eq39", "drake_idc"), "controller.implementation",
+              self.implementation, "must be 'eq39' or 'drake_idc' (the speed benchmark's reference)")
+        check(not (self.inner_pd and self.implementation != "eq39"), "controller.implementation",
+              self.implementation, "the inner PD loop is composed with 'eq39' only")
 
     def gains(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Kp (1/s^2), Kd (1/s), Ki (1/s^3) for the 10 joints in project order."""

@@ -180,45 +180,78 @@ class SupervisorLaw:
     def _fast(self, command, q, v, presence, estop, bias):
         """The common case in a few array operations: all finite, hands on, no e-stop, nothing
         held, latched or braking, inside the soft limits and below the speed limits (a soft
-        wall's force is added as the full law adds it).
-
-        Written for a per-step callback (about 15 small ufuncs, none of which can overflow, so
-        :meth:`step` runs it outside ``errstate``): every test is phrased so that a NaN fails it
-        ("inside the range", not "outside"), so a non-finite q or v leaves the fast path through
-        the range tests, a non-finite command or bias through the finiteness tests.
+        wall's force is added as the full law adds it). The tests and the output are
+        :meth:`_clear_into`'s, shared with :meth:`fast_into`.
         """
         if self._q is None or bias is None:
             return None
         hold, latched, brake = self._holding, self._latched, self._brake_t
         if hold[0] or hold[1] or latched[0] or latched[1] or brake[0] or brake[1]:
             return None
-        c = np.asarray(command, dtype=float)
         q = np.asarray(q, dtype=float)
         v = np.asarray(v, dtype=float)
         b = np.asarray(bias, dtype=float)
-        p = np.asarray(presence, dtype=float)
-        n = (N_JOINTS,)
-        if c.shape != n or q.shape != n or v.shape != n or b.shape != n or p.shape != (2,):
-            return None
-        if not (p[0] > 0.5 and p[1] > 0.5 and float(estop) <= 0.5):
-            return None
-        if not (np.less_equal(np.abs(v), self._fast_v).all() and np.greater_equal(q, self.soft_lower).all()
-                and np.less_equal(q, self.soft_upper).all()):
-            return None
-        if not (np.isfinite(c).all() and np.isfinite(b).all()):
+        out, flags = np.empty(N_JOINTS), np.empty(len(FLAG_NAMES))
+        if not self._clear_into(np.asarray(command, dtype=float), q, v, b,
+                                np.asarray(presence, dtype=float), estop, out, flags):
             return None
         self._q, self._v, self._bias = q.copy(), v.copy(), b.copy()
-        flags = np.zeros(len(FLAG_NAMES))
+        self.flags = flags
+        return out
+
+    def fast_into(self, x, command, q, v, presence, estop, bias, health, out, flags) -> bool:
+        """:meth:`step` for the all-clear case, on the state vector ``x`` of :meth:`get_state`
+        (47,) in place, with no allocation (a per-step adapter's form): when ``x`` holds nothing
+        (initialised, no hold, latch or braking), ``health`` is None or healthy and
+        :meth:`_clear_into` passes, it writes the safe actuation into ``out`` (10,), the flags
+        into ``flags`` (10,), the last samples into ``x`` and returns True: exactly what
+        ``set_state(x); out = step(...); flags = self.flags; x = get_state()`` gives. Otherwise
+        it writes nothing and returns False (then take that full route). The law object's own
+        memory is not touched."""
+        if not (x[0] > 0.5) or x[31] > 0.5 or x[32] > 0.5 or x[45] > 0.5 or x[46] > 0.5 \
+                or x[43] != 0.0 or x[44] != 0.0 or bias is None:
+            return False
+        if health is not None and not _healthy(health):
+            return False
+        if not self._clear_into(command, q, v, bias, presence, estop, out, flags):
+            return False
+        n = N_JOINTS
+        x[1 : 1 + n] = q
+        x[1 + n : 1 + 2 * n] = v
+        x[1 + 2 * n : 1 + 3 * n] = bias
+        return True
+
+    def _clear_into(self, c, q, v, b, p, estop, out, flags) -> bool:
+        """The all-clear test of the fast path and its output, into ``out`` and ``flags``: False
+        (nothing written) unless every entry is finite, both hands on,
+        no e-stop, every joint inside its soft limits and below its speed limits.
+
+        Written for a per-step callback (about 15 small ufuncs, none of which can overflow, so
+        :meth:`step` runs it outside ``errstate``): every test is phrased so that a NaN fails it
+        ("inside the range", not "outside"), so a non-finite q or v leaves the fast path through
+        the range tests, a non-finite command or bias through the finiteness tests.
+        """
+        n = (N_JOINTS,)
+        if c.shape != n or q.shape != n or v.shape != n or b.shape != n or p.shape != (2,):
+            return False
+        if not (p[0] > 0.5 and p[1] > 0.5 and float(estop) <= 0.5):
+            return False
+        if not (np.less_equal(np.abs(v), self._fast_v).all() and np.greater_equal(q, self.soft_lower).all()
+                and np.less_equal(q, self.soft_upper).all()):
+            return False
+        if not (np.isfinite(c).all() and np.isfinite(b).all()):
+            return False
+        flags.fill(0.0)
         if np.greater_equal(q, self._wall_lo).all() and np.less_equal(q, self._wall_hi).all():
             total = c  # no wall near: the command alone
         else:  # inside a soft wall (e.g. the grasp resting closed): add its force, as the full law
             wall = soft_wall(q, v, self.lower, self.upper, self.wall_width, self.wall_k, self.wall_c)
             total = c + wall
             flags[8] = float(np.not_equal(wall, 0.0).any())
-        out = np.minimum(np.maximum(total, self._neg_max_effort), self.max_effort)
+        np.maximum(total, self._neg_max_effort, out=out)
+        np.minimum(out, self.max_effort, out=out)
         flags[6] = float(np.not_equal(out, total).any())
-        self.flags = flags
-        return out
+        return True
 
     def _step(self, command, q, v, presence, estop, bias, inertia) -> np.ndarray:
         fast = self._fast(command, q, v, presence, estop, bias)

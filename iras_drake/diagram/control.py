@@ -6,6 +6,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
+import numpy as np
 from pydrake.systems.framework import DiagramBuilder, InputPort, OutputPort
 
 from iras_drake.control.computed_torque import ComputedTorqueConfig
@@ -47,13 +48,62 @@ class ControllerHandles:
 def add_position_controller(builder: DiagramBuilder, config: ComputedTorqueConfig,
                             station: StationHandles, reference: ReferenceHandles,
                             friction: JointFriction, gate: bool = False) -> ControllerHandles:
-    """Computed torque (eq 3.9) tracking ``reference`` on the measured state (3.2.5, active mode)."""
+    """Computed torque (eq 3.9) tracking ``reference`` on the measured state (3.2.5, active mode);
+    ``config.implementation == "drake_idc"``: Drake's C++ controller instead
+    (:func:`add_drake_idc`, the speed benchmark's reference)."""
+    if config.implementation == "drake_idc":
+        if gate:
+            from iras_drake.errors import ConfigError
+
+            raise ConfigError("Drake's controller is the speed benchmark's reference of complete "
+                              "guidance only", field="controller.implementation", value=config.implementation)
+        return add_drake_idc(builder, config, station, reference)
     ct = builder.AddNamedSystem("controller", _maybe_gated(ComputedTorqueController, gate)(
         station.urdf, config, friction))
     builder.Connect(station.measured_state, ct.GetInputPort("measured_state"))
     builder.Connect(reference.desired_state, ct.GetInputPort("desired_state"))
     builder.Connect(reference.desired_acceleration, ct.GetInputPort("desired_acceleration"))
     return ControllerHandles(ct, ct.GetOutputPort("actuation"), ct.GetOutputPort("gravity_hold"))
+
+
+def add_drake_idc(builder: DiagramBuilder, config: ComputedTorqueConfig, station: StationHandles,
+                  reference: ReferenceHandles) -> ControllerHandles:
+    """Drake's C++ InverseDynamicsController in the position controller's place, for the speed
+    benchmark's reference: the same gains (eq 3.9's Kp, Kd, Ki) and the same model (the
+    controller's URDF model with ``inertia_scale``), on the encoders' reading, its inputs in the
+    plant's joint order through C++ permutation gains (its output is the actuation, already in
+    the actuators' order, the project's); ``gravity_hold`` from a C++ gravity-compensation
+    InverseDynamics on the same model. No friction estimate and no integral limit (the C++
+    controller has neither); its integral is a continuous state."""
+    from pydrake.systems.controllers import InverseDynamics, InverseDynamicsController
+    from pydrake.systems.primitives import MatrixGain
+
+    from iras_drake.conventions import N_JOINTS
+    from iras_drake.systems.computed_torque import make_model_plant
+
+    n = N_JOINTS
+    model, mctx, perm, _ = make_model_plant(station.urdf, config.inertia_scale)
+    kp, kd, ki = config.gains()
+    big = np.zeros((2 * n, 2 * n))
+    big[:n, :n] = big[n:, n:] = perm.T  # project order -> the model's order
+    idc = builder.AddNamedSystem("controller", InverseDynamicsController(
+        model, perm.T @ kp, perm.T @ ki, perm.T @ kd, True, mctx))
+    hold = builder.AddNamedSystem("controller_gravity", InverseDynamics(
+        model, InverseDynamics.InverseDynamicsMode.kGravityCompensation, mctx))
+    x_in = builder.AddNamedSystem("controller_state_order", MatrixGain(big))
+    xd_in = builder.AddNamedSystem("controller_desired_order", MatrixGain(big))
+    a_in = builder.AddNamedSystem("controller_acceleration_order", MatrixGain(perm.T))
+    g_out = builder.AddNamedSystem("controller_gravity_order", MatrixGain(perm))
+    builder.Connect(station.measured_state, x_in.get_input_port())
+    builder.Connect(reference.desired_state, xd_in.get_input_port())
+    builder.Connect(reference.desired_acceleration, a_in.get_input_port())
+    builder.Connect(x_in.get_output_port(), idc.get_input_port_estimated_state())
+    builder.Connect(xd_in.get_output_port(), idc.get_input_port_desired_state())
+    builder.Connect(a_in.get_output_port(), idc.get_input_port_desired_acceleration())
+    builder.Connect(x_in.get_output_port(), hold.get_input_port_estimated_state())
+    builder.Connect(hold.get_output_port_generalized_force(), g_out.get_input_port())
+    # its control output is the actuation (actuator order, the project's); the hold is generalized
+    return ControllerHandles(idc, idc.get_output_port_control(), g_out.get_output_port())
 
 
 @dataclass

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
-from pydrake.multibody.tree import BodyIndex, MultibodyForces, SpatialInertia
+from pydrake.multibody.tree import BodyIndex, JointIndex, MultibodyForces, SpatialInertia
 from pydrake.systems.framework import LeafSystem
 
 from iras_drake.control.computed_torque import ComputedTorqueConfig, pid_acceleration_into
@@ -39,9 +39,11 @@ def make_model_plant(urdf, inertia_scale: float = 1.0):
 
 class ComputedTorqueController(LeafSystem):
     """Eq 3.9: ``tau = D(q) u + C(q, v) v + g(q) + damping + f_dis``, u = reference + PID
-    (:func:`iras_drake.control.computed_torque.pid_acceleration_into`); ``D u + C v + g +
-    damping`` is one call of Drake's C++ inverse dynamics on the controller's own model
-    (``CalcInverseDynamics`` with the model's force elements).
+    (:func:`iras_drake.control.computed_torque.pid_acceleration_into`); ``D u + C v`` is
+    Drake's C++ inverse dynamics on the controller's own model (``CalcInverseDynamics`` without
+    applied forces), ``g`` its gravity forces (also the hold's output) and the damping the
+    joints' ``b v``; a model with force elements besides gravity passes them to the inverse
+    dynamics instead.
 
     Inputs ``measured_state`` (20), ``desired_state`` (20), ``desired_acceleration`` (10); outputs
     ``actuation`` (10, N*m / N) and ``gravity_hold`` (10: the model's gravity torques, for the
@@ -54,8 +56,10 @@ class ComputedTorqueController(LeafSystem):
     rate (:func:`iras_drake.control.computed_torque.inner_pd_gain`) and ``actuation`` carries the
     model terms (and the integral action) only.
 
-    Per step: three port evaluations, four C++ model calls and a dozen in-place ufuncs on
-    preallocated vectors (permutations precomputed); the scratch vectors hold no run state.
+    Per step: three port evaluations, three C++ model calls and about twenty in-place ufuncs on
+    preallocated vectors (permutations precomputed); the outputs are Drake's state output ports
+    of three discrete-state groups (actuation, error integral, gravity hold), so reading them
+    runs no Python. The scratch vectors hold no run state.
     """
 
     def __init__(self, urdf, cfg: ComputedTorqueConfig, friction: JointFriction | None = None) -> None:
@@ -79,14 +83,20 @@ class ComputedTorqueController(LeafSystem):
         self._meas = self.DeclareVectorInputPort("measured_state", 2 * n)
         self._des = self.DeclareVectorInputPort("desired_state", 2 * n)
         self._acc = self.DeclareVectorInputPort("desired_acceleration", n)
-        self._x = self.DeclareDiscreteState(3 * n)  # [actuation | error integral | gravity]
+        # three groups, so the outputs are Drake's own state output ports (no Python per step)
+        self._act = self.DeclareDiscreteState(n)  # actuation, N*m / N
+        self._int = self.DeclareDiscreteState(n)  # error integral, rad*s / m*s
+        self._grav = self.DeclareDiscreteState(n)  # gravity hold, N*m / N
         self.DeclarePeriodicDiscreteUpdateEvent(self._dt, 0.0, self._update)
-        self.DeclareVectorOutputPort("actuation", n, self._output,
-                                     prerequisites_of_calc={self.xd_ticket()})
-        self.DeclareVectorOutputPort(
-            "gravity_hold", n,
-            lambda c, o: o.SetFromVector(c.get_discrete_state(self._x).get_value()[2 * n:]),
-            prerequisites_of_calc={self.xd_ticket()})
+        self.DeclareStateOutputPort("actuation", self._act)
+        self.DeclareStateOutputPort("gravity_hold", self._grav)
+        # D u + C v + g + damping: with gravity the model's only force element, one inverse
+        # dynamics without applied forces, the gravity forces (needed for the hold anyway) and
+        # the joints' linear damping b v; otherwise the force elements' contribution.
+        plant = self._plant
+        self._damping = _velocity_damping(plant)  # plant velocity order
+        self._gravity_only = plant.num_force_elements() == 1
+        self._tau, self._gf = np.empty(n), np.empty(n)
 
     def model_inertia(self, q_project: np.ndarray) -> np.ndarray:
         """The controller model's mass-matrix diagonal at ``q_project`` (10,), kg m^2 / kg."""
@@ -104,39 +114,54 @@ class ComputedTorqueController(LeafSystem):
         """The controller's gains and model mismatch."""
         return self._cfg
 
-    def _output(self, context, output) -> None:
-        output.SetFromVector(context.get_discrete_state(self._x).get_value()[:N_JOINTS])
-
     def _update(self, context, discrete_state) -> None:
         n = N_JOINTS
         xm = self._meas.Eval(context)
         xd = self._des.Eval(context)
         ad = self._acc.Eval(context)
-        old = context.get_discrete_state(self._x).get_value()
         err, integral = self._err, self._integral
         np.subtract(xd, xm, out=err)
         np.multiply(err[:n], self._dt, out=integral)
-        np.add(integral, old[n : 2 * n], out=integral)
+        np.add(integral, context.get_discrete_state(self._int).get_value(), out=integral)
         lim = self._cfg.integral_limit
         np.minimum(integral, lim, out=integral)
         np.maximum(integral, -lim, out=integral)
         u = pid_acceleration_into(err, integral, ad, self._kpd, self._ki, self._u, self._scratch)
-        if not math.isfinite(u.sum()):  # a bad sample (NaN or inf anywhere reaches u): hold
+        if not math.isfinite(np.add.reduce(u)):  # a bad sample (NaN or inf anywhere reaches u): hold
             return
         plant, ctx = self._plant, self._ctx
-        plant.SetPositionsAndVelocities(ctx, xm[self._to_plant_x])
-        plant.CalcForceElementsContribution(ctx, self._forces)
-        tau = plant.CalcInverseDynamics(ctx, u[self._to_plant], self._forces)
-        gravity = plant.CalcGravityGeneralizedForces(ctx)
-        out = discrete_state.get_mutable_value(self._x)
-        act = out[:n]
+        xp = xm[self._to_plant_x]
+        plant.SetPositionsAndVelocities(ctx, xp)
+        gf = plant.CalcGravityGeneralizedForces(ctx)  # plant order, the forces gravity applies
+        if self._gravity_only:  # D u + C v (no applied force) - gravity force + damping b v
+            tau = self._tau
+            np.subtract(plant.CalcInverseDynamics(ctx, u[self._to_plant], self._forces), gf, out=tau)
+            np.multiply(self._damping, xp[n:], out=self._gf)
+            np.add(tau, self._gf, out=tau)
+        else:
+            plant.CalcForceElementsContribution(ctx, self._forces)
+            tau = plant.CalcInverseDynamics(ctx, u[self._to_plant], self._forces)
+        act = discrete_state.get_mutable_value(self._act)
         np.take(tau, self._to_project, out=act)
         if self._friction is not None:
             v = xd[n:] if self._use_desired_v else xm[n:]
             np.subtract(act, self._friction.torque_into(v, None, self._fric), out=act)
         np.minimum(act, self._limits, out=act)
         np.maximum(act, self._neg_limits, out=act)
-        out[n : 2 * n] = integral
-        g = out[2 * n :]
-        np.take(gravity, self._to_project, out=g)
+        discrete_state.get_mutable_value(self._int)[:] = integral
+        g = discrete_state.get_mutable_value(self._grav)
+        np.take(gf, self._to_project, out=g)
         np.negative(g, out=g)
+
+
+def _velocity_damping(plant) -> np.ndarray:
+    """Each velocity's linear joint damping (N*m*s/rad, N*s/m), plant velocity order: the
+    generalized force ``-b v`` that ``CalcForceElementsContribution`` adds for the joints."""
+    b = np.zeros(plant.num_velocities())
+    for i in range(plant.num_joints()):
+        j = plant.get_joint(JointIndex(i))
+        if j.num_velocities() == 1:
+            b[j.velocity_start()] = j.default_damping()
+        elif j.num_velocities() > 1:
+            b[j.velocity_start():j.velocity_start() + j.num_velocities()] = j.default_damping_vector()
+    return b

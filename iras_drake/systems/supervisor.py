@@ -7,6 +7,10 @@ the laser presence sensors, 1 = hand on the handle), ``estop`` (1: > 0.5 stops b
 Sampled every ``period_s``: the outputs are discrete state, held between periods (a digital
 supervisor); its memory (last finite samples, hold latch) is discrete state too. The mass-matrix
 diagonal for braking comes from the plant model.
+
+Per period the all-clear case (:meth:`~iras_drake.control.supervisor.SupervisorLaw.fast_into`)
+runs on the discrete state in place; anything else restores the law from the state, steps the
+full law and writes its state back.
 """
 
 from __future__ import annotations
@@ -52,18 +56,24 @@ class SafetySupervisor(LeafSystem):
         return self._law
 
     def _update(self, context, discrete_state) -> None:
-        self._law.set_state(context.get_discrete_state(self._x).get_value())
         x = self._state.Eval(context)
         q = x[:N_JOINTS]
+        cmd, presence, bias = self._cmd.Eval(context), self._presence.Eval(context), self._bias.Eval(context)
+        estop = float(self._estop.Eval(context)[0])
+        health = self._health.Eval(context) if self._health.HasValue(context) else None
+        # the all-clear case straight on the discrete state (the update's copy of the current one)
+        if self._law.fast_into(discrete_state.get_mutable_value(self._x), cmd, q, x[N_JOINTS:], presence,
+                               estop, bias, health, discrete_state.get_mutable_value(self._act),
+                               discrete_state.get_mutable_value(self._flags)):
+            return
+        self._law.set_state(context.get_discrete_state(self._x).get_value())
         inertia = None
         if self._model is not None:
             model = self._model
 
             def inertia():  # called off the fast path only: a non-finite q gives the default
                 return model.inertia(q) if np.isfinite(q).all() else None
-        health = self._health.Eval(context) if self._health.HasValue(context) else None
-        out = self._law.step(self._cmd.Eval(context), q, x[N_JOINTS:], self._presence.Eval(context),
-                             float(self._estop.Eval(context)[0]), self._bias.Eval(context), inertia, health)
+        out = self._law.step(cmd, q, x[N_JOINTS:], presence, estop, bias, inertia, health)
         discrete_state.get_mutable_vector(self._x).SetFromVector(self._law.get_state())
         discrete_state.get_mutable_vector(self._act).SetFromVector(out)
         discrete_state.get_mutable_vector(self._flags).SetFromVector(self._law.flags)
