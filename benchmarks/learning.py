@@ -7,9 +7,11 @@ Prints progress on stderr and ONE JSON object on the last line of stdout:
   (``bandwidth_sheather_jones_s``: the Sheather-Jones plug-in on the same rows, for reference);
 * ``meanshift_vs_sklearn_same_seeds``: scikit-learn's MeanShift on the same 8,538 rows, bandwidth
   the same h_o, seeded with the very cells ours starts from (our binned points), over our adaptive
-  mean shift; ``meanshift_vs_sklearn_bin_seeding``: the same with sklearn's own ``bin_seeding``;
+  mean shift; ``meanshift_vs_sklearn_bin_seeding``: the same with sklearn's own ``bin_seeding``
+  (median of 5 pairs run in turn); both single-threaded (``n_jobs=1``, one BLAS/OpenMP thread);
   ``meanshift_modes``: the modes each found and the generator's true count (an unequal number of
-  modes means the two did not do the same job: read the ratio with it);
+  modes means the two did not do the same job: read the ratio with it); ``meanshift_modes_ours_xy``
+  our modes' latent coordinates;
 * ``gmr_means_vs_gmr_predict``: the ``gmr`` package's vectorised ``GMM.predict`` (means only) over
   our GMR asked for means only, 10,000 time points, same GMM; ``gmr_covariances_vs_gmr_per_point``:
   the package's per-point ``condition(...).to_mvn()`` route (means and covariances; it has no
@@ -37,44 +39,49 @@ def _log(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
 
 
-def meanshift_baselines(z: np.ndarray, h0: float, log=_log, repeats: int = 3) -> dict:
+def meanshift_baselines(z: np.ndarray, h0: float, log=_log, repeats: int = 5) -> dict:
     """Our adaptive mean shift (binned cells as seeds and data, Gaussian kernel) against
     scikit-learn's MeanShift (flat kernel, raw points as data, bandwidth ``h0``) seeded with the
-    same cells, and with ``bin_seeding=True``; one BLAS thread each. Times (s), ratios
-    (sklearn / ours) and modes found."""
+    same cells, and with ``bin_seeding=True``. Both single-threaded: BLAS and OpenMP pinned to one
+    thread, sklearn's ``n_jobs=1`` (ours runs no pool). Ours and sklearn's ``bin_seeding`` run in
+    turn ``repeats`` times and the ratio is the median of the pairs (the load is shared); the
+    same-seeds run (seconds) once, against the median of ours. Times (s), ratios (sklearn / ours),
+    the modes each found and ours' coordinates."""
     from sklearn.cluster import MeanShift
     from threadpoolctl import threadpool_limits
 
     from iras_drake.learning.meanshift import adaptive_mean_shift, bin_points
 
-    times = []
+    def timed(fn):
+        t0 = time.perf_counter()
+        res = fn()
+        return res, time.perf_counter() - t0
+
+    cells = bin_points(z, 0.1 * h0)[0]
+    ours_t, bin_t = [], []
     with threadpool_limits(1):
         for _ in range(repeats):
-            t0 = time.perf_counter()
-            ours = adaptive_mean_shift(z, h0, adaptive=True, bin_fraction=0.1)
-            times.append(time.perf_counter() - t0)
-    ours_s = float(np.median(times))
-    cells = bin_points(z, 0.1 * h0)[0]
-    log(f"our adaptive mean shift: {ours.n_clusters} modes in {ours_s:.3f} s from {len(cells)} cells of "
-        f"{len(z)} rows; scikit-learn with the same {len(cells)} seeds ...")
-    with threadpool_limits(1):
-        t0 = time.perf_counter()
-        same = MeanShift(bandwidth=h0, seeds=cells, n_jobs=1).fit(z)
-        same_s = time.perf_counter() - t0
-        log(f"  {len(same.cluster_centers_)} modes in {same_s:.1f} s; scikit-learn with bin_seeding ...")
-        t0 = time.perf_counter()
-        binned = MeanShift(bandwidth=h0, bin_seeding=True, n_jobs=1).fit(z)
-        bin_s = time.perf_counter() - t0
-    log(f"  {len(binned.cluster_centers_)} modes in {bin_s:.2f} s")
+            ours, t = timed(lambda: adaptive_mean_shift(z, h0, adaptive=True, bin_fraction=0.1))
+            ours_t.append(t)
+            binned, t = timed(lambda: MeanShift(bandwidth=h0, bin_seeding=True, n_jobs=1).fit(z))
+            bin_t.append(t)
+        ours_s, bin_s = float(np.median(ours_t)), float(np.median(bin_t))
+        log(f"our adaptive mean shift: {ours.n_clusters} modes in {ours_s:.3f} s from {len(cells)} cells of "
+            f"{len(z)} rows; scikit-learn bin_seeding: {len(binned.cluster_centers_)} modes in {bin_s:.3f} s;"
+            f" "
+            f"scikit-learn with the same {len(cells)} seeds ...")
+        same, same_s = timed(lambda: MeanShift(bandwidth=h0, seeds=cells, n_jobs=1).fit(z))
+    log(f"  {len(same.cluster_centers_)} modes in {same_s:.1f} s")
     return {
         "meanshift_s": ours_s,
         "meanshift_cells": int(len(cells)),
         "sklearn_same_seeds_s": same_s,
         "sklearn_bin_seeding_s": bin_s,
         "meanshift_vs_sklearn_same_seeds": same_s / ours_s,
-        "meanshift_vs_sklearn_bin_seeding": bin_s / ours_s,
+        "meanshift_vs_sklearn_bin_seeding": float(np.median(np.array(bin_t) / np.array(ours_t))),
         "meanshift_modes": {"ours": ours.n_clusters, "sklearn_same_seeds": int(len(same.cluster_centers_)),
                             "sklearn_bin_seeding": int(len(binned.cluster_centers_))},
+        "meanshift_modes_ours_xy": np.round(ours.modes, 6).tolist(),
     }
 
 

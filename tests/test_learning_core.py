@@ -134,7 +134,7 @@ def test_kde_matches_direct_sum_fixed_and_per_point_bandwidth():
         hh = np.broadcast_to(h, (200,))
         d2 = ((e[:, None] - x[None]) ** 2).sum(-1)
         ref = (np.exp(-0.5 * d2 / hh**2) / (2 * np.pi * hh**2)).mean(1)  # eq 4.4 / 4.6, d = 2
-        np.testing.assert_allclose(kde(e, x, h), ref, rtol=1e-5)
+        np.testing.assert_allclose(kde(e, x, h), ref, rtol=1e-10)
 
 
 # ---------------------------------------------------------------------------------------------
