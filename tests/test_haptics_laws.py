@@ -29,7 +29,7 @@ from iras_drake.control.haptic_cue import HapticCueLaw, ReferencePath, cue_force
 from iras_drake.control.supervisor import FLAG_NAMES, SupervisorLaw
 from iras_drake.conventions import ARC_RADIUS_M, JOINT_LOWER, JOINT_UPPER
 from iras_drake.trainer.friction import PITCH_THESIS
-from iras_drake.trainer.kinematics import tip_position_world
+from iras_drake.trainer.kinematics import arm_jacobian_world, tip_position_world
 
 # --- configs ------------------------------------------------------------------------------------
 
@@ -81,6 +81,16 @@ def test_cartesian_force_maps_through_the_tip_jacobian_like_virtual_work():
     assert tau @ dq == pytest.approx(float(np.sum(f * dp)), rel=1e-4)
 
 
+def test_scalar_cartesian_map_equals_the_transposed_world_jacobian():
+    rng = np.random.default_rng(4)
+    for _ in range(50):
+        q = rng.uniform(-0.6, 0.6, size=10)
+        q[[3, 8]] = rng.uniform(0.05, 0.25, size=2)
+        f = rng.normal(size=(2, 3))
+        want = np.concatenate([arm_jacobian_world(q[:5]).T @ f[0], arm_jacobian_world(q[5:]).T @ f[1]])
+        np.testing.assert_allclose(cartesian_to_joint(q, f), want, rtol=0, atol=1e-12)
+
+
 # --- friction compensation ----------------------------------------------------------------------
 
 
@@ -118,6 +128,27 @@ def test_observer_finds_a_constant_disturbance_on_a_mass_at_rest_without_velocit
         # stiction holds the mass: the disturbance is exactly -applied
     assert v == 0.0
     assert comp[0] == pytest.approx(1.5, abs=0.01)  # compensation = -d_hat = +applied
+
+
+def test_a_non_finite_sample_gives_a_finite_compensation():
+    """A lost encoder / sensor sample (nan, inf) gives a finite compensation; on finite samples
+    two observers in the same state give bit-identical outputs (the fast paths change nothing)."""
+    cfg = CompensationConfig(method="dob")
+    clean, hit = make_compensator(cfg, dt=1e-3), make_compensator(cfg, dt=1e-3)
+    rng = np.random.default_rng(5)
+    for k in range(200):
+        q = 0.01 * np.sin(0.05 * k + np.arange(10))
+        inp = CompensatorInputs(q=q, v=np.full(10, 0.1), f_des=np.ones(10), tau_applied=rng.normal(size=10),
+                                tau_hand=np.zeros(10), inertia=np.full(10, 0.3))
+        a = clean.step(inp)
+        if k == 100:
+            bad = dataclasses.replace(inp, q=np.where(np.arange(10) == 2, np.nan, q),
+                                      tau_hand=np.full(10, np.inf))
+            out = hit.step(bad)
+            assert np.all(np.isfinite(out))
+            hit.set_state(clean.get_state())  # the held state goes on as if nothing happened
+        else:
+            np.testing.assert_array_equal(hit.step(inp), a)
 
 
 def test_make_compensator_builds_each_method():

@@ -93,10 +93,9 @@ def test_nan_force_sensor_sample_is_held_off_the_actuators(passive):
     sim.Initialize()
     sim.AdvanceTo(0.3)
     hand = passive.parts.hand.system  # its held wrench is what the force sensors read
-    xd = hand.GetMyMutableContextFromRoot(ctx).get_mutable_discrete_state_vector()
-    x = xd.CopyToVector()
-    x[10:22] = np.nan  # one lost sample of both handle sensors (the plant still gets the true force)
-    xd.SetFromVector(x)
+    xd = hand.GetMyMutableContextFromRoot(ctx).get_mutable_discrete_state(hand.wrench_group)
+    # one lost sample of both handle sensors (the plant still gets the true force)
+    xd.SetFromVector(np.full(12, np.nan))
     sim.AdvanceTo(0.35)
     act = passive.loggers["actuation"].FindLog(ctx).data()
     flags = passive.loggers["supervisor_flags"].FindLog(ctx).data()

@@ -9,12 +9,14 @@ The actuators render ``f_hap = f_des`` with ``tau = R f_des`` plus gravity compe
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from iras_drake.control.config import ForceControlConfig
 from iras_drake.conventions import N_ARM_JOINTS, N_JOINTS
 from iras_drake.trainer.friction import default_axes
-from iras_drake.trainer.kinematics import arm_jacobian_world
+from iras_drake.trainer.kinematics import R_WORLD_TROCAR
 
 
 def axis_radii(axes=None) -> np.ndarray:
@@ -30,13 +32,40 @@ def cartesian_to_joint(q10, force_world) -> np.ndarray:
 
     ``tau = J^T F`` per arm with the tip Jacobian of eq 3.2 (:func:`arm_jacobian_world`).
     """
-    q10 = np.asarray(q10, dtype=float)
     f = np.asarray(force_world, dtype=float).reshape(2, 3)
-    tau = np.zeros(N_JOINTS)
-    for a in range(2):
-        sl = slice(a * N_ARM_JOINTS, (a + 1) * N_ARM_JOINTS)
-        tau[sl] = arm_jacobian_world(q10[sl]).T @ f[a]
+    return np.array(jt_tip_wrench(q10, f.ravel().tolist(), None, 0.0))
+
+
+def jt_tip_wrench(q10, force6, torque6=None, offset_m: float = 0.0) -> list[float]:
+    """``J^T`` of a force (and a torque) per arm at the point ``s = q4 - offset_m`` along the
+    shaft: joint generalized forces (10, project order, N*m / N) as a list.
+
+    ``force6`` / ``torque6``: per arm (left, right) 3 world-frame components (N, N*m). The force
+    goes through that point's linear Jacobian (eq 3.2 with q4 replaced by ``s``: pitch, yaw,
+    translation), the torque about the shaft ``z^`` to roll; the grasp gets 0. Scalar arithmetic
+    (a per-step callback's form: numpy's per-call overhead on 3-vectors costs more).
+    """
+    q = np.asarray(q10, dtype=float).reshape(-1).tolist()
+    if len(q) != N_JOINTS or len(force6) != 6 or (torque6 is not None and len(torque6) != 6):
+        raise ValueError(f"jt_tip_wrench: q {len(q)}, force {len(force6)} values: need 10 and 6")
+    sy, sz = _SIGN[1], _SIGN[2]  # R_WT = diag(1, -1, -1): R^T f flips y and z
+    tau = [0.0] * N_JOINTS
+    for arm in (0, 1):
+        a, k = N_ARM_JOINTS * arm, 3 * arm
+        f0, f1, f2 = force6[k], force6[k + 1] * sy, force6[k + 2] * sz
+        s1, c1 = math.sin(q[a]), math.cos(q[a])
+        s2, c2 = math.sin(q[a + 1]), math.cos(q[a + 1])
+        s = q[a + 3] - offset_m
+        tau[a] = s * (-s1 * s2 * f0 - c1 * f1 - s1 * c2 * f2)
+        tau[a + 1] = s * (c1 * c2 * f0 - c1 * s2 * f2)
+        tau[a + 3] = c1 * s2 * f0 - s1 * f1 + c1 * c2 * f2
+        if torque6 is not None:
+            t0, t1, t2 = torque6[k], torque6[k + 1] * sy, torque6[k + 2] * sz
+            tau[a + 2] = c1 * s2 * t0 - s1 * t1 + c1 * c2 * t2
     return tau
+
+
+_SIGN = tuple(float(x) for x in np.diag(R_WORLD_TROCAR))
 
 
 class ForceControlLaw:
@@ -86,16 +115,17 @@ class ForceControlLaw:
             self._e_prev = e.copy()
         raw = (e - self._e_prev) / self.dt
         de = self._alpha * self._de + (1.0 - self._alpha) * raw
-        ok = np.isfinite(de)  # a bad sample must not poison the filter (the supervisor stops it)
-        self._de = np.where(ok, de, self._de)
-        self._e_prev = np.where(np.isfinite(e), e, self._e_prev)
-        f = f_des + cfg.kpf * e + cfg.kvf * self._de
+        # a bad sample must not poison the filter (the supervisor stops it)
+        self._de = de if np.isfinite(de).all() else np.where(np.isfinite(de), de, self._de)
+        self._e_prev = e if np.isfinite(e).all() else np.where(np.isfinite(e), e, self._e_prev)
+        f = f_des + cfg.kpf * e
+        f += cfg.kvf * self._de
         if f_comp is not None:
-            f = f + np.asarray(f_comp, dtype=float)
+            f += f_comp
         tau = self.radii * f
         if cfg.gravity_compensation and gravity is not None:
-            tau = tau + np.asarray(gravity, dtype=float)
+            tau += gravity
         return tau
 
 
-__all__ = ["axis_radii", "cartesian_to_joint", "ForceControlLaw"]
+__all__ = ["axis_radii", "cartesian_to_joint", "jt_tip_wrench", "ForceControlLaw"]

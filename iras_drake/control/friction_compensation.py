@@ -26,7 +26,6 @@ All take :class:`CompensatorInputs` and return N per axis; :func:`make_compensat
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -81,8 +80,18 @@ class FrictionCompensator:
         raise NotImplementedError
 
     def _bound(self, f: np.ndarray) -> np.ndarray:
-        f = np.nan_to_num(self.gain * f, nan=0.0, posinf=0.0, neginf=0.0)
-        return np.clip(f, -self.max_compensation_n, self.max_compensation_n)
+        f = self.gain * f
+        if not np.isfinite(f).all():  # the rare path: a non-finite sample compensates nothing
+            f = np.where(np.isfinite(f), f, 0.0)
+        if self.max_compensation_n < np.inf:
+            np.minimum(f, self.max_compensation_n, out=f)
+            np.maximum(f, -self.max_compensation_n, out=f)
+        return f
+
+
+def _finite(x: np.ndarray) -> np.ndarray:
+    """``np.nan_to_num(x)`` (nan -> 0, inf -> the largest float), without its cost when all finite."""
+    return x if np.isfinite(x).all() else np.nan_to_num(x)
 
 
 class NoCompensation(FrictionCompensator):
@@ -143,16 +152,22 @@ class MotionBasedCompensator(FrictionCompensator):
 
     def step(self, inputs: CompensatorInputs) -> np.ndarray:
         """Eq 3.17 at the filtered measured velocity, N per axis, along the motion."""
+        return self.step_arrays(inputs.q, inputs.v, inputs.f_des)
+
+    def step_arrays(self, q, v, f_des) -> np.ndarray:
+        """:meth:`step` on the arrays it reads (measured ``q``, ``v`` and ``f_des``, 10 each)."""
         if self.from_position:
-            q = np.asarray(inputs.q, dtype=float)
+            q = np.asarray(q, dtype=float)
             v = np.where(np.isfinite(self._q_prev) & np.isfinite(q), (q - self._q_prev) / self.dt, 0.0)
             self._q_prev = np.where(np.isfinite(q), q, self._q_prev)
         else:
-            v = np.nan_to_num(np.asarray(inputs.v, dtype=float))
+            v = _finite(np.asarray(v, dtype=float))
         v_c = v * self.radii
         self._v = self._alpha * self._v + (1.0 - self._alpha) * v_c
-        sign = np.clip(self._v / self.deadband, -1.0, 1.0)
-        f = stribeck_force(self._v, inputs.f_des, self.mu_e, self.a2, self.a1, self.a0, self.v_s, sign=sign)
+        sign = self._v / self.deadband
+        np.minimum(sign, 1.0, out=sign)
+        np.maximum(sign, -1.0, out=sign)
+        f = stribeck_force(self._v, f_des, self.mu_e, self.a2, self.a1, self.a0, self.v_s, sign=sign)
         return self._bound(f)
 
 
@@ -202,6 +217,9 @@ class DisturbanceObserverCompensator(FrictionCompensator):
         self.observed = (np.ones(len(self.radii), bool) if observed is None
                          else np.asarray(observed, dtype=bool))
         self.L = observer_gains(2 * np.pi * bandwidth_hz, self.dt)
+        self._gains = tuple(float(g) for g in self.L)
+        self._observed_f = self.observed.astype(float)
+        self._zeros = np.zeros(len(self.radii))  # read only
         self.model = model
         n = len(self.radii)
         self.default_inertia = (np.full(n, 1.0) if default_inertia is None
@@ -236,7 +254,8 @@ class DisturbanceObserverCompensator(FrictionCompensator):
         dt = self.dt
         q = np.asarray(inputs.q, dtype=float)
         m = self.default_inertia if inputs.inertia is None else np.asarray(inputs.inertia, dtype=float)
-        m = np.where(np.isfinite(m) & (m > 0), m, self.default_inertia)
+        if not (np.isfinite(m).all() and (m > 0).all()):
+            m = np.where(np.isfinite(m) & (m > 0), m, self.default_inertia)
         if self._x is None:
             self._x = np.zeros((3, len(self.radii)))
             self._x[0] = np.nan_to_num(q)
@@ -246,20 +265,25 @@ class DisturbanceObserverCompensator(FrictionCompensator):
         pred_q = x[0] + dt * x[1] + 0.5 * dt * dt * acc
         pred_v = x[1] + dt * acc
         pred_a = x[2]
-        innov = np.where(np.isfinite(q), q - pred_q, 0.0)
-        x[0] = pred_q + self.L[0] * innov
-        x[1] = pred_v + self.L[1] * innov
-        x[2] = pred_a + self.L[2] * innov
-        u = np.zeros_like(self.radii)
+        innov = q - pred_q
+        if not np.isfinite(innov).all():
+            innov = np.where(np.isfinite(q), innov, 0.0)
+        l0, l1, l2 = self._gains
+        x[0] = pred_q + l0 * innov
+        x[1] = pred_v + l1 * innov
+        x[2] = pred_a + l2 * innov
+        u = self._zeros
         for term in (inputs.tau_applied, inputs.tau_hand, inputs.tau_gravity):
             if term is not None:
-                u = u + np.nan_to_num(np.asarray(term, dtype=float))
-        f_model = np.zeros_like(self.radii)
+                u = u + _finite(np.asarray(term, dtype=float))
         if self.model is not None:  # the model sees the observer's velocity estimate
-            f_model = self.model.step(dataclasses.replace(inputs, v=x[1].copy()))
+            f_model = self.model.step_arrays(inputs.q, x[1].copy(), inputs.f_des)
             u = u - self.radii * f_model
+        else:
+            f_model = self._zeros
         self._u_prev = u / m
-        d_hat = np.where(self.observed, m * x[2], 0.0)
+        d_hat = m * x[2]
+        d_hat *= self._observed_f  # 0 on the joints without a force measurement
         return self._bound(f_model - d_hat / self.radii)
 
 

@@ -23,6 +23,8 @@ Matching projects onto the path's segments, so the distance does not depend on t
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from iras_drake.config import ConfigError
@@ -43,6 +45,8 @@ class ReferencePath:
             raise ConfigError("reference times: must increase strictly")
         if not np.all(np.isfinite(self.points)):
             raise ConfigError("reference points: must be finite")
+        #: per arm, the path as one contiguous (N, 3) array (what the matching reads every step)
+        self.arm_points = tuple(np.ascontiguousarray(self.points[:, a]) for a in range(2))
 
     def at_time(self, t: float) -> np.ndarray:
         """Linear interpolation at time ``t`` (clamped), (2, 3)."""
@@ -78,7 +82,7 @@ def cue_force(d, phi: float, threshold: float, profile: str = "thesis") -> np.nd
     d / |d|`` outside the threshold (continuous at the threshold).
     """
     d = np.asarray(d, dtype=float)
-    n = float(np.linalg.norm(d))
+    n = _norm(d)
     if not np.isfinite(n) or n <= threshold:
         return np.zeros(3)
     if profile == "deadband":
@@ -89,8 +93,13 @@ def cue_force(d, phi: float, threshold: float, profile: str = "thesis") -> np.nd
 def bound_norm(f, max_norm: float) -> np.ndarray:
     """``f`` scaled down to norm ``max_norm`` if longer."""
     f = np.asarray(f, dtype=float)
-    n = float(np.linalg.norm(f))
+    n = _norm(f)
     return f * (max_norm / n) if n > max_norm else f
+
+
+def _norm(x: np.ndarray) -> float:
+    """``np.linalg.norm`` of a vector (the same ``sqrt(x . x)``), without its per-call overhead."""
+    return math.sqrt(float(x.dot(x))) if x.ndim == 1 else float(np.linalg.norm(x))
 
 
 class HapticCueLaw:
@@ -140,7 +149,7 @@ class HapticCueLaw:
                 lo = int(np.floor(self._idx[a]))
                 t_hi = path.times[min(lo, n - 1)] + cfg.window_s
                 hi = int(np.clip(np.searchsorted(path.times, t_hi, side="right"), lo + 1, n - 1))
-            out[a], idx = nearest_on_segments(path.points[:, a], tips[a], lo, hi)
+            out[a], idx = nearest_on_segments(path.arm_points[a], tips[a], lo, hi)
             if cfg.reference_point == "progress" and idx < self._idx[a]:
                 idx = self._idx[a]  # never backwards: stay at the last matched point
                 j = min(int(np.floor(idx)), n - 2)
@@ -159,7 +168,7 @@ class HapticCueLaw:
             self.last_reference = ref
             for a in range(2):
                 d = ref[a] - tips[a]
-                self.last_deviation[a] = float(np.linalg.norm(d))
+                self.last_deviation[a] = _norm(d)
                 target[a] = bound_norm(cue_force(d, cfg.phi_n_per_m, cfg.threshold_m, cfg.profile),
                                        cfg.max_force_n)
         max_step = cfg.rate_limit_n_per_s * self.dt

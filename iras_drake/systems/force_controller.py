@@ -18,10 +18,9 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem
 
 from iras_drake.control.config import ForceControlConfig
-from iras_drake.control.force_control import ForceControlLaw, axis_radii
-from iras_drake.conventions import N_ARM_JOINTS, N_JOINTS
+from iras_drake.control.force_control import ForceControlLaw, axis_radii, jt_tip_wrench
+from iras_drake.conventions import N_JOINTS
 from iras_drake.operator.hand import HANDLE_OFFSET_M
-from iras_drake.trainer.kinematics import R_WORLD_TROCAR
 
 
 def wrench_to_joint(q10, wrench12, handle_offset_m: float = HANDLE_OFFSET_M) -> np.ndarray:
@@ -29,23 +28,13 @@ def wrench_to_joint(q10, wrench12, handle_offset_m: float = HANDLE_OFFSET_M) -> 
 
     Force through the handle point's Jacobian (eq 3.2 with q4 replaced by ``q4 - offset``: pitch,
     yaw, translation), the torque about the shaft ``z^`` for roll; the grasp has no sensor and
-    reads 0. Written out per arm (this runs every control period).
+    reads 0 (:func:`~iras_drake.control.force_control.jt_tip_wrench`, in scalars: this runs
+    every control period).
     """
-    q = np.asarray(q10, dtype=float).reshape(2, N_ARM_JOINTS)
-    w = np.asarray(wrench12, dtype=float).reshape(2, 6)
-    # R_WT = diag(1, -1, -1): R^T f flips y and z (written out: a 3x3 matmul per call costs more)
-    sign = np.diag(R_WORLD_TROCAR)
-    f = w[:, :3] * sign
-    t = w[:, 3:] * sign
-    s1, c1 = np.sin(q[:, 0]), np.cos(q[:, 0])
-    s2, c2 = np.sin(q[:, 1]), np.cos(q[:, 1])
-    s = q[:, 3] - handle_offset_m
-    tau = np.zeros((2, N_ARM_JOINTS))
-    tau[:, 0] = s * (-s1 * s2 * f[:, 0] - c1 * f[:, 1] - s1 * c2 * f[:, 2])
-    tau[:, 1] = s * (c1 * c2 * f[:, 0] - c1 * s2 * f[:, 2])
-    tau[:, 3] = c1 * s2 * f[:, 0] - s1 * f[:, 1] + c1 * c2 * f[:, 2]
-    tau[:, 2] = c1 * s2 * t[:, 0] - s1 * t[:, 1] + c1 * c2 * t[:, 2]
-    return tau.reshape(-1)
+    w = np.asarray(wrench12, dtype=float).reshape(-1).tolist()
+    if len(w) != 12:
+        raise ValueError(f"wrench_to_joint: wrench {len(w)} values, need 12")
+    return np.array(jt_tip_wrench(q10, w[0:3] + w[6:9], w[3:6] + w[9:12], handle_offset_m))
 
 
 class PlantModel:
@@ -80,12 +69,17 @@ class PlantModel:
         self._mass = None
         self._diag = None
 
-    def gravity_hold(self, q) -> np.ndarray:
-        """Generalized force that cancels gravity at ``q`` (10, N*m / N); cached per ``q``."""
+    def gravity_hold_view(self, q) -> np.ndarray:
+        """Generalized force that cancels gravity at ``q`` (10, N*m / N): the cached array itself
+        (read only; valid until the next ``q``)."""
         self._set(q)
         if self._grav is None:
             self._grav = -(self.plant.CalcGravityGeneralizedForces(self.ctx)[self._idx])
-        return self._grav.copy()
+        return self._grav
+
+    def gravity_hold(self, q) -> np.ndarray:
+        """Generalized force that cancels gravity at ``q`` (10, N*m / N); cached per ``q``."""
+        return self.gravity_hold_view(q).copy()
 
     def mass_matrix(self, q) -> np.ndarray:
         """Mass matrix in project order (10 x 10); cached per ``q``."""
@@ -95,23 +89,31 @@ class PlantModel:
             self._mass = m[np.ix_(self._idx, self._idx)]
         return self._mass.copy()
 
-    def inertia(self, q) -> np.ndarray:
-        """Mass-matrix diagonal (10,), kg*m^2 / kg; cached per ``q``."""
+    def inertia_view(self, q) -> np.ndarray:
+        """Mass-matrix diagonal (10,), kg*m^2 / kg: the cached array itself (read only)."""
         self._set(q)
         if self._diag is None:
             m = self._mass if self._mass is not None else self.plant.CalcMassMatrix(self.ctx)
             self._diag = np.diag(m)[self._idx] if self._mass is None else np.diag(m).copy()
-        return self._diag.copy()
+        return self._diag
 
-    def hand_torque(self, q, wrench12, handle_offset_m: float = HANDLE_OFFSET_M) -> np.ndarray:
-        """:func:`wrench_to_joint` of ``(q, wrench12)``, cached per input (10,)."""
+    def inertia(self, q) -> np.ndarray:
+        """Mass-matrix diagonal (10,), kg*m^2 / kg; cached per ``q``."""
+        return self.inertia_view(q).copy()
+
+    def hand_torque_view(self, q, wrench12, handle_offset_m: float = HANDLE_OFFSET_M) -> np.ndarray:
+        """:func:`wrench_to_joint` of ``(q, wrench12)``: the cached array itself (read only)."""
         q = np.asarray(q, dtype=float)
         w = np.asarray(wrench12, dtype=float)
         key = (q.tobytes(), w.tobytes(), float(handle_offset_m))
         if key != self._hand_key:
             self._hand = wrench_to_joint(q, w, handle_offset_m)
             self._hand_key = key
-        return self._hand.copy()
+        return self._hand
+
+    def hand_torque(self, q, wrench12, handle_offset_m: float = HANDLE_OFFSET_M) -> np.ndarray:
+        """:func:`wrench_to_joint` of ``(q, wrench12)``, cached per input (10,)."""
+        return self.hand_torque_view(q, wrench12, handle_offset_m).copy()
 
 
 class ForceController(LeafSystem):
@@ -129,6 +131,8 @@ class ForceController(LeafSystem):
         self._model = model
         self._radii = axis_radii() if radii is None else np.asarray(radii, float)
         self._law = ForceControlLaw(self._cfg, self._radii)
+        self._neg_radii = -self._radii
+        self._zeros = np.zeros(N_JOINTS)  # read only
         self._offset = handle_offset_m
         self._state_in = self.DeclareVectorInputPort("measured_state", 2 * N_JOINTS)
         self._wrench_in = self.DeclareVectorInputPort("handle_wrench", 12)
@@ -152,21 +156,20 @@ class ForceController(LeafSystem):
         return self._law
 
     def _update(self, context, discrete_state) -> None:
-        x = self._state_in.Eval(context)
-        q = x[:N_JOINTS]
+        q = self._state_in.Eval(context)[:N_JOINTS]
         f_des = self._fdes_in.Eval(context)
-        tau_hand = self._model.hand_torque(q, self._wrench_in.Eval(context), self._offset)
-        f_hap = -tau_hand / self._radii
+        f_hap = self._model.hand_torque_view(q, self._wrench_in.Eval(context), self._offset) / self._neg_radii
         f_hap[4::5] = f_des[4::5]  # no grasp sensor: the grasp runs open loop
-        grav = self._model.gravity_hold(q) if self._cfg.gravity_compensation else np.zeros(N_JOINTS)
-        self._law.set_state(context.get_discrete_state(self._hist).get_value())
-        tau = self._law.step(f_des, f_hap, grav, self._comp_in.Eval(context))
-        discrete_state.get_mutable_vector(self._hist).SetFromVector(self._law.get_state())
+        grav = self._model.gravity_hold_view(q) if self._cfg.gravity_compensation else self._zeros
+        law = self._law
+        law.set_state(context.get_discrete_state(self._hist).get_value())
+        tau = law.step(f_des, f_hap, grav, self._comp_in.Eval(context))
+        discrete_state.get_mutable_vector(self._hist).SetFromVector(law.get_state())
         discrete_state.get_mutable_vector(self._cmd).SetFromVector(tau)
         discrete_state.get_mutable_vector(self._grav).SetFromVector(grav)
         discrete_state.get_mutable_vector(self._fhap).SetFromVector(f_hap)
         discrete_state.get_mutable_vector(self._fcmd).SetFromVector(
-            np.where(np.isfinite(f_des), f_des, 0.0))
+            f_des if np.isfinite(f_des).all() else np.where(np.isfinite(f_des), f_des, 0.0))
 
 
 __all__ = ["wrench_to_joint", "PlantModel", "ForceController"]

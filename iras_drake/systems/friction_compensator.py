@@ -34,32 +34,31 @@ class FrictionCompensatorSystem(LeafSystem):
         self._act_in = self.DeclareVectorInputPort("actuation", N_JOINTS)
         compensator.reset()
         self._n_hist = compensator.get_state().size
-        self._x = self.DeclareDiscreteState(N_JOINTS + self._n_hist)
+        # the output and the method's history are separate groups: the output port reads its group
+        # without a Python call
+        self._out = self.DeclareDiscreteState(N_JOINTS)
+        self._hist = self.DeclareDiscreteState(max(self._n_hist, 1))
         self.DeclarePeriodicDiscreteUpdateEvent(period_s, 0.0, self._update)
-        self.DeclareVectorOutputPort("friction_compensation", N_JOINTS, self._calc,
-                                     prerequisites_of_calc={self.xd_ticket()})
-        self._inertia_cache = (None, None)
+        self.DeclareStateOutputPort("friction_compensation", self._out)
 
     @property
     def compensator(self) -> FrictionCompensator:
         """The compensation method."""
         return self._comp
 
-    def _calc(self, context, output) -> None:
-        output.SetFromVector(context.get_discrete_state(self._x).get_value()[:N_JOINTS])
-
     def _update(self, context, discrete_state) -> None:
-        old = context.get_discrete_state(self._x).get_value()
-        self._comp.set_state(old[N_JOINTS:])
+        n = self._n_hist
+        self._comp.set_state(context.get_discrete_state(self._hist).get_value()[:n])
         x = self._state_in.Eval(context)
         q, v = x[:N_JOINTS], x[N_JOINTS:]
-        tau_hand = self._model.hand_torque(q, self._wrench_in.Eval(context), self._offset)
-        hold = self._model.gravity_hold(q)
+        model = self._model
+        tau_hand = model.hand_torque_view(q, self._wrench_in.Eval(context), self._offset)
         out = self._comp.step(CompensatorInputs(
             q=q, v=v, f_des=np.abs(self._fdes_in.Eval(context)), tau_applied=self._act_in.Eval(context),
-            tau_hand=tau_hand, tau_gravity=-hold, inertia=self._model.inertia(q)))
-        new = np.concatenate([out, self._comp.get_state()])
-        discrete_state.get_mutable_vector(self._x).SetFromVector(new)
+            tau_hand=tau_hand, tau_gravity=-model.gravity_hold_view(q), inertia=model.inertia_view(q)))
+        discrete_state.get_mutable_vector(self._out).SetFromVector(out)
+        if n:
+            discrete_state.get_mutable_vector(self._hist).SetFromVector(self._comp.get_state())
 
 
 __all__ = ["FrictionCompensatorSystem"]

@@ -3,27 +3,10 @@
 from __future__ import annotations
 
 import numpy as np
-from pydrake.common.containers import namedview
 from pydrake.systems.framework import LeafSystem
 
 from iras_drake.conventions import N_JOINTS
 from iras_drake.operator.hand import HandConfig, hand_forces, present
-
-#: The hand's discrete state, one name per element: the held joint force (10), the held handle
-#: wrench (12), presence per handle (2), the pose the hand pulls towards (10: the lagging intent
-#: or the target), and whether the first sample has been taken.
-HandState = namedview("HandState", [f"force_{i}" for i in range(N_JOINTS)]
-                      + [f"wrench_{i}" for i in range(12)] + ["presence_left", "presence_right"]
-                      + [f"intent_q_{i}" for i in range(N_JOINTS)] + ["started"])
-
-
-def _span(prefix: str) -> slice:
-    """The slice of :data:`HandState` fields named ``prefix_<i>`` (or ``prefix_left/right``)."""
-    idx = [i for i, f in enumerate(HandState.get_fields()) if f.startswith(prefix + "_")]
-    return slice(idx[0], idx[-1] + 1)
-
-
-FORCE, WRENCH, PRESENCE, INTENT_Q = _span("force"), _span("wrench"), _span("presence"), _span("intent_q")
 
 
 class SimulatedHand(LeafSystem):
@@ -32,7 +15,9 @@ class SimulatedHand(LeafSystem):
     handle wrenches, N / N*m) and ``presence`` (2: 1 when the hand is on that handle).
 
     A periodic update at ``cfg.rate_hz`` samples the handles and holds the force until the next
-    sample (a human hand is slow next to the 1-20 kHz control loop).
+    sample (a human hand is slow next to the 1-20 kHz control loop). Discrete state, one group per
+    output (so the outputs are read without a Python call) and one for the pose the hand pulls
+    towards (10: the lagging intent or the target) with a flag: the first sample has been taken.
     """
 
     def __init__(self, cfg: HandConfig) -> None:
@@ -42,14 +27,22 @@ class SimulatedHand(LeafSystem):
         self._state = self.DeclareVectorInputPort("state", 2 * N_JOINTS)
         self._intent = (self.DeclareVectorInputPort("intended_state", 2 * N_JOINTS)
                         if cfg.mode == "intent" else None)
-        x0 = HandState(np.zeros(len(HandState.get_fields())))
         on = 1.0 if present(cfg, 0.0) else 0.0  # the presence sensors read "on" from the start
-        x0.presence_left = x0.presence_right = on
-        self._x = self.DeclareDiscreteState(x0[:])
+        self._force = self.DeclareDiscreteState(N_JOINTS)
+        self._wrench = self.DeclareDiscreteState(12)
+        self._presence = self.DeclareDiscreteState(np.full(2, on))
+        self._pull = self.DeclareDiscreteState(N_JOINTS + 1)  # intent q (10), started
         self.DeclarePeriodicDiscreteUpdateEvent(self._dt, 0.0, self._update)
-        for name, part in (("hand_force", FORCE), ("hand_wrench", WRENCH), ("presence", PRESENCE)):
-            self.DeclareVectorOutputPort(name, part.stop - part.start, lambda c, o, part=part:
-                                         o.SetFromVector(c.get_discrete_state(self._x).get_value()[part]))
+        self.DeclareStateOutputPort("hand_force", self._force)
+        self.DeclareStateOutputPort("hand_wrench", self._wrench)
+        self.DeclareStateOutputPort("presence", self._presence)
+        self._ones2, self._zeros2 = np.ones(2), np.zeros(2)
+        self._zeros10, self._zeros12 = np.zeros(N_JOINTS), np.zeros(12)
+
+    @property
+    def wrench_group(self) -> int:
+        """Index of the discrete-state group that holds the ``hand_wrench`` output (12)."""
+        return int(self._wrench)
 
     @property
     def config(self) -> HandConfig:
@@ -60,25 +53,25 @@ class SimulatedHand(LeafSystem):
         cfg = self._cfg
         x = self._state.Eval(context)
         q, v = x[:N_JOINTS], x[N_JOINTS:]
-        old = HandState(context.get_discrete_state(self._x).get_value().copy())
-        lag_q = old[INTENT_Q] if old.started > 0 else q
-        new = HandState(np.zeros(len(HandState.get_fields())))
-        new.started = 1.0
+        pull = discrete_state.get_mutable_vector(self._pull)
         if not present(cfg, context.get_time()):
-            new[INTENT_Q] = q
-            discrete_state.get_mutable_vector(self._x).SetFromVector(new[:])
+            discrete_state.get_mutable_vector(self._force).SetFromVector(self._zeros10)
+            discrete_state.get_mutable_vector(self._wrench).SetFromVector(self._zeros12)
+            discrete_state.get_mutable_vector(self._presence).SetFromVector(self._zeros2)
+            pull.SetFromVector(np.append(q, 1.0))
             return
-        new.presence_left = new.presence_right = 1.0
         if cfg.mode == "passive":
             tau, wrench = hand_forces(cfg, q, v)
-            new[INTENT_Q] = q
+            target = q
         elif cfg.mode == "lagging":
-            lag_q = lag_q + (self._dt / cfg.lag_s) * (q - lag_q)
-            tau, wrench = hand_forces(cfg, q, v, target_q=lag_q)
-            new[INTENT_Q] = lag_q
+            old = context.get_discrete_state(self._pull).get_value()
+            lag_q = old[:N_JOINTS] if old[N_JOINTS] > 0 else q
+            target = lag_q + (self._dt / cfg.lag_s) * (q - lag_q)
+            tau, wrench = hand_forces(cfg, q, v, target_q=target)
         else:
             target = self._intent.Eval(context)[:N_JOINTS]
             tau, wrench = hand_forces(cfg, q, v, target_q=target)
-            new[INTENT_Q] = target
-        new[FORCE], new[WRENCH] = tau, wrench
-        discrete_state.get_mutable_vector(self._x).SetFromVector(new[:])
+        discrete_state.get_mutable_vector(self._force).SetFromVector(tau)
+        discrete_state.get_mutable_vector(self._wrench).SetFromVector(wrench)
+        discrete_state.get_mutable_vector(self._presence).SetFromVector(self._ones2)
+        pull.SetFromVector(np.append(target, 1.0))
