@@ -5,8 +5,18 @@ Real-time factors are simulated time over wall time (the best of ``--repeats``),
 run beside their baselines:
 
 * ``us_per_step_1khz`` / ``rtf_1khz``: the 3.4.1 loop (complete guidance of the built-in
-  trajectory, controller model mismatched, no user) at 1 kHz; ``rtf_cpp_reference_1khz``: the same
-  plant driven by Drake's C++ InverseDynamicsController; ``rtf_vs_cpp`` their ratio.
+  trajectory, controller model mismatched, no user) at 1 kHz. Its Diagram: the discrete plant
+  (TAMSI, 1 ms, SceneGraph, C++ joint-order gains), the Stribeck friction (eq 3.17, Python), the
+  encoders (Python), the force sensors (Python, 1 kHz), the reference (C++ TrajectorySource and
+  Demultiplexer), the computed-torque controller (eq 3.9, Python, 1 kHz), the safety supervisor
+  (Python, 1 kHz), the presence and e-stop sources and five C++ loggers (100 Hz).
+* ``rtf_cpp_reference_1khz``: the same Diagram with only the position controller swapped for
+  Drake's C++ InverseDynamicsController (``controller.implementation = "drake_idc"``: same gains,
+  same mismatched model, its inputs through C++ permutation gains, a C++ gravity-compensation
+  InverseDynamics for the supervisor's hold; its integral is a continuous state, advanced by one
+  explicit step per plant step); ``rtf_vs_cpp`` = ``rtf_1khz / rtf_cpp_reference_1khz``. The
+  earlier reference (a bare plant with friction and the C++ controller: no encoders, force
+  sensors or supervisor) is printed to stderr only.
 * ``rtf_20khz``: the multi-rate loop (plant, friction, encoders and the joint-level inner PD at
   20 kHz, the computed-torque model terms and the supervisor at 1 kHz).
 * ``rtf_full_loop``: the training loop (``diagrams/training_session.yaml``, shipped models) in
@@ -161,12 +171,14 @@ def main() -> None:
     ap.add_argument("--no-cohort", action="store_true", help="skip the cohort (its key null)")
     args = ap.parse_args()
 
-    from tracking import cpp_rtf, ours_rtf
+    from tracking import cpp_bare_rtf, cpp_rtf, ours_rtf
 
     d, reps = args.speed_duration, args.repeats
     _log("the 3.4.1 loop at 1 kHz, and with Drake's C++ InverseDynamicsController")
     rtf_1k = max(ours_rtf(1000.0, d) for _ in range(reps))
     rtf_cpp = max(cpp_rtf(d) for _ in range(reps))
+    _log(f"the earlier bare-plant C++ reference (no encoders, force sensors, supervisor): rtf "
+         f"{max(cpp_bare_rtf(d) for _ in range(reps)):.2f}")
     _log(f"rtf 1 kHz {rtf_1k:.2f}, C++ reference {rtf_cpp:.2f}; the multi-rate 20 kHz loop")
     rtf_20k = max(rtf_multirate(d / 5) for _ in range(max(1, reps - 1)))
     _log(f"rtf 20 kHz {rtf_20k:.2f}; the training loop")

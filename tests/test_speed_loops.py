@@ -50,6 +50,7 @@ def test_3_4_1_loop_runs_the_systems_its_scenario_names(guidance):
     period = ctrl.GetUniquePeriodicDiscreteUpdateAttribute().period_sec()
     assert period == pytest.approx(1.0 / sc.controller.rate_hz)
     assert built.plant.time_step() == pytest.approx(sc.plant.time_step_s)
+    assert built.plant.has_sampled_output_ports()  # no extra step of delay for the 1 kHz controller
     assert type(d.GetSubsystemByName("reference")).__name__ == "TrajectorySource"
     links = _links(d)
     for link in [("encoders", "state", "trainer_state_order", "y0"),
@@ -77,6 +78,8 @@ def test_multirate_loop_composes_the_inner_pd_at_the_plant_rate():
     built = build_diagram(sc)
     d = built.diagram
     assert built.plant.time_step() == pytest.approx(5e-5)
+    # live plant outputs at 20 kHz (the 1 kHz parts then read a state 50 us older), sampled at 1 kHz
+    assert not built.plant.has_sampled_output_ports()
     ctrl = d.GetSubsystemByName("controller")
     assert ctrl.GetUniquePeriodicDiscreteUpdateAttribute().period_sec() == pytest.approx(1e-3)
     links = _links(d)

@@ -91,7 +91,9 @@ def add_station(builder: DiagramBuilder, config: StationConfig) -> StationHandle
 
 
 def _add_simulated(builder: DiagramBuilder, config: SimulatedStation) -> StationHandles:
-    trainer = add_trainer_plant(builder, config.plant, n_force_inputs=2)
+    # live plant outputs only when the plant steps at least twice per sensor/controller period
+    live = config.plant.time_step_s * config.sensor_rate_hz <= 0.5
+    trainer = add_trainer_plant(builder, config.plant, n_force_inputs=2, live_outputs=live)
     enc = builder.AddNamedSystem("encoders", Encoders(config.sensors.encoder_quantisation))
     builder.Connect(trainer.state, enc.get_input_port())
     s = config.sensors

@@ -105,11 +105,21 @@ class TrainerParts:
 
 
 def add_trainer_plant(builder: DiagramBuilder, cfg: PlantConfig, n_force_inputs: int = 1,
-                      name: str = "trainer") -> TrainerParts:
+                      name: str = "trainer", live_outputs: bool = False) -> TrainerParts:
     """Add plant, scene graph, friction and the joint-order adapters to ``builder``.
 
     ``n_force_inputs`` extra generalized-force inputs (project order) are summed with friction
     into the plant's applied generalized force; connect every one of them.
+
+    ``live_outputs``: Drake's live (not sampled) output ports. A sampled plant steps as an
+    unrestricted update, which Drake applies before the discrete updates of the same instant,
+    so a controller sampling with the plant sees the state the plant has just computed; live,
+    the plant steps as a discrete update beside the controller's, which then reads the state of
+    one plant step before (at 1 kHz that extra 1 ms of delay raised the 3.4.1 tip error from
+    0.10 to 0.13-0.16 mm, and a training loop whose force loop runs at the plant's rate went
+    NaN at 0.14 s). Live ports skip the per-step sample (reaction forces, accelerations), about a
+    third of the plant's cost at 20 kHz, where the extra delay is 50 us: the multi-rate loop
+    uses them, every loop whose controllers sample at the plant's rate does not.
     """
     from iras_drake.systems.stribeck_friction import StribeckFriction
 
@@ -121,6 +131,8 @@ def add_trainer_plant(builder: DiagramBuilder, cfg: PlantConfig, n_force_inputs:
     plant.set_discrete_contact_approximation(DiscreteContactApproximation.kTamsi)
     if not cfg.gravity:
         plant.mutable_gravity_field().set_gravity_vector([0.0, 0.0, 0.0])
+    if live_outputs:
+        plant.SetUseSampledOutputPorts(False)
     plant.Finalize()
     perm = joint_permutation(plant)
     big = np.zeros((2 * N_JOINTS, 2 * N_JOINTS))
