@@ -194,7 +194,7 @@ class GrammarDecoder:
             cand = delta[:, :, None] + self.logA[None]
             bt = np.argmax(cand, axis=1)
             back[t] = bt
-            delta = np.take_along_axis(cand, bt[:, None, :], axis=1)[:, 0] + le[:, t]
+            delta = cand.max(axis=1) + le[:, t]  # the value at bt
         path = np.empty((b, n), np.int64)
         path[:, -1] = np.argmax(delta, axis=1)
         rows = np.arange(b)
