@@ -7,9 +7,10 @@ on any JIGSAWS-layout folder given by ``--root``: leave-one-user-out over the ta
 (one label per frame). Ours: :class:`iras_drake.recognition.segmental.SegmentalRecognizer` (window
 posteriors + grammar + durations, configuration chosen by inner CV on the training users only),
 offline and causal; the causal figure steps ``CausalRecognizer`` frame by frame (its ``predict``
-does), the law the training Diagram's segmental estimator wraps. Baseline, same features, folds and run: one hmmlearn GaussianHMM per gesture
-(3 states, full covariance) on the gesture segments at 6 Hz, each frame labelled by the highest
-log-likelihood over the 10 samples ending there (:mod:`iras_drake.recognition.baseline`).
+does), the law the training Diagram's segmental estimator wraps. Baseline, same features, folds
+and run: one hmmlearn GaussianHMM per gesture (3 states, full covariance) on the gesture segments
+at 6 Hz, each frame labelled by the highest log-likelihood over the 10 samples ending there
+(:mod:`iras_drake.recognition.baseline`).
 
 Figures count every labelled frame (pooled over the test trials); edit and F1@k are means over
 test trials. ``fit_s`` is the wall time of the recogniser's whole LOUO (offline: inner CV, fits and
