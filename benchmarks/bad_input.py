@@ -39,7 +39,7 @@ from pathlib import Path
 import numpy as np
 
 from iras_drake.errors import IrasError
-from iras_drake.loaders import LOADERS, json_slots, write_samples
+from iras_drake.loaders import LOADERS, copy_sample, json_slots, write_samples
 
 HANG_S = 10.0  # an in-process load slower than this is a hang
 #: A CLI attempt slower than this is a hang: the subprocess's time includes Python and the command's
@@ -52,19 +52,6 @@ TARGET = {"index": "index.json", "skill_model": "model.json"}
 
 
 # --- in-process corpus ------------------------------------------------------------------------------
-
-
-def _copy(sample: Path, dest: Path) -> Path:
-    if sample.is_dir():
-        shutil.copytree(sample, dest)
-    elif sample.name == "recognizer":
-        for s in (".json", ".npz"):
-            shutil.copy(sample.with_suffix(s), dest.with_suffix(s))
-    else:
-        shutil.copy(sample, dest)
-        if sample.suffix == ".csv" and sample.with_suffix(".json").is_file():  # the sidecar
-            shutil.copy(sample.with_suffix(".json"), dest.with_suffix(".json"))
-    return dest
 
 
 def _target(name: str, path: Path, rng: np.random.Generator) -> Path:
@@ -245,7 +232,7 @@ def run_corpus(samples: dict[str, Path], work: Path, per_kind: int, seed: int, l
         if case.exists():
             shutil.rmtree(case)
         case.mkdir(parents=True)
-        path = _copy(samples[name], case / samples[name].name)
+        path = copy_sample(samples[name], case / samples[name].name)
         target = _target(name, path, rng) if name != "jigsaws" else _target(name, path, rng)
         if name == "csv" and kind == "json":
             target = path.with_suffix(".json")

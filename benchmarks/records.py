@@ -32,7 +32,6 @@ import json
 import os
 import signal
 import statistics
-import subprocess
 import sys
 import tempfile
 import time
@@ -189,22 +188,11 @@ def median_ms(client, path: str, n: int) -> float:
     return statistics.median(times)
 
 
-def writer(url: str, name: str, k: int, n: int, per: int) -> subprocess.Popen:
-    env = dict(os.environ, PYTHONPATH=str(ROOT))
-    return subprocess.Popen(
-        [sys.executable, "-m", "iras_drake.records.stress", url, name, str(k), str(n), str(per)],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        env=env,
-    )
-
-
 def concurrent(store, url: str, n_writers: int, n: int = 100, per: int = 20) -> int:
     """Rows lost when ``n_writers`` processes write at once while the list is read."""
-    from iras_drake.records.stress import check_rows
+    from iras_drake.records.stress import check_rows, start_writer
 
-    procs = [writer(url, f"w{k}", 100 + k, n, per) for k in range(n_writers)]
+    procs = [start_writer(url, f"w{k}", 100 + k, n, per) for k in range(n_writers)]
     while any(p.poll() is None for p in procs):
         store.trainees()
         time.sleep(0.05)
@@ -220,20 +208,9 @@ def concurrent(store, url: str, n_writers: int, n: int = 100, per: int = 20) -> 
 
 def sigkill(store, url: str, per: int = 400) -> int:
     """Committed trials (or their rows) lost after SIGKILL of a writer in the middle of its writes."""
-    from iras_drake.records.stress import check_rows
+    from iras_drake.records.stress import check_rows, kill_mid_transaction, start_writer
 
-    p = writer(url, "victim", 7, 100_000, per)
-    committed = []
-    while len(committed) < 15:
-        line = p.stdout.readline()
-        if not line:
-            break
-        if line.startswith("committed"):
-            committed.append(int(line.split()[1]))
-    time.sleep(0.011)
-    os.kill(p.pid, signal.SIGKILL)
-    p.wait()
-    committed += [int(x.split()[1]) for x in p.stdout.read().splitlines() if x.startswith("committed")]
+    committed = kill_mid_transaction(start_writer(url, "victim", 7, 100_000, per), 15, 0.011)
     t = store.find_trainee("victim")
     have = {x["number"] for x in store.trials(t["id"])} if t else set()
     return len(set(committed) - have) * (per + 1) + check_rows(store, "victim", 7, None, per)

@@ -113,6 +113,23 @@ LOADERS: dict[str, Callable[[Path], object]] = {
 __all__ = ["LOADERS"]
 
 
+def copy_sample(sample: Path, dest: Path) -> Path:
+    """Copy one of :func:`write_samples`' samples to ``dest`` (a folder, the recogniser's two files
+    beside each other, or a file with a trajectory CSV's JSON sidecar): one fuzz case's input."""
+    import shutil
+
+    if sample.is_dir():
+        shutil.copytree(sample, dest)
+    elif sample.name == "recognizer":  # two files beside each other
+        for s in (".json", ".npz"):
+            shutil.copy(sample.with_suffix(s), dest.with_suffix(s))
+    else:
+        shutil.copy(sample, dest)
+        if sample.suffix == ".csv" and sample.with_suffix(".json").is_file():  # the sidecar
+            shutil.copy(sample.with_suffix(".json"), dest.with_suffix(".json"))
+    return dest
+
+
 def write_samples(root: str | Path) -> dict[str, Path]:
     """A small valid example of every loader's input under ``root`` (name -> path): the starting
     point the fuzz corpus mutates. Built from the project's own writers, in a few seconds."""

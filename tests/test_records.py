@@ -4,10 +4,7 @@ tests start themselves (records_helpers)."""
 
 from __future__ import annotations
 
-import os
 import signal
-import subprocess
-import sys
 import threading
 import time
 from pathlib import Path
@@ -18,9 +15,9 @@ from records_helpers import db_url, pg_server  # noqa: F401 - fixtures
 from iras_drake.errors import RecordsError
 from iras_drake.records.rules import ProficiencyRules, Reference, plan_next, statuses
 from iras_drake.records.store import Store
+from iras_drake.records.stress import kill_mid_transaction, start_writer
 
 pytestmark = pytest.mark.timeout(300)
-ROOT = Path(__file__).resolve().parents[1]
 EXERCISES = ("dissection", "clearance_check", "clipping", "division")
 PASS, FAIL = 31.0, 40.0  # task time, s; the criterion is at most 30 + 1 * 3 = 33 s
 
@@ -163,18 +160,6 @@ def test_rules_are_configurable_and_checked(tmp_path):
         load_rules(str(p))
 
 
-def _writer(url, name, k, n, per):
-    """A writer process (iras_drake.records.stress): one transaction per trial."""
-    env = dict(os.environ, PYTHONPATH=str(ROOT))
-    return subprocess.Popen(
-        [sys.executable, "-m", "iras_drake.records.stress", url, name, str(k), str(n), str(per)],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        env=env,
-    )
-
-
 def _check_rows(store, name, k, n, per):
     from iras_drake.records.stress import check_rows
 
@@ -187,7 +172,7 @@ def _check_rows(store, name, k, n, per):
 def test_two_concurrent_sessions_leave_every_row(db_url):  # noqa: F811
     store = Store(db_url, log=_quiet)  # the schema exists before the writers start
     n, per = 40, 20
-    procs = [_writer(db_url, f"trainee{k}", k, n, per) for k in (1, 2)]
+    procs = [start_writer(db_url, f"trainee{k}", k, n, per) for k in (1, 2)]
     reads, errors = [0], []
 
     def reader():  # the dashboard reads while they write
@@ -216,17 +201,8 @@ def test_two_concurrent_sessions_leave_every_row(db_url):  # noqa: F811
 def test_sigkill_during_writes_loses_no_committed_trial(db_url):  # noqa: F811
     Store(db_url, log=_quiet).close()
     per = 400  # a long transaction per trial, so that the kill is likely to land inside one
-    p = _writer(db_url, "victim", 3, 10_000, per)
-    committed = []
-    deadline = time.monotonic() + 120
-    while len(committed) < 12 and time.monotonic() < deadline:
-        line = p.stdout.readline()
-        if line.startswith("committed"):
-            committed.append(int(line.split()[1]))
-    time.sleep(0.013)  # somewhere inside the next transaction
-    os.kill(p.pid, signal.SIGKILL)
-    p.wait(timeout=30)
-    committed += [int(x.split()[1]) for x in p.stdout.read().splitlines() if x.startswith("committed")]
+    p = start_writer(db_url, "victim", 3, 10_000, per)
+    committed = kill_mid_transaction(p, 12, 0.013)  # 13 ms: somewhere inside the next transaction
     assert p.returncode == -signal.SIGKILL and len(committed) >= 12
     store = Store(db_url, log=_quiet)
     t = store.trainee("victim")

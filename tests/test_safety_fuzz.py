@@ -15,7 +15,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from iras_drake.errors import IrasError
-from iras_drake.loaders import LOADERS, json_slots, write_samples
+from iras_drake.loaders import LOADERS, copy_sample, json_slots, write_samples
 
 pytestmark = pytest.mark.timeout(600)
 BOUND_S = 10.0  # a case taking longer counts as a hang
@@ -32,19 +32,6 @@ def samples(tmp_path_factory):
     return write_samples(tmp_path_factory.mktemp("samples"))
 
 
-def _copy(sample: Path, dest: Path) -> Path:
-    if sample.is_dir():
-        shutil.copytree(sample, dest)
-    elif sample.name == "recognizer":  # two files beside each other
-        for s in (".json", ".npz"):
-            shutil.copy(sample.with_suffix(s), dest.with_suffix(s))
-    else:
-        shutil.copy(sample, dest)
-        if sample.suffix == ".csv" and sample.with_suffix(".json").is_file():  # the sidecar
-            shutil.copy(sample.with_suffix(".json"), dest.with_suffix(".json"))
-    return dest
-
-
 def _target(name: str, path: Path) -> Path:
     if name == "recognizer":
         return path.with_suffix(".json")
@@ -58,7 +45,7 @@ def run_case(name: str, sample: Path, work: Path, data: bytes | None = None, edi
     if work.exists():
         shutil.rmtree(work)
     work.mkdir(parents=True)
-    path = _copy(sample, work / sample.name)
+    path = copy_sample(sample, work / sample.name)
     target = _target(name, path)
     if data is not None:
         target.write_bytes(data)
@@ -184,6 +171,6 @@ def test_a_recogniser_with_nan_or_a_singular_covariance_is_refused(samples, tmp_
 
     for kind, why in (("nan", "non-finite"), ("singular", "positive definite")):
         with pytest.raises(IrasError, match=why):
-            path = _copy(samples["recognizer"], tmp_path / kind)
+            path = copy_sample(samples["recognizer"], tmp_path / kind)
             poison(kind)(path.with_suffix(".json"))
             LOADERS["recognizer"](path)

@@ -35,6 +35,7 @@ import numpy as np
 
 from iras_drake.config import check
 from iras_drake.errors import ConfigError, ModelError
+from iras_drake.files import write_json_atomic
 
 COHORT_VERSION = 1
 
@@ -175,12 +176,6 @@ def _state(cfg: CohortConfig, path: Path) -> dict:
     return state
 
 
-def _write_json_atomic(path: Path, doc: dict) -> None:
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(json.dumps(doc, indent=1))
-    os.replace(tmp, path)
-
-
 def run_cohort(cfg: CohortConfig, workers: int = 2, scheduler: str | None = None,
                dashboard: bool = False, on_started=None, progress: bool | None = None) -> CohortResult:
     """Run (or resume) the cohort; see the module docstring. ``workers`` 0 runs in process;
@@ -212,7 +207,7 @@ def run_cohort(cfg: CohortConfig, workers: int = 2, scheduler: str | None = None
         state["sessions"].append({**res["spec"], "files": files, "figures": res["figures"],
                                   "wall_s": res["wall_s"], "worker_pid": res["pid"]})
         done.add(name)
-        _write_json_atomic(state_path, state)
+        write_json_atomic(state_path, state)
         pbar.update(1)
 
     clock = {"start": time.perf_counter()}  # when the sessions start (after the workers are up)
@@ -227,7 +222,7 @@ def run_cohort(cfg: CohortConfig, workers: int = 2, scheduler: str | None = None
     now = time.perf_counter()
     wall, sessions_wall = now - t0, now - clock["start"]
     state["sessions"].sort(key=lambda s: s["index"])
-    _write_json_atomic(state_path, state)
+    write_json_atomic(state_path, state)
     result = CohortResult(out, dataset.root, state["sessions"])
     result.figures = {"trainees": cfg.trainees, "sessions_run": len(todo), "wall_s": wall,
                       "sessions_wall_s": sessions_wall,

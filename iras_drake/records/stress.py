@@ -8,7 +8,15 @@ prints ``committed i`` after each commit returns, and ``done`` at the end.
 
 from __future__ import annotations
 
+import os
+import signal
+import subprocess
 import sys
+import time
+from pathlib import Path
+
+#: The folder that holds the ``iras_drake`` package (the writer's PYTHONPATH).
+_ROOT = Path(__file__).resolve().parents[2]
 
 
 def expected_value(k: int, i: int, j: int) -> float:
@@ -31,6 +39,38 @@ def write_trials(url: str, name: str, k: int, n: int, per: int) -> None:
     s.finish_session(sid)
     s.close()
     print("done", flush=True)
+
+
+def start_writer(url: str, name: str, k: int, n: int, per: int) -> subprocess.Popen:
+    """Start a writer process (see the module docstring; text pipes for its output)."""
+    env = dict(os.environ, PYTHONPATH=str(_ROOT))
+    return subprocess.Popen(
+        [sys.executable, "-m", "iras_drake.records.stress", url, name, str(k), str(n), str(per)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+    )
+
+
+def kill_mid_transaction(proc: subprocess.Popen, commits: int, delay_s: float,
+                         timeout_s: float = 120.0) -> list[int]:
+    """Wait until writer ``proc`` reported ``commits`` trials committed (at most ``timeout_s``),
+    SIGKILL it ``delay_s`` later (likely inside the next transaction) and return the numbers of
+    every trial it reported committed."""
+    committed = []
+    deadline = time.monotonic() + timeout_s
+    while len(committed) < commits and time.monotonic() < deadline:
+        line = proc.stdout.readline()
+        if not line:
+            break
+        if line.startswith("committed"):
+            committed.append(int(line.split()[1]))
+    time.sleep(delay_s)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait(timeout=30)
+    committed += [int(x.split()[1]) for x in proc.stdout.read().splitlines() if x.startswith("committed")]
+    return committed
 
 
 def check_rows(store, name: str, k: int, n: int | None, per: int) -> int:
