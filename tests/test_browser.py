@@ -118,7 +118,7 @@ def _build_scene():
 
 
 def _diagram_has(built, name: str) -> bool:
-    return any(s.get_name() == name for s in built.diagram.GetSystems())
+    return any(s.get_name() == name for s in built.core.GetSystems())
 
 
 @pytest.fixture(scope="module")

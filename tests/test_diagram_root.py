@@ -103,11 +103,87 @@ def test_a_plan_is_played_from_the_context_not_the_system(training):
     c1, c2 = training.create_context(plan), training.create_context(other)
     for c in (c1, c2):
         c.SetTime(0.25)
-    player = training.parts.plan.system
-    q1 = player.GetOutputPort("intended_state").Eval(player.GetMyContextFromRoot(c1))[:10]
-    q2 = player.GetOutputPort("intended_state").Eval(player.GetMyContextFromRoot(c2))[:10]
+    core = training.core  # what reaches the Diagram of the parts: its exported input
+    q1 = core.GetInputPort("intended_state").Eval(core.GetMyContextFromRoot(c1))[:10]
+    q2 = core.GetInputPort("intended_state").Eval(core.GetMyContextFromRoot(c2))[:10]
     assert abs(q1[0] - q2[0]) > 0.04  # each context plays its own plan
     np.testing.assert_allclose(q2, training.initial_q())
+
+
+def _inputs(diagram) -> dict[str, int]:
+    return {diagram.get_input_port(i).get_name(): diagram.get_input_port(i).size()
+            for i in range(diagram.num_input_ports())}
+
+
+def _outputs(diagram) -> set[str]:
+    return {diagram.get_output_port(i).get_name() for i in range(diagram.num_output_ports())}
+
+
+def test_the_per_trial_inputs_and_the_outputs_are_exported_by_name(training):
+    assert _inputs(training.core) == {"estop": 1, "intended_state": 20, "tool_id": 2, "footswitch": 1,
+                                      "labels": 3, "phase": 1}
+    assert {"state", "measured_state", "handle_wrench", "presence", "actuation", "desired_state",
+            "haptic_force_rendered", "subtask_posterior", "primitive", "cue_force", "active_subtask",
+            "estimator_fault", "tissue_force", "patient_events", "supervisor_active_flags",
+            "supervisor_passive_flags"} <= _outputs(training.core)
+    # the convenience player drives the per-trial inputs from outside the core; the rest stay inputs
+    assert _inputs(training.diagram) == {"estop": 1, "phase": 1}
+    assert _outputs(training.diagram) == _outputs(training.core)
+
+
+@pytest.fixture(scope="module")
+def unplayed():
+    """The training Diagram without the convenience player: its per-trial inputs are fixed."""
+    return build_diagram(load_scenario(scenarios_dir() / "training_session.yaml"), player=False)
+
+
+def _run_fixed(built, ctx, seconds=0.5):
+    sim = Simulator(built.diagram, ctx)
+    sim.Initialize()
+    sim.AdvanceTo(seconds)
+    return _signals(built, ctx)
+
+
+def test_fixed_per_trial_inputs_drive_the_diagram_as_the_player_does(training, unplayed):
+    """The player holding the trainee still and the same values fixed on the exported inputs give
+    the same run bit for bit; another fixed intent moves the trainer elsewhere."""
+    assert unplayed.diagram is unplayed.core and unplayed.player is None
+    assert set(_inputs(unplayed.diagram)) == {"estop", "intended_state", "tool_id", "footswitch", "labels",
+                                              "phase"}
+    q0 = training.initial_q()
+    tools = np.tile([0.0, 3.0], (2, 1))
+    played = training.create_context(TrialPlan.of(np.array([0.0, 1.0]), np.vstack([q0, q0]), tools=tools),
+                                     "practice")
+    fixed = unplayed.create_context(phase="practice")
+    d = unplayed.diagram
+    d.GetInputPort("intended_state").FixValue(fixed, np.concatenate([q0, np.zeros(10)]))
+    d.GetInputPort("tool_id").FixValue(fixed, np.array([0.0, 3.0]))
+    np.testing.assert_array_equal(_run_fixed(unplayed, fixed), _run_fixed(training, played))
+    moved = unplayed.create_context(phase="practice")
+    q1 = q0.copy()
+    q1[0] += 0.1
+    d.GetInputPort("intended_state").FixValue(moved, np.concatenate([q1, np.zeros(10)]))
+    x = _run_fixed(unplayed, moved)[:20]
+    x0 = d.GetOutputPort("state").Eval(fixed)
+    assert x[0] - x0[0] > 0.01  # the hand pulled the pitch towards the new intent
+
+
+def test_the_phase_input_routes_the_training_diagram(unplayed):
+    """Guided (phase 1): the active controller drives the plant along the reference; practice
+    (phase 2): the passive chain; the port alone decides."""
+    from iras_drake.diagram import PHASES
+
+    d = unplayed.diagram
+    acts = {}
+    for phase in ("guided", "practice"):
+        ctx = unplayed.create_context()
+        d.GetInputPort("phase").FixValue(ctx, np.array([float(PHASES.index(phase))]))
+        _run_fixed(unplayed, ctx, 0.2)
+        acts[phase] = (d.GetOutputPort("actuation").Eval(ctx).copy(),
+                       d.GetOutputPort("supervisor_active_flags").Eval(ctx).copy())
+    assert not np.array_equal(acts["guided"][0], acts["practice"][0])
+    with pytest.raises(ValueError, match="phase"):
+        unplayed.set_phase(unplayed.create_context(), "warm-up")
 
 
 OLD_FORM = """name: old
@@ -184,7 +260,7 @@ def test_the_intention_estimator_keeps_its_recursion_in_the_context():
     sw = builder.AddSystem(PortSwitch(20))
     for i, src in enumerate(sources):
         builder.Connect(src.get_output_port(), sw.DeclareInputPort(f"trial_{i}"))
-    sel = builder.AddSystem(PhaseSelector(1))
+    sel = builder.AddSystem(PhaseSelector([1, 2]))  # which trial: the selector's input
     builder.Connect(sel.get_output_port(), sw.get_port_selector_input_port())
     builder.Connect(sw.get_output_port(), est.GetInputPort("state"))
     diagram = builder.Build()
@@ -193,7 +269,7 @@ def test_the_intention_estimator_keeps_its_recursion_in_the_context():
         ctxs = []
         for w in which:
             c = diagram.CreateDefaultContext()
-            sel.select(sel.GetMyMutableContextFromRoot(c), 1 + w)
+            sel.get_input_port().FixValue(sel.GetMyMutableContextFromRoot(c), np.array([float(w)]))
             ctxs.append(c)
         sims = [Simulator(diagram, c) for c in ctxs]
         for s in sims:

@@ -73,10 +73,9 @@ def test_force_controller_tracks_the_desired_force_with_the_loops_steady_state_e
 
 def test_nan_sample_never_reaches_the_actuators_and_raises_the_flag(passive):
     ctx = passive.create_context()
-    src = passive.parts.haptic_source
     bad = np.zeros(N_JOINTS)
     bad[0] = np.nan
-    src.get_mutable_source_value(src.GetMyMutableContextFromRoot(ctx)).set_value(bad)
+    passive.diagram.GetInputPort("haptic_force_desired").FixValue(ctx, bad)
     sim = passive.simulate(0.1, context=ctx)
     act = passive.loggers["actuation"].FindLog(sim.get_context()).data()
     flags = passive.loggers["supervisor_flags"].FindLog(sim.get_context()).data()
@@ -106,10 +105,9 @@ def test_nan_force_sensor_sample_is_held_off_the_actuators(passive):
 
 def test_a_huge_haptic_request_is_bounded_by_the_supervisors_effort_limit(passive):
     ctx = passive.create_context()
-    src = passive.parts.haptic_source
     big = np.zeros(N_JOINTS)
     big[[0, 3, 6]] = [-500.0, 300.0, 400.0]  # N per axis, far beyond any safe output
-    src.get_mutable_source_value(src.GetMyMutableContextFromRoot(ctx)).set_value(big)
+    passive.diagram.GetInputPort("haptic_force_desired").FixValue(ctx, big)
     sim = passive.simulate(0.2, context=ctx)
     act = passive.diagram.GetOutputPort("actuation").Eval(sim.get_context())
     logged = passive.loggers["actuation"].FindLog(sim.get_context()).data()

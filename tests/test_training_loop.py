@@ -165,14 +165,15 @@ def test_session_refuses_models_of_another_task(models, tmp_path):
 
 
 def test_fresh_context_starts_in_the_scenario_phase_and_runs(models):
-    from iras_drake.diagram import PHASE_ROUTES
+    from iras_drake.diagram import PHASE_ROUTES, PHASES
 
     built = training(models, force_subtask=0)
     assert built.scenario.mode.phase == "practice"
     ctx = built.create_context()
+    assert built.diagram.GetInputPort("phase").Eval(ctx)[0] == PHASES.index("practice")
     for sw, choice in zip(built.parts.phases.switches, PHASE_ROUTES["practice"], strict=True):
-        c = sw.selector.GetMyContextFromRoot(ctx)
-        assert sw.selector.GetOutputPort("selector").Eval(c) == sw.index[choice]
+        c = sw.selector.get_system().GetMyContextFromRoot(ctx)
+        assert sw.selector.Eval(c) == sw.index[choice]  # each switch routes the practice choice
     ct, fc = built.parts.position.system, built.parts.force.controller
     assert not ct.is_enabled(ct.GetMyContextFromRoot(ctx))  # the idle branch holds
     assert fc.is_enabled(fc.GetMyContextFromRoot(ctx))

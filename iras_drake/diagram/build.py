@@ -5,14 +5,17 @@ Common to every mode::
     station (plant, friction eq 3.17, encoders, force sensors) --state, measured_state, handle_wrench-->
     hand --hand_force, hand_wrench--> station;  patient (optional) --tissue_force--> station
     estop (exported input) --> every supervisor;  recorder, loggers, visualizer (optional)
+    per-trial inputs (exported: intended_state, tool_id, footswitch, labels) --> hand, patient, recorder
 
-Per mode (see :func:`compose_mode`): complete guidance (reference -> computed torque -> active
+Per mode (see :data:`COMPOSERS`): complete guidance (reference -> computed torque -> active
 supervisor), the haptic modes passive / haptic_cue / friction_id (haptic source -> force chain ->
 passive supervisor), acquisition (a plan drives the hand; the unpowered trainer or the passive
 mode holds the instruments) and training (both controllers behind the phase switch, the intention
-estimator and the intention-aware cue). Where the operator's hand follows a plan, the plan is the
-:class:`~iras_drake.systems.trial_player.TrialPlayer`'s, held in the Context
-(:meth:`BuiltDiagram.set_plan`). See docs/architecture.md for the folder map and data flow.
+estimator and the intention-aware cue; the ``phase`` input routes them). The per-trial inputs
+are driven from outside this Diagram (:func:`_drive_trial_inputs`): by the convenience
+:class:`~iras_drake.systems.trial_player.TrialPlayer`, its plan held in the Context
+(:meth:`BuiltDiagram.set_plan`), or by an operator system. See docs/architecture.md
+("Composition root") for the ports, the folder map and data flow.
 """
 
 from __future__ import annotations
@@ -41,14 +44,16 @@ from iras_drake.diagram.control import (
 from iras_drake.diagram.hand import HandHandles, add_hand
 from iras_drake.diagram.intention import IntentionHandles, add_estimator_and_cue
 from iras_drake.diagram.patient import PatientHandles, add_patient
-from iras_drake.diagram.phase import PhaseHandles, add_switch, set_phase
+from iras_drake.diagram.phase import PhaseHandles, add_phase, add_switch, phase_index
 from iras_drake.diagram.recorder import RecorderHandles, add_recorder
 from iras_drake.diagram.sources import (
-    PlanHandles,
+    TRIAL_INPUTS,
     ReferenceHandles,
+    TrialInputs,
     add_gmr_reference,
     add_reference,
-    add_trial_plan,
+    add_trial_inputs,
+    add_trial_player,
     reference_trajectory,
 )
 from iras_drake.diagram.station import DeviceStation, SimulatedStation, StationHandles, add_station
@@ -63,7 +68,7 @@ from iras_drake.scenario import (
     Scenario,
     Training,
 )
-from iras_drake.systems.trial_player import TrialPlan
+from iras_drake.systems.trial_player import TrialPlan, TrialPlayer
 from iras_drake.trainer.trajectory import JointTrajectory
 
 #: Start pose of the friction experiment (project order): each pushed axis starts near its lower end.
@@ -77,7 +82,7 @@ class Parts:
     station: StationHandles
     hand: HandHandles
     patient: PatientHandles | None = None
-    plan: PlanHandles | None = None
+    trial: TrialInputs | None = None  # the per-trial inputs (where the operator follows a plan)
     reference: ReferenceHandles | None = None
     position: ControllerHandles | None = None
     inner_loop: object | None = None  # InnerLoopHandles of the multi-rate loop (controller.inner_pd)
@@ -88,8 +93,7 @@ class Parts:
     recorder: RecorderHandles | None = None
     visualizer: VisualizerHandles | None = None
     laparoscope: object | None = None  # LaparoscopePart (iras_drake.diagram.laparoscope), if any
-    haptic_source: object | None = None  # the passive modes' constant f_des source (N per axis)
-    operator: object | None = None
+    haptic_input: object | None = None  # the passive modes' f_des input port (N per axis)
 
 
 @dataclass
@@ -108,9 +112,11 @@ class _Wired:
 class BuiltDiagram:
     """The built Diagram, its scenario and the typed handles of its parts.
 
-    The Diagram's exported ports are its interface: input ``estop`` (1, > 0.5 stops both arms;
-    0 in a context from :meth:`create_context`); outputs named in ``diagram`` (``state``,
-    ``measured_state``, ``handle_wrench``, ``actuation``, ...; see :func:`build_diagram`).
+    ``core`` is the Diagram of the parts; its exported ports are its interface (see
+    :func:`build_diagram`). ``diagram`` is what runs: ``core`` itself, or ``core`` with the
+    source of its per-trial inputs (``player``, the convenience :class:`TrialPlayer`, or an
+    operator system) connected to them, every other port of ``core`` exported again by its name.
+    ``defaults``: the value :meth:`create_context` fixes on each of ``diagram``'s inputs.
     """
 
     diagram: Diagram
@@ -120,6 +126,9 @@ class BuiltDiagram:
     trajectory: JointTrajectory | None = None
     skill_model: object | None = None
     subtask_names: tuple[str, ...] = ()
+    core: Diagram | None = None
+    player: TrialPlayer | None = None
+    defaults: dict[str, np.ndarray] = field(default_factory=dict)
 
     @property
     def plant(self):
@@ -152,6 +161,16 @@ class BuiltDiagram:
         return self.parts.recorder.system if self.parts.recorder else None
 
     @property
+    def laparoscope(self):
+        """The laparoscope part (camera, anatomy, video writer), or None."""
+        return self.parts.laparoscope
+
+    @property
+    def video(self):
+        """The laparoscope's video writer (files beside each trial), or None."""
+        return getattr(self.parts.laparoscope, "video", None)
+
+    @property
     def duration_s(self) -> float:
         """How long a run lasts by default (the reference's duration), s."""
         if self.trajectory is not None:
@@ -164,10 +183,10 @@ class BuiltDiagram:
         """Start configuration (project order): the plan's start (in ``context``, else the default
         plan), the reference's first sample, or the skill model's start."""
         p = self.parts
-        if p.plan is not None:
-            player = p.plan.system
-            plan = (player.plan(player.GetMyContextFromRoot(context)) if context is not None
-                    else player.plan(player.CreateDefaultContext()))
+        if p.trial is not None:
+            player = self.player
+            played = player is not None and context is not None
+            plan = player.plan(player.GetMyContextFromRoot(context)) if played else p.trial.default
             return np.asarray(plan.intent.value(0.0))[:, 0].copy()
         if self.trajectory is not None:
             return self.trajectory.q[0].copy()
@@ -184,28 +203,32 @@ class BuiltDiagram:
         self.plant.SetVelocities(plant_ctx, np.zeros(N_JOINTS))
 
     def set_plan(self, context, plan: TrialPlan) -> None:
-        """Play ``plan`` (the operator's intent, tools, footswitch, labels) in ``context``."""
-        if self.parts.plan is None:
-            raise ValueError(f"mode.kind = {self.scenario.kind!r}: this Diagram plays no plan")
-        player = self.parts.plan.system
-        player.set_plan(player.GetMyMutableContextFromRoot(context), plan)
+        """Play ``plan`` (the operator's intent, tools, footswitch, labels) in ``context`` through
+        the convenience player (which drives the per-trial inputs)."""
+        if self.player is None:
+            raise ValueError(f"mode.kind = {self.scenario.kind!r}: this Diagram has no plan player "
+                             "(fix or connect its per-trial inputs instead)")
+        self.player.set_plan(self.player.GetMyMutableContextFromRoot(context), plan)
 
     def set_phase(self, context, phase: str) -> None:
-        """Route a training Diagram's ``context`` to ``phase`` (see ``phase.PHASE_ROUTES``)."""
-        if self.parts.phases is None:
+        """Fix the ``phase`` input of a training Diagram's root ``context`` to ``phase`` (one of
+        ``phase.PHASES``)."""
+        if not self.diagram.HasInputPort("phase"):
             raise ValueError(f"mode.kind = {self.scenario.kind!r}: only a training Diagram has phases")
-        set_phase(self.parts.phases, context, phase)
+        self.diagram.GetInputPort("phase").FixValue(context, np.array([float(phase_index(phase))]))
 
     def create_context(self, plan: TrialPlan | None = None, phase: str | None = None, q0=None):
-        """A fresh root context: ``estop`` released, ``plan`` played (if given), the training
-        ``phase`` (default: the scenario's) and the plant at rest at ``q0`` (default
-        :meth:`initial_q` of that context)."""
+        """A fresh root context: every input of ``diagram`` fixed to its default (``estop``
+        released, the scenario's training ``phase``, ...), then ``plan`` played (if given), the
+        ``phase`` (if given) and the plant at rest at ``q0`` (default :meth:`initial_q` of that
+        context)."""
         ctx = self.diagram.CreateDefaultContext()
-        self.diagram.GetInputPort("estop").FixValue(ctx, np.zeros(1))
+        for name, value in self.defaults.items():
+            self.diagram.GetInputPort(name).FixValue(ctx, value)
         if plan is not None:
             self.set_plan(ctx, plan)
-        if self.parts.phases is not None:
-            self.set_phase(ctx, phase or self.scenario.mode.phase)
+        if phase is not None:
+            self.set_phase(ctx, phase)
         self.set_q0(ctx, self.initial_q(ctx) if q0 is None else q0)
         return ctx
 
@@ -231,7 +254,7 @@ class BuiltDiagram:
 # --- the modes ----------------------------------------------------------------------------------
 
 
-def _complete_guidance(builder, sc: Scenario, p: Parts, estop, operator=None) -> _Wired:
+def _complete_guidance(builder, sc: Scenario, p: Parts, estop) -> _Wired:
     traj = reference_trajectory(sc.trajectory)
     p.reference = add_reference(builder, traj)
     p.position = add_position_controller(builder, sc.controller, p.station, p.reference,
@@ -270,24 +293,17 @@ def trainee_trajectory(reference: JointTrajectory, deviation_m: float) -> JointT
     return JointTrajectory(t.copy(), q)
 
 
-def _intent_from_plan(builder, p: Parts, default: TrialPlan, operator=None) -> None:
-    """The operator's intent: a played plan (or an ``operator`` system) to the hand, the patient
-    and (later) the recorder."""
-    if operator is not None:
-        builder.AddNamedSystem("operator", operator)
-        p.operator = operator
-        if p.hand.intended_state is not None:
-            builder.Connect(operator.GetOutputPort("intended_state"), p.hand.intended_state)
-        if p.patient is not None:
-            builder.Connect(operator.GetOutputPort("tool_id"), p.patient.tool_id)
-            builder.Connect(operator.GetOutputPort("footswitch"), p.patient.footswitch)
-        return
-    p.plan = add_trial_plan(builder, default)
-    if p.hand.intended_state is not None:
-        builder.Connect(p.plan.intended_state, p.hand.intended_state)
+def _trial_inputs(builder, p: Parts, default: TrialPlan, to_hand: bool = True) -> None:
+    """The per-trial inputs (exported by :func:`build_diagram`): the intent to the hand (unless
+    ``to_hand`` is false: the training mode routes it through its switch), tools and footswitch to
+    the patient (the recorder takes them and the labels too). ``default``: the plan a fresh
+    context of the convenience player plays."""
+    p.trial = add_trial_inputs(builder, default)
+    if to_hand and p.hand.intended_state is not None:
+        builder.Connect(p.trial.intended_state, p.hand.intended_state)
     if p.patient is not None:
-        builder.Connect(p.plan.tool_id, p.patient.tool_id)
-        builder.Connect(p.plan.footswitch, p.patient.footswitch)
+        builder.Connect(p.trial.tool_id, p.patient.tool_id)
+        builder.Connect(p.trial.footswitch, p.patient.footswitch)
 
 
 def _passive_chain(builder, sc: Scenario, p: Parts, estop, f_des: OutputPort) -> _Wired:
@@ -302,7 +318,14 @@ def _passive_chain(builder, sc: Scenario, p: Parts, estop, f_des: OutputPort) ->
     return _Wired(sup.actuation, p.force.rendered, log)
 
 
-def _haptic(builder, sc: Scenario, p: Parts, estop, operator=None) -> _Wired:
+def _haptic_input(builder, p: Parts) -> OutputPort:
+    """The passive modes' desired handle force f_des (10, N per axis): an exported input."""
+    through = builder.AddNamedSystem("haptic_force_desired", PassThrough(N_JOINTS))
+    p.haptic_input = through.get_input_port()
+    return through.get_output_port()
+
+
+def _haptic(builder, sc: Scenario, p: Parts, estop) -> _Wired:
     mode = sc.kind
     if p.hand.intended_state is None and mode == "friction_id":
         raise ConfigError(f"hand.mode = {sc.hand.mode!r}: the friction_id mode needs 'intent' "
@@ -310,10 +333,7 @@ def _haptic(builder, sc: Scenario, p: Parts, estop, operator=None) -> _Wired:
     log: dict[str, OutputPort] = {}
     if mode == "passive":
         traj = reference_trajectory(sc.trajectory)
-        src = builder.AddNamedSystem("haptic_force_desired",
-                                     ConstantVectorSource(np.array(sc.force_control.desired_force_n)))
-        f_des, default = src.get_output_port(), TrialPlan.of(traj.t, traj.q)
-        p.haptic_source = src
+        f_des, default = _haptic_input(builder, p), TrialPlan.of(traj.t, traj.q)
     elif mode == "haptic_cue":
         from iras_drake.control.haptic_cue import ReferencePath, load_reference
         from iras_drake.systems.haptic_cue import HapticCue
@@ -330,11 +350,9 @@ def _haptic(builder, sc: Scenario, p: Parts, estop, operator=None) -> _Wired:
         default = TrialPlan.of(trainee.t, trainee.q)
         log.update(cue_force=cue.GetOutputPort("cue_force"), deviation=cue.GetOutputPort("deviation"))
     else:  # friction_id: the experiment runner plays one stroke per run
-        src = builder.AddNamedSystem("haptic_force_desired", ConstantVectorSource(np.zeros(N_JOINTS)))
-        f_des, default = src.get_output_port(), TrialPlan.still(EXPERIMENT_START)
+        f_des, default = _haptic_input(builder, p), TrialPlan.still(EXPERIMENT_START)
         traj = JointTrajectory(np.array([0.0, 1.0]), np.vstack([EXPERIMENT_START, EXPERIMENT_START]))
-        p.haptic_source = src
-    _intent_from_plan(builder, p, default, operator)
+    _trial_inputs(builder, p, default)
     wired = _passive_chain(builder, sc, p, estop, f_des)
     wired.trajectory = traj
     if mode == "friction_id":  # the experiment reads state and sensors at 1 kHz; keep the rest out
@@ -343,10 +361,10 @@ def _haptic(builder, sc: Scenario, p: Parts, estop, operator=None) -> _Wired:
     return wired
 
 
-def _acquisition(builder, sc: Scenario, p: Parts, estop, operator=None) -> _Wired:
+def _acquisition(builder, sc: Scenario, p: Parts, estop) -> _Wired:
     if p.hand.intended_state is None:
         raise ConfigError(f"hand.mode = {sc.hand.mode!r}: acquisition needs the 'intent' mode")
-    _intent_from_plan(builder, p, TrialPlan.still(np.zeros(N_JOINTS)), operator)
+    _trial_inputs(builder, p, TrialPlan.still(np.zeros(N_JOINTS)))
     if sc.mode.hold == "gravity_off":  # the unpowered trainer, gravity perfectly compensated
         return _Wired(None, None)
     zero = builder.AddNamedSystem("no_haptic_force", ConstantVectorSource(np.zeros(N_JOINTS)))
@@ -354,7 +372,7 @@ def _acquisition(builder, sc: Scenario, p: Parts, estop, operator=None) -> _Wire
     return wired
 
 
-def _training(builder, sc: Scenario, p: Parts, estop, operator=None) -> _Wired:
+def _training(builder, sc: Scenario, p: Parts, estop) -> _Wired:
     from iras_drake.conventions import resolve_path
     from iras_drake.learning.pipeline import SkillModel
 
@@ -395,17 +413,14 @@ def _training(builder, sc: Scenario, p: Parts, estop, operator=None) -> _Wired:
     control = add_switch(builder, "controller_switch", N_JOINTS, {"active": sup_a.actuation,
                                                                   "passive": sup_p.actuation})
     builder.Connect(control.output, p.force.applied_actuation)
-    # the trainee's hand: their own plan, or going along with the guided reference
-    _intent_from_plan(builder, p, TrialPlan.still(p.reference.system.initial_state()[:N_JOINTS]), operator)
-    intent_src = p.plan.intended_state if p.plan is not None else operator.GetOutputPort("intended_state")
+    # the trainee's hand: their own intent (an input), or going along with the guided reference
+    _trial_inputs(builder, p, TrialPlan.still(p.reference.system.initial_state()[:N_JOINTS]), to_hand=False)
     intent = add_switch(builder, "intent_switch", 2 * N_JOINTS, {
-        "plan": intent_src, "reference": p.reference.desired_state})
-    # the hand follows the switch, not the plan directly
-    builder.Disconnect(intent_src, p.hand.intended_state)
+        "plan": p.trial.intended_state, "reference": p.reference.desired_state})
     builder.Connect(intent.output, p.hand.intended_state)
     gates = {"active": (p.position.system, sup_a.system),
              "passive": (p.force.controller, p.force.compensator, sup_p.system), "cue": (p.intention.cue,)}
-    p.phases = PhaseHandles((control, haptic, intent), gates)
+    p.phases = add_phase(builder, (control, haptic, intent), gates)
     log = {"desired_state": p.reference.desired_state, "actuation": control.output,
            "cue_force": p.intention.cue_force, "active_subtask": p.intention.active_subtask,
            "cue_deviation": p.intention.deviation, "subtask_posterior": p.intention.subtask_posterior}
@@ -417,16 +432,26 @@ COMPOSERS = {CompleteGuidance: _complete_guidance, Passive: _haptic, HapticCue: 
              FrictionId: _haptic, Acquisition: _acquisition, Training: _training}
 
 
-def build_diagram(scenario: Scenario, meshcat=None, operator=None) -> BuiltDiagram:
-    """Wire the scenario's Diagram. ``meshcat``: draw into this Meshcat (implies the visualizer);
-    ``operator``: a system with outputs ``intended_state`` (20), ``tool_id`` (2), ``footswitch``
-    (1) that drives the hand instead of a played plan (e.g. browser teleoperation).
+def build_diagram(scenario: Scenario, meshcat=None, operator=None, player: bool = True) -> BuiltDiagram:
+    """Wire the scenario's Diagram. ``meshcat``: draw into this Meshcat (implies the visualizer).
 
-    Exported ports: input ``estop``; outputs ``state``, ``measured_state``, ``handle_wrench``,
-    ``presence``, and where the mode has them ``actuation``, ``supervisor_flags``,
-    ``haptic_force_rendered``, ``desired_state``, ``subtask_posterior``, ``cue_force``,
-    ``tissue_force``. Bad input (a trajectory outside the joint limits, a missing URDF or model
-    folder, ...) raises before anything is simulated.
+    The Diagram of the parts (:attr:`BuiltDiagram.core`) exports its ports by name. Inputs:
+    ``estop`` (1, > 0.5 stops both arms); where the operator follows a plan (every mode but
+    complete guidance) the per-trial inputs ``intended_state`` (20: the trainee's intended q, v),
+    ``tool_id`` (2), ``footswitch`` (1), ``labels`` (3: subtask, primitive left / right); in the
+    training mode ``phase`` (1: index in ``phase.PHASES``); in the passive modes
+    ``haptic_force_desired`` (10, N per axis). Outputs: ``state``, ``measured_state``,
+    ``handle_wrench``, ``presence``, and where the mode has them ``actuation``,
+    ``supervisor_flags``, ``haptic_force_rendered``, ``desired_state``, ``subtask_posterior``,
+    ``primitive``, ``cue_force``, ``active_subtask``, ``estimator_fault``, ``tissue_force``,
+    ``patient_events``.
+
+    The per-trial inputs are driven from outside the core: by ``operator`` (a system with
+    outputs ``intended_state``, ``tool_id``, ``footswitch``, e.g. browser teleoperation), else
+    (``player``) by the convenience :class:`TrialPlayer`, its plan in the Context; with
+    ``player=False`` they stay inputs of :attr:`BuiltDiagram.diagram`, for the caller to fix or
+    connect. Bad input (a trajectory outside the joint limits, a missing URDF or model folder,
+    ...) raises before anything is simulated.
     """
     sc = scenario
     compose = COMPOSERS.get(type(sc.mode))
@@ -468,7 +493,7 @@ def build_diagram(scenario: Scenario, meshcat=None, operator=None) -> BuiltDiagr
         builder.Connect(estop_out, both.get_input_port(0))
         builder.Connect(station.estop, both.get_input_port(1))
         estop_out = both.get_output_port()
-    wired = compose(builder, sc, p, estop_out, operator)
+    wired = compose(builder, sc, p, estop_out)
     zeros = {}
 
     def zero(size: int):
@@ -493,12 +518,8 @@ def build_diagram(scenario: Scenario, meshcat=None, operator=None) -> BuiltDiagr
         loggers[name] = LogVectorOutput(port, builder, period)
         loggers[name].set_name(f"log_{name}")
     if sc.recorder is not None:
-        p.recorder = add_recorder(builder, sc.recorder, station, p.plan,
+        p.recorder = add_recorder(builder, sc.recorder, station, p.trial,
                                   p.patient.events if p.patient is not None else None)
-        if p.operator is not None:
-            rec = p.recorder.system
-            builder.Connect(p.operator.GetOutputPort("tool_id"), rec.GetInputPort("tool_id"))
-            builder.Connect(p.operator.GetOutputPort("footswitch"), rec.GetInputPort("footswitch"))
     if meshcat is not None:
         p.visualizer = add_visualizer(builder, sc.visualizer, station, meshcat)
     if sc.laparoscope is not None:
@@ -532,6 +553,59 @@ def build_diagram(scenario: Scenario, meshcat=None, operator=None) -> BuiltDiagr
         exports["patient_events"] = p.patient.events
     for name, port in exports.items():
         builder.ExportOutput(port, name)
-    diagram = builder.Build()
-    diagram.set_name(sc.name)
-    return BuiltDiagram(diagram, sc, p, loggers, wired.trajectory, wired.skill_model, wired.subtask_names)
+    defaults = {"estop": np.zeros(1)}
+    if p.trial is not None:
+        for name, port in p.trial.inputs.items():
+            builder.ExportInput(port, name)
+        defaults.update(_plan_at_start(p.trial.default))
+    if p.phases is not None:
+        builder.ExportInput(p.phases.phase, "phase")
+        defaults["phase"] = np.array([float(phase_index(sc.mode.phase))])
+    if p.haptic_input is not None:
+        builder.ExportInput(p.haptic_input, "haptic_force_desired")
+        defaults["haptic_force_desired"] = (np.array(sc.force_control.desired_force_n, float)
+                                            if sc.kind == "passive" else np.zeros(N_JOINTS))
+    core = builder.Build()
+    core.set_name(sc.name)
+    built = BuiltDiagram(core, sc, p, loggers, wired.trajectory, wired.skill_model, wired.subtask_names,
+                         core=core, defaults=defaults)
+    if p.trial is not None and (operator is not None or player):
+        _drive_trial_inputs(built, operator)
+    return built
+
+
+def _plan_at_start(plan: TrialPlan) -> dict[str, np.ndarray]:
+    """The per-trial inputs' values at t = 0 of ``plan`` (what a fixed input holds by default)."""
+    q = np.asarray(plan.intent.value(0.0))[:, 0]
+    v = np.asarray(plan.intent.derivative(1).value(0.0))[:, 0]
+    sig = np.asarray(plan.signals.value(0.0))[:, 0]
+    return {"intended_state": np.concatenate([q, v]), "labels": sig[:3], "tool_id": sig[3:5],
+            "footswitch": sig[5:6]}
+
+
+def _drive_trial_inputs(built: BuiltDiagram, operator=None) -> None:
+    """Put ``built.core`` in a root Diagram with the source of its per-trial inputs (``operator``,
+    else the convenience player) and export every other port of the core again by its name."""
+    core = built.core
+    builder = DiagramBuilder()
+    builder.AddSystem(core)
+    inputs = {n: core.GetInputPort(n) for n in TRIAL_INPUTS if core.HasInputPort(n)}
+    if operator is not None:
+        builder.AddNamedSystem("operator", operator)
+        driven = {n: port for n, port in inputs.items() if operator.HasOutputPort(n)}
+        for n, port in driven.items():
+            builder.Connect(operator.GetOutputPort(n), port)
+        name = "operator"
+    else:
+        built.player = add_trial_player(builder, built.parts.trial.default, inputs)
+        driven, name = inputs, "trial_plan"
+    for i in range(core.num_input_ports()):
+        port = core.get_input_port(i)
+        if port.get_name() not in driven:
+            builder.ExportInput(port, port.get_name())
+    for i in range(core.num_output_ports()):
+        port = core.get_output_port(i)
+        builder.ExportOutput(port, port.get_name())
+    built.diagram = builder.Build()
+    built.diagram.set_name(f"{core.get_name()}_with_{name}")
+    built.defaults = {k: v for k, v in built.defaults.items() if k not in driven}

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 from pydrake.systems.framework import DiagramBuilder, OutputPort
 
-from iras_drake.diagram.sources import PlanHandles
+from iras_drake.diagram.sources import TrialInputs
 from iras_drake.diagram.station import StationHandles
 from iras_drake.systems.recorder import Recorder
 
@@ -18,7 +18,7 @@ class RecorderHandles:
     system: Recorder
 
 
-def add_recorder(builder: DiagramBuilder, config, station: StationHandles, plan: PlanHandles | None = None,
+def add_recorder(builder: DiagramBuilder, config, station: StationHandles, plan: TrialInputs | None = None,
                  events: OutputPort | None = None) -> RecorderHandles:
     """A recorder at ``config.rate_hz`` of the station's state and handle wrench, with the plan's
     tools, footswitch and labels (if a plan plays) and the patient's ``events`` (if any)."""

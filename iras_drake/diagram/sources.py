@@ -1,12 +1,16 @@
-"""The reference and per-trial sources: what the controllers track and what the operator intends."""
+"""The reference and the per-trial inputs: what the controllers track and what the operator intends.
+
+The per-trial inputs (:data:`TRIAL_INPUTS`) are exported input ports of the Diagram that holds the
+parts; what drives them (the convenience :func:`add_trial_player`, an operator system, fixed values)
+sits outside it (docs/architecture.md, "Composition root")."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.systems.framework import DiagramBuilder, OutputPort
-from pydrake.systems.primitives import Demultiplexer, TrajectorySource
+from pydrake.systems.framework import DiagramBuilder, InputPort, OutputPort
+from pydrake.systems.primitives import Demultiplexer, PassThrough, TrajectorySource
 
 from iras_drake.conventions import N_JOINTS
 from iras_drake.errors import ModelError
@@ -66,24 +70,51 @@ def add_gmr_reference(builder: DiagramBuilder, model) -> ReferenceHandles:
                             ref.GetOutputPort("desired_acceleration"), None)
 
 
-@dataclass
-class PlanHandles:
-    """The trial player: ``intended_state`` (20) and the split ``signals`` (``subtask`` 1,
-    ``primitive`` 2, ``tool_id`` 2, ``footswitch`` 1)."""
+#: The per-trial inputs of a Diagram whose operator follows a plan: name -> size. ``intended_state``
+#: (20: the trainee's intended q then v, project order), ``tool_id`` (2: tool per arm),
+#: ``footswitch`` (1: > 0.5 pressed), ``labels`` (3: subtask, primitive left / right; -1 unknown).
+TRIAL_INPUTS = {"intended_state": 2 * N_JOINTS, "tool_id": 2, "footswitch": 1, "labels": 3}
 
-    system: TrialPlayer
+
+@dataclass
+class TrialInputs:
+    """The per-trial inputs inside the Diagram: the ``inputs`` to export (name -> the input port,
+    see :data:`TRIAL_INPUTS`) and the outputs that carry them to the parts (``intended_state``,
+    ``tool_id``, ``footswitch``, and the labels split into ``subtask`` 1 and ``primitive`` 2).
+    ``default`` is the plan the convenience player plays in a fresh context."""
+
+    inputs: dict[str, InputPort]
     intended_state: OutputPort
-    subtask: OutputPort
-    primitive: OutputPort
     tool_id: OutputPort
     footswitch: OutputPort
+    subtask: OutputPort
+    primitive: OutputPort
+    default: TrialPlan
 
 
-def add_trial_plan(builder: DiagramBuilder, default: TrialPlan) -> PlanHandles:
-    """The per-trial plan (in the context; ``default`` in a fresh one)."""
+def add_trial_inputs(builder: DiagramBuilder, default: TrialPlan) -> TrialInputs:
+    """The per-trial inputs (C++ pass-throughs, the labels split), to be exported by their names."""
+    ins, outs = {}, {}
+    for name in ("intended_state", "tool_id", "footswitch"):
+        through = builder.AddNamedSystem(name, PassThrough(TRIAL_INPUTS[name]))
+        ins[name], outs[name] = through.get_input_port(), through.get_output_port()
+    labels = builder.AddNamedSystem("labels", Demultiplexer([1, 2]))
+    ins["labels"] = labels.get_input_port()
+    return TrialInputs(ins, outs["intended_state"], outs["tool_id"], outs["footswitch"],
+                       labels.get_output_port(0), labels.get_output_port(1), default)
+
+
+def add_trial_player(builder: DiagramBuilder, default: TrialPlan,
+                     inputs: dict[str, InputPort]) -> TrialPlayer:
+    """The convenience source of the per-trial inputs: a :class:`TrialPlayer` (its plan in the
+    context; ``default`` in a fresh one) connected to those of ``inputs`` (name -> an input port
+    of the Diagram that holds the parts, see :data:`TRIAL_INPUTS`) that it has."""
     player = builder.AddNamedSystem("trial_plan", TrialPlayer(default))
-    assert len(SIGNALS) == 6
-    split = builder.AddNamedSystem("trial_signals", Demultiplexer([1, 2, 2, 1]))
+    assert SIGNALS[:3] == ("subtask", "primitive_left", "primitive_right") and len(SIGNALS) == 6
+    split = builder.AddNamedSystem("trial_signals", Demultiplexer([3, 2, 1]))
     builder.Connect(player.GetOutputPort("signals"), split.get_input_port())
-    return PlanHandles(player, player.GetOutputPort("intended_state"), *(split.get_output_port(i)
-                                                                         for i in range(4)))
+    sources = {"intended_state": player.GetOutputPort("intended_state"), "labels": split.get_output_port(0),
+               "tool_id": split.get_output_port(1), "footswitch": split.get_output_port(2)}
+    for name, port in inputs.items():
+        builder.Connect(sources[name], port)
+    return player

@@ -45,7 +45,7 @@ def run_friction_method(built: BuiltDiagram, progress: bool = True) -> dict[str,
     hand_cfg = scenario.hand
     model = built.parts.station.model
     radii = axis_radii(scenario.compensation.axes())
-    fdes_src = built.parts.haptic_source
+    fdes_in = built.diagram.GetInputPort("haptic_force_desired")  # the level's output (N per axis)
     logs = built.loggers
     dt_log = 1.0 / scenario.logging.rate_hz
     speeds = {ax: experiment_speeds(cfg, ax) for ax in cfg.axes}
@@ -75,7 +75,7 @@ def run_friction_method(built: BuiltDiagram, progress: bool = True) -> dict[str,
                 f_des[j] = -level
             stroke = PiecewisePolynomial.FirstOrderHold(t_grid, q_int.T)
             ctx = built.create_context(TrialPlan.of(t_grid, q_int, path=stroke), q0=q0)
-            fdes_src.get_mutable_source_value(fdes_src.GetMyMutableContextFromRoot(ctx)).set_value(f_des)
+            fdes_in.FixValue(ctx, f_des)
             sim = built.simulator(ctx)
             sim.Initialize()
             sim.AdvanceTo(t_total)

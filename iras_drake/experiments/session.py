@@ -28,6 +28,7 @@ import numpy as np
 
 from iras_drake.config import ConfigError, check, load_yaml
 from iras_drake.conventions import N_JOINTS, model_exists
+from iras_drake.files import write_json_atomic
 
 TASK = "cholecystectomy"
 SUBTASKS = ("dissection", "clearance_check", "clipping", "division")
@@ -92,12 +93,6 @@ class SessionConfig:
 
 def _progress(msg: str) -> None:
     print(f"[session] {msg}", file=sys.stderr, flush=True)
-
-
-def _write_json_atomic(path: Path, doc: dict) -> None:
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(json.dumps(doc, indent=1))
-    os.replace(tmp, path)
 
 
 # --- inputs: expert, trainee plans, models ------------------------------------------------------
@@ -264,10 +259,19 @@ def guided_schedule(model, reference=None):
     return t, tools, foot, sub
 
 
+def reference_start(built) -> np.ndarray:
+    """Where the guided replay starts (10, project order): the Diagram's exported
+    ``desired_state`` at t = 0."""
+    ctx = built.create_context(phase="guided")
+    return built.diagram.GetOutputPort("desired_state").Eval(ctx)[:N_JOINTS].copy()
+
+
 def run_trial(built, phase: str, plan, path: Path, meta, reference=None, progress=_progress,
               max_s: float = 0.0) -> dict:
     """Simulate one trial of ``phase`` (at most ``max_s`` s if > 0) and record it to ``path``;
-    returns its figures."""
+    returns its figures. The trial drives the training Diagram through its exported inputs: the
+    trainee's plan (intent, tools, footswitch, labels) through the convenience player, the
+    ``phase`` fixed (docs/architecture.md, "Composition root")."""
 
     from iras_drake.diagram import TrialPlan
 
@@ -275,7 +279,7 @@ def run_trial(built, phase: str, plan, path: Path, meta, reference=None, progres
     if phase == "guided":
         duration = model.duration_s
         t, tools, foot, sub = guided_schedule(model, reference)
-        q0 = built.parts.reference.system.trajectory.evaluate(0.0)[0]
+        q0 = reference_start(built)
         trial_plan = TrialPlan.of(t, np.tile(q0, (t.size, 1)), tools, foot, sub)
     else:
         duration = plan.duration_s
@@ -286,7 +290,7 @@ def run_trial(built, phase: str, plan, path: Path, meta, reference=None, progres
     ctx = built.create_context(trial_plan, phase, q0)
     rec = built.recorder
     rec.start(path, meta, labels=True)
-    video = built.parts.laparoscope.video if built.parts.laparoscope is not None else None
+    video = built.video
     if video is not None:  # the laparoscope's video beside the trial file (docs/architecture.md)
         from iras_drake.view.video import video_path_for
 
@@ -386,7 +390,7 @@ def run_session(cfg: SessionConfig, stop_after: int | None = None, progress=_pro
         check_trials(own, "trainee_dataset")
     skill_path, rec_path = learn_models(cfg, experts, out)
     state["models"] = {"skill_model": skill_path, "recognizer": rec_path}
-    _write_json_atomic(state_path, state)
+    write_json_atomic(state_path, state)
     phases = cfg.curriculum()
     scenario = training_scenario(cfg, skill_path, rec_path)
     done = len(state["completed"])
@@ -416,11 +420,11 @@ def run_session(cfg: SessionConfig, stop_after: int | None = None, progress=_pro
             progress(f"trial {i + 1}/{len(phases)}: {phase}")
             fig = run_trial(built, phase, plan, path, meta, ref_trial, progress, cfg.max_trial_s)
             state["completed"].append(fig)
-            _write_json_atomic(state_path, state)
+            write_json_atomic(state_path, state)
             result.trials.append(fig)
             ran += 1
         if built.meshcat is not None:
-            lap = built.parts.laparoscope
+            lap = built.laparoscope
             if lap is not None:  # the replay opens on the laparoscope; a second file from outside
                 from iras_drake.systems.laparoscope import set_outside_view, set_scope_view_opaque
 

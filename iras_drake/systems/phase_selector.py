@@ -1,31 +1,43 @@
-"""LeafSystem that drives a PortSwitch's selector from a context parameter (the training phase)."""
+"""LeafSystems that drive a PortSwitch's selector: from the training phase (an input), or from flags."""
 
 from __future__ import annotations
 
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import BasicVector, InputPortIndex, LeafSystem, NumericParameterIndex
+from pydrake.systems.framework import InputPortIndex, LeafSystem
 
 
 class PhaseSelector(LeafSystem):
-    """Output ``selector`` (abstract InputPortIndex) = the numeric parameter ``index``.
+    """Input ``phase`` (1: an index into ``choices``); output ``selector`` (abstract
+    InputPortIndex) = ``choices[phase]``.
 
-    The output depends on the parameter only, so Drake caches it: it is computed once per
-    context, not per step. :meth:`select` sets it in a context.
+    The output depends on the input only, so Drake caches it: with the phase fixed for a run it is
+    computed once per context, not per step.
     """
 
-    def __init__(self, index: int = 0) -> None:
+    def __init__(self, choices) -> None:
         super().__init__()
-        self._p = self.DeclareNumericParameter(BasicVector([float(index)]))
+        self._choices = [InputPortIndex(int(c)) for c in choices]
+        self._phase = self.DeclareVectorInputPort("phase", 1)
         self.DeclareAbstractOutputPort(
             "selector", lambda: AbstractValue.Make(InputPortIndex(0)), self._calc,
-            prerequisites_of_calc={self.numeric_parameter_ticket(NumericParameterIndex(self._p))})
-
-    def select(self, context, index: int) -> None:
-        """Route to input ``index`` in ``context`` (this system's own context)."""
-        context.get_mutable_numeric_parameter(self._p).SetAtIndex(0, float(index))
+            prerequisites_of_calc={self._phase.ticket()})
 
     def _calc(self, context, output) -> None:
-        output.set_value(InputPortIndex(int(context.get_numeric_parameter(self._p).GetAtIndex(0))))
+        output.set_value(self._choices[int(self._phase.Eval(context)[0])])
+
+
+class PhaseFlag(LeafSystem):
+    """Input ``phase`` (1: an index); output ``enabled`` (1) = 1 when the phase is one of ``on``,
+    else 0 (cached like :class:`PhaseSelector`'s output)."""
+
+    def __init__(self, on) -> None:
+        super().__init__()
+        self._on = frozenset(int(i) for i in on)
+        self._phase = self.DeclareVectorInputPort("phase", 1)
+        self.DeclareVectorOutputPort("enabled", 1, self._calc, prerequisites_of_calc={self._phase.ticket()})
+
+    def _calc(self, context, output) -> None:
+        output.SetAtIndex(0, 1.0 if int(self._phase.Eval(context)[0]) in self._on else 0.0)
 
 
 class FlagSelector(LeafSystem):
