@@ -142,7 +142,7 @@ class ComputedTorqueController(LeafSystem):
             plant.CalcForceElementsContribution(ctx, self._forces)
             tau = plant.CalcInverseDynamics(ctx, u[self._to_plant], self._forces)
         act = discrete_state.get_mutable_value(self._act)
-        np.take(tau, self._to_project, out=act)
+        act[:] = tau[self._to_project]  # (np.take with out= costs 3x this here)
         if self._friction is not None:
             v = xd[n:] if self._use_desired_v else xm[n:]
             np.subtract(act, self._friction.torque_into(v, None, self._fric), out=act)
@@ -150,7 +150,7 @@ class ComputedTorqueController(LeafSystem):
         np.maximum(act, self._neg_limits, out=act)
         discrete_state.get_mutable_value(self._int)[:] = integral
         g = discrete_state.get_mutable_value(self._grav)
-        np.take(gf, self._to_project, out=g)
+        g[:] = gf[self._to_project]
         np.negative(g, out=g)
 
 
