@@ -14,6 +14,12 @@ hand:
   mode: intent
 visualizer:
   enabled: true
+# What the trainee watches (docs/architecture.md, "The laparoscope view"): a 30 deg scope in a port
+# 0.10 m caudal of the instrument ports; Meshcat's camera follows it, the outside view one button
+# ("Outside view / laparoscope") away. Video beside every trial: enabled: true.
+laparoscope:
+  scope: 30deg
+  video: {enabled: false, rate_hz: 10.0, width: 640, height: 480}
 logging:
   rate_hz: 100.0
 patient:

@@ -39,6 +39,21 @@ def _diagram(config: LaparoscopeConfig, anatomy: Anatomy):
     return b.Build(), trainer, lap
 
 
+def unactuated_trainer(builder):
+    """The trainer plant in ``builder`` with zero actuation (and zero haptic force, if any)."""
+    from pydrake.systems.primitives import ConstantVectorSource
+
+    from iras_drake.systems.trainer_plant import add_trainer_plant
+    from iras_drake.trainer.config import PlantConfig
+
+    trainer = add_trainer_plant(builder, PlantConfig(), n_force_inputs=0)
+    zero = lambda: builder.AddSystem(ConstantVectorSource(np.zeros(10))).get_output_port()  # noqa: E731
+    builder.Connect(zero(), trainer.actuation)
+    if trainer.friction is not None:
+        builder.Connect(zero(), trainer.friction.GetInputPort("haptic_force_desired"))
+    return trainer
+
+
 @pytest.fixture(scope="module")
 def scene():
     return load_scene(include_optional=True)
@@ -107,20 +122,13 @@ def test_video_recorder_writes_duration_times_rate_frames(scene, tmp_path, proce
 
     from iras_drake.patient.config import PatientConfig
     from iras_drake.systems.laparoscope import RenderWorkerSpec, add_laparoscope
-    from iras_drake.systems.trainer_plant import add_trainer_plant
     from iras_drake.trainer.config import PlantConfig
     from iras_drake.view.scope import VideoConfig
     from iras_drake.view.video import VideoReader
 
     cfg = dataclasses.replace(LaparoscopeConfig(), video=VideoConfig(True, 10.0, 160, 120, process=process))
     b = DiagramBuilder()
-    trainer = add_trainer_plant(b, PlantConfig(), n_force_inputs=0)
-    from pydrake.systems.primitives import ConstantVectorSource
-
-    b.Connect(b.AddSystem(ConstantVectorSource(np.zeros(10))).get_output_port(), trainer.actuation)
-    if trainer.friction is not None:
-        b.Connect(b.AddSystem(ConstantVectorSource(np.zeros(10))).get_output_port(),
-                  trainer.friction.GetInputPort("haptic_force_desired"))
+    trainer = unactuated_trainer(b)
     lap = add_laparoscope(b, trainer.scene_graph, cfg, build_anatomy(scene), state=trainer.state,
                           worker=RenderWorkerSpec(PlantConfig(), cfg, PatientConfig()))
     sim = Simulator(b.Build())

@@ -206,3 +206,55 @@ def test_jigsaws_export_writes_the_video_beside_the_kinematics(session, tmp_path
     assert [Path(v).name.replace("_capture1.mp4", ".txt") for v in videos] == [k.name for k in kin]
     r = VideoReader(videos[0])
     assert r.rate_hz == pytest.approx(30.0) and r.n_frames == int(round(TRIAL_S * 30.0))
+
+
+class _Videos:
+    """The ``src`` of every ``<video>`` of a page (the standard library's HTML parser)."""
+
+    def __init__(self, html: str) -> None:
+        from html.parser import HTMLParser
+
+        self.srcs: list[str] = []
+        outer = self
+
+        class P(HTMLParser):
+            def handle_starttag(self, tag, attrs):
+                if tag == "video":
+                    outer.srcs.append(dict(attrs)["src"])
+
+        P().feed(html)
+
+
+def test_report_and_replay_embed_each_trials_video(session):
+    """A real report (a small simulated study's evaluation, the session's trials' videos) embeds
+    each video as an HTML5 <video> whose relative path reaches the file, which PyAV reads; the
+    replay page embeds the guided trial's video the same way."""
+    import sys
+    from urllib.parse import unquote
+
+    from iras_drake.evaluation.report import write_report
+    from iras_drake.evaluation.study import run_study
+    from iras_drake.view.replay import trial_videos
+    from iras_drake.view.video import VideoReader, find_video
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    from test_evaluation_study import small_config
+
+    res = session["res"]
+    _, ev = run_study(small_config(), progress=None)
+    page = write_report(ev, res.out / "report", videos=trial_videos(res.trials))
+    srcs = _Videos(page.read_text()).srcs
+    assert len(srcs) == len(res.trials) == 2
+    for src, fig in zip(srcs, res.trials, strict=True):
+        assert not Path(src).is_absolute()
+        target = (page.parent / unquote(src)).resolve()
+        assert target == find_video(fig["file"]).resolve()
+        r = VideoReader(target)
+        assert r.n_frames == int(round(fig["duration_s"] * RATE_HZ)) and r.frame(0).mean() > 20
+    replay = Path(res.figures["replay_html"])
+    srcs = _Videos(replay.read_text()).srcs
+    guided = [f for f in res.trials if f["phase"] == "guided"][0]
+    assert len(srcs) == 1
+    target = (replay.parent / unquote(srcs[0])).resolve()
+    assert target == find_video(guided["file"]).resolve()
+    assert VideoReader(target).n_frames == int(round(guided["duration_s"] * RATE_HZ))

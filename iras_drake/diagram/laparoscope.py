@@ -24,6 +24,7 @@ from iras_drake.systems.laparoscope import (
     add_laparoscope,
     draw_anatomy,
 )
+from iras_drake.view.display import SceneDisplay
 from iras_drake.view.scope import LaparoscopeConfig, check_view
 
 
@@ -60,12 +61,15 @@ def add_laparoscope_part(builder: DiagramBuilder, config: LaparoscopeConfig, sta
         from iras_drake.trainer.config import PlantConfig
 
         worker = RenderWorkerSpec(plant_config or PlantConfig(), config, patient_config or PatientConfig())
+    display = None
+    if config.video.enabled and not config.video.process:  # rendered in the loop: the changing parts too
+        display = SceneDisplay.for_scene(scene, patient_config)
     camera = add_laparoscope(builder, station.scene_graph, config, anatomy,
                              patient.patient_state if patient is not None else None,
-                             state=station.state, worker=worker)
+                             state=station.state, worker=worker, display=display)
     view = None
     if meshcat is not None:
-        draw_anatomy(meshcat, anatomy)
+        draw_anatomy(meshcat, anatomy, duct=patient is None)  # without a patient part: its duct too
         if config.meshcat_follows:
             view = builder.AddNamedSystem("laparoscope_view",
                                           MeshcatScopeCamera(meshcat, config, anatomy, publish_period_s))

@@ -44,6 +44,15 @@ def _p(p: float) -> str:
     return "&lt; 0.001" if p < 1e-3 else f"{p:.3f}"
 
 
+def relative_src(path: str | Path, page_dir: str | Path) -> str:
+    """``path`` relative to the folder of a page (URL form, ``/`` separators), for ``src``."""
+    import os
+    from urllib.parse import quote
+
+    rel = os.path.relpath(Path(path).resolve(), Path(page_dir).resolve())
+    return quote(Path(rel).as_posix())
+
+
 def plot_session_curves(ev: Evaluation, path: Path, feature_set: str = FULL) -> Path:
     """Fig 6-4: mean raw log-likelihood per test session and group with sd bars, one panel per subtask."""
     plt = _plt()
@@ -161,9 +170,13 @@ def plot_card(ev: Evaluation, subject: str, path: Path) -> Path:
 
 
 def write_report(
-    ev: Evaluation, out_dir: str | Path, title: str = "IRAS skill evaluation", notes: list[str] | None = None
+    ev: Evaluation, out_dir: str | Path, title: str = "IRAS skill evaluation", notes: list[str] | None = None,
+    videos: list[tuple[str, str | Path]] | None = None,
 ) -> Path:
-    """Write ``index.html`` (template ``thesis_report.html.j2``), ``evaluation.json`` and the PNGs."""
+    """Write ``index.html`` (template ``thesis_report.html.j2``), ``evaluation.json`` and the PNGs.
+
+    ``videos``: (label, file) of each trial's laparoscope video, embedded in the page as HTML5
+    ``<video>`` elements with paths relative to ``out_dir`` (the files stay beside their trials)."""
     from markupsafe import Markup
 
     from iras_drake.evaluation.skill_report import environment
@@ -257,7 +270,8 @@ def write_report(
     html = environment().get_template("thesis_report.html.j2").render(
         title=title, notes=notes or [], ev=ev, n_subjects=len(subjects), fs0=fs0, states=states,
         top_tables=top_tables, first_group=ev.groups[0], score_rows=score_rows, validity=validity,
-        figs_6_4=figs_6_4, metric_rows=metric_rows, sub_rows=sub_rows, cards=cards)
+        figs_6_4=figs_6_4, metric_rows=metric_rows, sub_rows=sub_rows, cards=cards,
+        videos=[{"label": label, "src": relative_src(path, out)} for label, path in videos or []])
     path = out / "index.html"
     path.write_text(html)
     return path

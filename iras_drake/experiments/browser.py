@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from iras_drake.operator.browser_teleop import BUTTON_QUIT, BUTTON_START, BUTTON_STOP, Session
+from iras_drake.operator.browser_teleop import BUTTON_QUIT, BUTTON_START, BUTTON_STOP, BUTTON_VIEW, Session
 from iras_drake.systems.browser_teleop import BrowserTeleop
 
 
@@ -28,6 +28,9 @@ def run_browser_session(channel, dataset, subject: str, task: str = "free", skil
 
     ``channel``: what the person's page drives
     (:func:`~iras_drake.operator.browser_teleop.teleop_channel`); ``meshcat``: a view, or None.
+    With a view, Meshcat shows the laparoscope's view of the patient (the default scope of
+    :class:`~iras_drake.view.scope.LaparoscopeConfig` when the scenario has none); the outside
+    view is one click away (the control page's view button, or Meshcat's own).
 
     ``max_trials`` / ``max_trial_s`` end trials automatically, ``session_s`` ends the session (s of
     simulated time); ``auto_start`` starts the first trial without a click; ``realtime`` paces the
@@ -39,7 +42,15 @@ def run_browser_session(channel, dataset, subject: str, task: str = "free", skil
     from iras_drake.experiments.acquisition import acquisition_scenario
 
     teleop = BrowserTeleop(channel)
-    acq = build_diagram(acquisition_scenario(rate_hz), meshcat=meshcat, operator=teleop)
+    sc = acquisition_scenario(rate_hz)
+    if sc.laparoscope is None and meshcat is not None:  # the operative field, as the trainee sees it
+        from iras_drake.view.scope import LaparoscopeConfig
+
+        sc.laparoscope = LaparoscopeConfig()
+    acq = build_diagram(sc, meshcat=meshcat, operator=teleop)
+    lap_view = acq.parts.laparoscope.view if acq.parts.laparoscope is not None else None
+    if lap_view is not None and BUTTON_VIEW in channel.buttons:  # the control page's view button too
+        lap_view.also_clicked_by(lambda: channel.clicks(BUTTON_VIEW))
     ctx = acq.create_context(q0=np.asarray(teleop.start_q, float))
     sim = acq.simulator(ctx)
     lap = acq.parts.laparoscope

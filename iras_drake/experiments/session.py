@@ -312,9 +312,9 @@ def run_trial(built, phase: str, plan, path: Path, meta, reference=None, progres
             video.abort()
         raise
     rec.stop()
-    if video is not None:
-        video.stop(duration)
     wall = time.perf_counter() - wall0
+    if video is not None:  # after the trial: the render process finishing the file is not loop time
+        video.stop(duration)
     if record_view:
         built.visualizer.StopRecording()
         built.visualizer.PublishRecording()
@@ -429,7 +429,11 @@ def run_session(cfg: SessionConfig, stop_after: int | None = None, progress=_pro
                 from iras_drake.systems.laparoscope import set_outside_view, set_scope_view_opaque
 
                 set_scope_view_opaque(built.meshcat, lap.camera.config)
-            (out / "replay.html").write_text(built.meshcat.StaticHtml())
+            from iras_drake.view.replay import guided_trial, replay_with_video
+
+            page = replay_with_video(built.meshcat.StaticHtml(), out / "replay.html",
+                                     guided_trial(result.trials))
+            (out / "replay.html").write_text(page)
             result.figures["replay_html"] = str(out / "replay.html")
             if lap is not None:
                 set_outside_view(built.meshcat, lap.anatomy)
@@ -452,14 +456,10 @@ def run_session(cfg: SessionConfig, stop_after: int | None = None, progress=_pro
     progress(f"evaluating {len(tests)} {'/'.join(cfg.evaluate_phases)} trial(s) against the expert's HMMs")
     ev = evaluate(experts, tests, {cfg.trainee: "trainee"}, progress=lambda m: progress(m))
     notes = ["The trainee is simulated: a synthetic surgeon of the stated skill."]
-    from iras_drake.view.video import find_video
+    from iras_drake.view.replay import trial_videos
 
-    videos = [v for v in (find_video(c["file"]) for c in result.trials) if v is not None]
-    if videos:  # the laparoscope's view of each trial, beside its file
-        notes.append("Laparoscope video of each trial (frame k at k / rate s): "
-                     + ", ".join(os.path.relpath(v, out / "report") for v in videos))
     result.report = write_report(ev, out / "report", title=f"IRAS training session: {cfg.trainee}",
-                                 notes=notes)
+                                 notes=notes, videos=trial_videos(result.trials))  # each trial's video
     model = SkillModel.load(skill_path)
     dev = {ph: float(np.mean([deviation_from_model(t, model) for t in ts])) * 1e3
            for ph, ts in recorded.items() if ph != "guided"}

@@ -8,7 +8,8 @@ trainer): one slider per joint in display units
 (deg for pitch, yaw, roll and grasp; mm for the translation), each also moved by two keys (the
 ``decrement``/``increment`` codes below, JavaScript ``KeyboardEvent.code`` names), a slider per arm
 for the instrument (an index into :data:`iras_drake.data.trial.TOOLS`), a footswitch button
-(``Space`` toggles the cautery pedal) and buttons to start and stop a trial and to quit.
+(``Space`` toggles the cautery pedal), buttons to start and stop a trial and to quit, and one
+switching the Meshcat view between the laparoscope (the default) and the outside view.
 
 Keys, left arm / right arm: pitch W/S and I/K, yaw A/D and J/L, roll Q/E and U/O, translation
 R/F and Y/H, grasp Z/X and N/M.
@@ -46,6 +47,9 @@ BUTTON_START = "Start trial"
 BUTTON_STOP = "Stop trial"
 BUTTON_QUIT = "Quit"
 BUTTON_FOOTSWITCH = "Footswitch (Space)"
+#: Switches the Meshcat view between the laparoscope's and the outside view (the same label as
+#: the button Meshcat's own page gets).
+BUTTON_VIEW = "Outside view / laparoscope"
 FOOTSWITCH_KEY = "Space"
 
 
@@ -180,12 +184,13 @@ class Session:
 
 def teleop_channel(start_q=None, tools=(0, 4)):
     """The :class:`~iras_drake.web.control.ControlChannel` of browser teleoperation: the twelve
-    sliders of :func:`slider_specs` and the four buttons."""
+    sliders of :func:`slider_specs` and the buttons (start, stop, quit, footswitch, and the view:
+    laparoscope or outside)."""
     from iras_drake.web.control import Control, ControlChannel
 
     controls = [Control(s.name, s.lower, s.upper, s.step, s.value, s.decrement_key, s.increment_key)
                 for s in slider_specs(start_q, tools)]
-    return ControlChannel(controls, [BUTTON_START, BUTTON_STOP, BUTTON_QUIT, BUTTON_FOOTSWITCH])
+    return ControlChannel(controls, [BUTTON_START, BUTTON_STOP, BUTTON_QUIT, BUTTON_FOOTSWITCH, BUTTON_VIEW])
 
 
 __all__ = ["SliderSpec", "slider_specs", "teleop_channel", "sliders_to_q", "sliders_to_tools", "TargetFilter",

@@ -21,7 +21,7 @@ VTK render engine (headless, CPU) on the scope's frame, the trial video, and Mes
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.common import MemoryFile
@@ -50,6 +50,7 @@ from pydrake.systems.sensors import CameraInfo, RgbdSensor
 
 from iras_drake.patient.anatomy import CAVITY, Anatomy, TriMesh
 from iras_drake.patient.interaction import DUCT_ATTACHED_GROUP, InteractionState
+from iras_drake.view.display import DISPLAY_SIZE, SceneDisplay, display_vector, empty_display
 from iras_drake.view.scope import LaparoscopeConfig
 
 RENDERER = "iras_vtk"
@@ -71,42 +72,90 @@ def _perception(rgba, label: int) -> PerceptionProperties:
     return props
 
 
+#: Render labels of the changing parts (:mod:`iras_drake.view.display`); the duct's pieces keep
+#: the duct's organ label.
+DISPLAY_LABELS = {"clip": 320, "bleeding": 321, "cautery": 322, "perfusion": 323}
+#: Colours of the changing parts: titanium clips, fresh blood, charred tissue, blanched tissue.
+DISPLAY_COLORS = {"clip": (0.66, 0.72, 0.90, 1.0), "bleeding": (0.62, 0.0, 0.03, 1.0),
+                  "cautery": (0.10, 0.07, 0.05, 1.0), "perfusion": (0.96, 0.90, 0.62, 1.0)}
+
+
+def _display_shape(kind: str, display: SceneDisplay, k: int):
+    """The shape of part ``k`` of ``kind`` (its frame's z along the duct for duct pieces and clips)."""
+    from pydrake.geometry import Box, Capsule, Sphere
+
+    if kind == "duct":
+        return Capsule(float(display.piece_radii()[k]), display.piece_length_m)
+    if kind == "clip":  # a clip closed across the duct: 10 mm long, 2.5 mm wide and thick
+        return Box(0.010, 0.0025, 0.0025)
+    return Sphere({"bleeding": 0.004, "cautery": 0.0016, "perfusion": 0.0018}[kind])
+
+
 @dataclass
 class AnatomyGeometry:
-    """What :func:`register_anatomy` registered: the source, the moving frames, the labels."""
+    """What :func:`register_anatomy` registered: the source, the moving frames, the labels, and
+    with a ``display`` the frames of its pool of changing parts (in ``display.names()`` order,
+    the gallbladder group first)."""
 
     source_id: object
     gallbladder_frame: object
     scope_frame: object
     labels: dict[str, int]
+    display: SceneDisplay | None = None
+    display_frames: list = field(default_factory=list)
 
 
-def register_anatomy(scene_graph, anatomy: Anatomy, name: str = "patient_anatomy") -> AnatomyGeometry:
-    """Register ``anatomy`` in ``scene_graph`` (perception role) and the scope's frame."""
+def register_anatomy(scene_graph, anatomy: Anatomy, name: str = "patient_anatomy",
+                     display: SceneDisplay | None = None) -> AnatomyGeometry:
+    """Register ``anatomy`` in ``scene_graph`` (perception role) and the scope's frame; with
+    ``display``, the duct as its pieces (instead of the duct's mesh), the clips and the marks."""
+    from iras_drake.patient.scene import DUCT
+
     src = scene_graph.RegisterSource(name)
     gb = scene_graph.RegisterFrame(src, GeometryFrame("gallbladder_group"))
     scope = scene_graph.RegisterFrame(src, GeometryFrame("laparoscope"))
     labels = {}
     for k, (organ, mesh) in enumerate(anatomy.organs.items(), start=ORGAN_LABEL0):
+        labels[organ] = k
+        if display is not None and organ == DUCT:
+            continue
         inst = GeometryInstance(RigidTransform(), drake_mesh(mesh), organ)
         if mesh.group == DUCT_ATTACHED_GROUP:
             gid = scene_graph.RegisterGeometry(src, gb, inst)
         else:
             gid = scene_graph.RegisterAnchoredGeometry(src, inst)
         scene_graph.AssignRole(src, gid, _perception(mesh.color, k))
-        labels[organ] = k
     if anatomy.cavity is not None:
         gid = scene_graph.RegisterAnchoredGeometry(
             src, GeometryInstance(RigidTransform(), drake_mesh(anatomy.cavity), CAVITY))
         scene_graph.AssignRole(src, gid, _perception(anatomy.cavity.color, CAVITY_LABEL))
         labels[CAVITY] = CAVITY_LABEL
-    return AnatomyGeometry(src, gb, scope, labels)
+    geom = AnatomyGeometry(src, gb, scope, labels, display)
+    if display is not None:
+        duct = anatomy.organs.get(DUCT)
+        duct_color = duct.color if duct is not None else (0.88, 0.80, 0.52, 1.0)
+        duct_label = labels.get(DUCT, ORGAN_LABEL0 + len(labels))
+        geom.display_frames.append(gb)
+        counts: dict[str, int] = {}
+        for kind, part in display.names()[1:]:
+            k = counts[kind] = counts.get(kind, -1) + 1
+            frame = scene_graph.RegisterFrame(src, GeometryFrame(part))
+            gid = scene_graph.RegisterGeometry(
+                src, frame, GeometryInstance(RigidTransform(), _display_shape(kind, display, k), part))
+            color, label = ((duct_color, duct_label) if kind == "duct"
+                            else (DISPLAY_COLORS[kind], DISPLAY_LABELS[kind]))
+            scene_graph.AssignRole(src, gid, _perception(color, label))
+            geom.display_frames.append(frame)
+    return geom
 
 
 class AnatomyPoses(LeafSystem):
-    """Poses of the gallbladder group (moved by the grasp) and of the laparoscope (at its pose
-    at time t) for SceneGraph. Input ``patient_state`` (abstract, optional: unconnected, the
-    gallbladder stays put); output ``frame_poses`` (FramePoseVector)."""
+    """Poses of the gallbladder group (moved by the grasp), of the laparoscope (at its pose at
+    time t) and, with a display, of its changing parts (:mod:`iras_drake.view.display`) for
+    SceneGraph. Inputs (both optional) ``patient_state`` (abstract ``InteractionState``) and
+    ``display`` (a :func:`~iras_drake.view.display.display_vector`, which wins when given: the
+    render process is sent it); unconnected, the patient is drawn untouched. Output
+    ``frame_poses`` (FramePoseVector)."""
 
     def __init__(self, geometry: AnatomyGeometry, config: LaparoscopeConfig) -> None:
         super().__init__()
@@ -114,16 +163,39 @@ class AnatomyPoses(LeafSystem):
         self._cfg = config
         self._fixed = None if config.schedule else RigidTransform(config.camera_pose(0.0))
         self._state = self.DeclareAbstractInputPort("patient_state", AbstractValue.Make(InteractionState()))
+        self._display = self.DeclareVectorInputPort("display", DISPLAY_SIZE)
+        self._last = (None, None)  # (the state's key, its poses): most steps reuse the last
         self.DeclareAbstractOutputPort("frame_poses", lambda: AbstractValue.Make(FramePoseVector()),
                                        self._calc)
+
+    def _display_poses(self, context) -> list:
+        if self._display.HasValue(context):
+            vec = self._display.Eval(context)
+            key = ("v", vec.tobytes())
+        elif self._state.HasValue(context):
+            s = self._state.Eval(context)
+            key = ("s", s.displacement.tobytes(), s.divided_at, len(s.clips), len(s.events))
+            vec = None
+        else:
+            key, vec = ("e",), empty_display()
+        if key != self._last[0]:
+            if vec is None:
+                vec = display_vector(s)
+            xs = self._geom.display.poses(vec)
+            self._last = (key, [RigidTransform(x) for x in xs])
+        return self._last[1]
 
     def _calc(self, context, output) -> None:
         poses = output.get_mutable_value()
         poses.clear()
-        disp = np.zeros(3)
-        if self._state.HasValue(context):
-            disp = np.asarray(self._state.Eval(context).displacement, float)
-        poses.set_value(self._geom.gallbladder_frame, RigidTransform(disp))
+        if self._geom.display is not None:
+            for frame, x in zip(self._geom.display_frames, self._display_poses(context), strict=True):
+                poses.set_value(frame, x)
+        else:
+            disp = np.zeros(3)
+            if self._state.HasValue(context):
+                disp = np.asarray(self._state.Eval(context).displacement, float)
+            poses.set_value(self._geom.gallbladder_frame, RigidTransform(disp))
         scope = self._fixed or RigidTransform(self._cfg.camera_pose(context.get_time()))
         poses.set_value(self._geom.scope_frame, scope)
 
@@ -161,27 +233,32 @@ class LaparoscopeHandles:
 
 def add_laparoscope(builder, scene_graph, config: LaparoscopeConfig, anatomy: Anatomy,
                     patient_state=None, name: str = "laparoscope", state=None,
-                    worker: RenderWorkerSpec | None = None) -> LaparoscopeHandles:
+                    worker: RenderWorkerSpec | None = None,
+                    display: SceneDisplay | None = None) -> LaparoscopeHandles:
     """Add the anatomy, its poses, the RgbdSensor and (``config.video.enabled``) the video
-    recorder to ``builder``; ``patient_state`` (optional output port) moves the gallbladder.
+    recorder to ``builder``; ``patient_state`` (optional output port) moves the gallbladder and,
+    with ``display`` (:class:`~iras_drake.view.display.SceneDisplay`), places the duct's stretch
+    and cut, the clips and the marks in the image.
 
     With ``config.video.process`` the recorder sends the trainer's ``state`` (output port, 20)
-    and the gallbladder's displacement to a render process built from ``worker`` (which then
-    must be given) instead of rendering in the loop."""
+    and the patient's display vector to a render process built from ``worker`` (which then must
+    be given) instead of rendering in the loop; the loop's own SceneGraph then gets no changing
+    parts (nothing renders them there, and posing them every step would cost the loop)."""
+    vc = config.video
+    in_process = vc.enabled and vc.process
     add_renderer(scene_graph)
-    geom = register_anatomy(scene_graph, anatomy)
+    geom = register_anatomy(scene_graph, anatomy, display=None if in_process else display)
     poses = builder.AddNamedSystem(f"{name}_poses", AnatomyPoses(geom, config))
     builder.Connect(poses.GetOutputPort("frame_poses"), scene_graph.get_source_pose_port(geom.source_id))
     if patient_state is not None:
         builder.Connect(patient_state, poses.GetInputPort("patient_state"))
-    vc = config.video
     width, height = (vc.width, vc.height) if vc.enabled else (config.width, config.height)
     color, depth = _cameras(config, width, height)
     sensor = builder.AddNamedSystem(name, RgbdSensor(geom.scope_frame, RigidTransform(), color, depth))
     builder.Connect(scene_graph.get_query_output_port(), sensor.query_object_input_port())
     handles = LaparoscopeHandles(config, anatomy, geom, poses, sensor, sensor.color_image_output_port(),
                                  sensor.label_image_output_port())
-    if vc.enabled and vc.process:
+    if in_process:
         if worker is None or state is None:
             raise ValueError("laparoscope.video.process: add_laparoscope needs the state port and a "
                              "worker spec")
@@ -212,10 +289,25 @@ class RenderWorkerSpec:
     patient: object  # PatientConfig
 
 
+#: A frame message to the render process: this tag, then float64 [k, t, q (10), display vector].
+FRAME_TAG = b"F"
+#: Niceness of the render process: the loop keeps its core when the machine is busy.
+RENDER_NICENESS = 10
+
+
+def frame_message(k: int, t: float, q: np.ndarray, display: np.ndarray) -> bytes:
+    """One frame for the render process: index, simulated time (s), q (10), display vector."""
+    return FRAME_TAG + np.concatenate([[k, t], q, display]).astype(np.float64).tobytes()
+
+
 def _render_worker(conn, spec: RenderWorkerSpec) -> None:
-    """The render process: its own plant, SceneGraph and RgbdSensor; renders (t, q, displacement)
-    messages into the open video, one file at a time (see :class:`VideoRecorder`)."""
+    """The render process (niced): its own plant, SceneGraph and RgbdSensor with the patient's
+    changing parts; renders frame messages (:func:`frame_message`) into the open video, one file
+    at a time (see :class:`VideoRecorder`). Its first message is ``("ready", frame cost s)``."""
     import dataclasses
+    import os
+    import pickle
+    import time
 
     from pydrake.systems.framework import DiagramBuilder
 
@@ -225,47 +317,70 @@ def _render_worker(conn, spec: RenderWorkerSpec) -> None:
     from iras_drake.systems.trainer_plant import add_trainer_plant
     from iras_drake.view.video import VideoWriter
 
+    try:
+        os.nice(RENDER_NICENESS)
+    except OSError:
+        pass
     cfg = spec.laparoscope
     vc = cfg.video
     b = DiagramBuilder()
     trainer = add_trainer_plant(b, spec.plant, n_force_inputs=0)
-    anatomy = build_anatomy(scene_for(spec.patient), np.array(list(TROCAR_POSITIONS.values()) + [cfg.port]))
+    scene = scene_for(spec.patient)
+    anatomy = build_anatomy(scene, np.array(list(TROCAR_POSITIONS.values()) + [cfg.port]))
     lap = add_laparoscope(b, trainer.scene_graph, dataclasses.replace(
-        cfg, video=dataclasses.replace(vc, process=False, enabled=True)), anatomy)
+        cfg, video=dataclasses.replace(vc, process=False, enabled=True)), anatomy,
+        display=SceneDisplay.for_scene(scene, spec.patient))
     diagram = b.Build()
     ctx = diagram.CreateDefaultContext()
     plant_ctx = trainer.plant.GetMyMutableContextFromRoot(ctx)
     poses_ctx = lap.poses.GetMyMutableContextFromRoot(ctx)
     sensor_ctx = lap.sensor.GetMyContextFromRoot(ctx)
-    writer = None
-    conn.send(("ready", None))
+    display_in = lap.poses.GetInputPort("display")
+    display_in.FixValue(poses_ctx, empty_display())
+    costs = []
+    for j in range(4):  # the first frame sets the renderer up; the median of the others
+        ctx.SetTime(1e-3 * j)
+        w0 = time.perf_counter()
+        lap.color_image.Eval(sensor_ctx)
+        costs.append(time.perf_counter() - w0)
+    writer, error = None, None
+    conn.send(("ready", float(np.median(costs[1:]))))
     while True:
-        msg = conn.recv()
-        try:
-            if msg[0] == "open":
+        data = conn.recv_bytes()
+        if data[:1] == FRAME_TAG:
+            if writer is None:
+                continue
+            m = np.frombuffer(data, np.float64, offset=1)
+            try:
+                ctx.SetTime(float(m[1]))
+                trainer.plant.SetPositions(plant_ctx, trainer.permutation.T @ m[2:12])
+                display_in.FixValue(poses_ctx, m[12:])
+                writer.add(int(m[0]), image_array(lap.color_image.Eval(sensor_ctx)))
+            except Exception as exc:  # reported to the loop at the close
+                writer.abort()
+                writer, error = None, f"{type(exc).__name__}: {exc}"
+            continue
+        msg = pickle.loads(data)
+        if msg[0] == "open":
+            error = None
+            try:
                 writer = VideoWriter(msg[1], vc.rate_hz, vc.width, vc.height, vc.codec, vc.crf, threaded=True)
-            elif msg[0] == "frame" and writer is not None:
-                _, k, t, q, disp = msg
-                ctx.SetTime(t)
-                trainer.plant.SetPositions(plant_ctx, trainer.permutation.T @ q)
-                lap.poses.GetInputPort("patient_state").FixValue(poses_ctx,
-                                                                 InteractionState(displacement=disp))
-                writer.add(k, image_array(lap.color_image.Eval(sensor_ctx)))
-            elif msg[0] in ("close", "abort"):
-                if writer is not None:
-                    w, writer = writer, None
-                    if msg[0] == "close":
-                        conn.send(("closed", str(w.close(msg[1]))))
-                    else:
-                        w.abort()
-                        conn.send(("closed", None))
-                else:
-                    conn.send(("closed", None))
-            elif msg[0] == "quit":
-                return
-        except Exception as exc:  # reported to the loop at the next close
+            except Exception as exc:
+                writer, error = None, f"{type(exc).__name__}: {exc}"
+        elif msg[0] == "close":
+            w, writer = writer, None
+            try:
+                path = str(w.close(msg[1])) if w is not None else None
+            except Exception as exc:
+                path, error = None, f"{type(exc).__name__}: {exc}"
+            conn.send(("error", error) if error else ("closed", path))
+        elif msg[0] == "abort":
+            if writer is not None:
+                writer.abort()
             writer = None
-            conn.send(("error", f"{type(exc).__name__}: {exc}"))
+            conn.send(("closed", None))
+        elif msg[0] == "quit":
+            return
 
 
 class VideoRecorder(LeafSystem):
@@ -279,9 +394,13 @@ class VideoRecorder(LeafSystem):
 
     In the loop (no ``worker``): input ``color_image`` (the RgbdSensor's), rendered at each
     sample. With a ``worker`` (:class:`RenderWorkerSpec`): inputs ``state`` (20) and
-    ``patient_state``; each sample sends time, q and the gallbladder's displacement to a render
-    process (started at the first ``start``, kept for the next trials) that renders the same view
-    with its own SceneGraph, so the loop does not wait for the renderer.
+    ``patient_state``; each sample hands a compact message (:func:`frame_message`: time, q and
+    the patient's display vector, about 1.5 kB, no image and no copy of the scene) to a sender
+    thread that writes it to a pipe to a render process (niced; started at the first ``start``,
+    kept for the next trials) rendering the same view with its own SceneGraph. The loop never
+    waits on the renderer: a slow renderer only lengthens the queue, which ``stop`` drains.
+    ``frame_cost_s``: the loop's own time per sample; ``render_cost_s``: the render process's
+    measured frame cost at its start; ``finish_s``: what ``stop`` waited for the renderer.
     """
 
     def __init__(self, rate_hz: float, config, worker: RenderWorkerSpec | None = None) -> None:
@@ -300,8 +419,11 @@ class VideoRecorder(LeafSystem):
         self._open = False
         self._proc = None
         self._conn = None
+        self._queue = None
+        self._sender = None
         self._t0 = 0.0
         self.frame_cost_s: list[float] = []
+        self.render_cost_s = float("nan")
         self.finish_s = 0.0  # wall time stop() waited for the render process, s
 
     @property
@@ -312,16 +434,40 @@ class VideoRecorder(LeafSystem):
     def _worker(self):
         if self._proc is None or not self._proc.is_alive():
             import multiprocessing as mp
+            import queue
+            import threading
 
             ctx = mp.get_context("spawn")  # a fresh interpreter: no forked Drake or VTK state
             self._conn, child = ctx.Pipe()
             self._proc = ctx.Process(target=_render_worker, args=(child, self._spec), daemon=True,
                                      name="iras-laparoscope-render")
             self._proc.start()
-            kind, why = self._conn.recv()
+            kind, value = self._conn.recv()
             if kind != "ready":
-                raise RuntimeError(f"laparoscope render process: {why}")
+                raise RuntimeError(f"laparoscope render process: {value}")
+            self.render_cost_s = float(value)
+            self._queue = queue.SimpleQueue()
+            self._sender = threading.Thread(target=self._send_loop, args=(self._conn, self._queue),
+                                            name="laparoscope-frames", daemon=True)
+            self._sender.start()
         return self._conn
+
+    @staticmethod
+    def _send_loop(conn, q) -> None:
+        """The sender thread: writes queued messages to the pipe in order (blocks here, not in the
+        loop, when the render process is behind)."""
+        import pickle
+
+        while True:
+            item = q.get()
+            if item is None:
+                return
+            conn.send_bytes(item if isinstance(item, bytes) else pickle.dumps(item))
+
+    def _control(self, msg, reply: bool):
+        """Queue a control message behind the frames; with ``reply``, wait for the answer."""
+        self._queue.put(msg)
+        return self._conn.recv() if reply else None
 
     def start(self, path, t0: float = 0.0) -> None:
         """Open a video at ``path`` (frames from simulated time ``t0``)."""
@@ -335,7 +481,8 @@ class VideoRecorder(LeafSystem):
             self._writer = VideoWriter(path, self._rate, self._cfg.width, self._cfg.height, self._cfg.codec,
                                        self._cfg.crf, threaded=True)
         else:
-            self._worker().send(("open", str(path)))
+            self._worker()
+            self._control(("open", str(path)), reply=False)
         self._open = True
 
     def _publish(self, context) -> None:
@@ -351,15 +498,15 @@ class VideoRecorder(LeafSystem):
         if self._spec is None:
             self._writer.add(k, image_array(self._in.Eval(context)))
         else:
-            q = np.array(self._state.Eval(context)[:10], float)
-            disp = np.zeros(3)
-            if self._patient.HasValue(context):
-                disp = np.asarray(self._patient.Eval(context).displacement, float)
-            self._conn.send(("frame", k, t, q, disp))
+            q = self._state.Eval(context)[:10]
+            vec = display_vector(self._patient.Eval(context)) if self._patient.HasValue(context) \
+                else empty_display()
+            self._queue.put(frame_message(k, t, q, vec))
         self.frame_cost_s.append(time.perf_counter() - w0)
 
     def stop(self, end_s: float | None = None):
-        """Close the video, keeping frames before ``end_s`` (s; None: all); returns its path."""
+        """Close the video, keeping frames before ``end_s`` (s; None: all); returns its path once
+        the file is complete (with a render process: after it has rendered every queued frame)."""
         if not self._open:
             return None
         self._open = False
@@ -370,8 +517,7 @@ class VideoRecorder(LeafSystem):
         import time
 
         w0 = time.perf_counter()
-        self._conn.send(("close", last))
-        kind, value = self._conn.recv()
+        kind, value = self._control(("close", last), reply=True)
         self.finish_s = time.perf_counter() - w0
         if kind == "error":
             raise RuntimeError(f"laparoscope render process: {value}")
@@ -386,8 +532,7 @@ class VideoRecorder(LeafSystem):
             w, self._writer = self._writer, None
             w.abort()
         else:
-            self._conn.send(("abort", None))
-            self._conn.recv()
+            self._control(("abort", None), reply=True)
 
 
 def _empty_image():
@@ -399,15 +544,16 @@ def _empty_image():
 # -- Meshcat -------------------------------------------------------------------------------------
 
 
-def draw_anatomy(meshcat: Meshcat, anatomy: Anatomy, prefix: str = "patient") -> None:
+def draw_anatomy(meshcat: Meshcat, anatomy: Anatomy, prefix: str = "patient", duct: bool = False) -> None:
     """Draw the smooth organ meshes over the patient drawing's primitives (same paths, so the
     gallbladder group still moves with the grasp; the duct stays the drawing's, which stretches
-    and divides), the cavity at ``/<prefix>/cavity``, and hide the ground grid and axes."""
+    and divides, unless ``duct``: no patient drawing), the cavity at ``/<prefix>/cavity``, and
+    hide the ground grid and axes."""
     from iras_drake.patient.scene import DUCT
 
     root = f"/{prefix}"
     for organ, mesh in anatomy.organs.items():
-        if organ == DUCT:
+        if organ == DUCT and not duct:
             continue
         parent = f"{root}/gallbladder" if mesh.group == DUCT_ATTACHED_GROUP else f"{root}/organs"
         path = f"{parent}/{organ}"
@@ -475,14 +621,19 @@ class MeshcatScopeCamera(LeafSystem):
         self._cfg = config
         self._anatomy = anatomy
         self._clicks = 0
+        self._sources = [lambda: meshcat.GetButtonClicks(self.BUTTON)]
         self.outside = False
         meshcat.AddButton(self.BUTTON)
         set_scope_view(meshcat, config)
         self.DeclarePeriodicPublishEvent(period_s, 0.0, self._publish)
         self.DeclareInitializationPublishEvent(self._publish)
 
+    def also_clicked_by(self, clicks) -> None:
+        """Also switch on ``clicks()`` (a running click count: e.g. the control page's button)."""
+        self._sources.append(clicks)
+
     def _publish(self, context) -> None:
-        clicks = self._mc.GetButtonClicks(self.BUTTON)
+        clicks = sum(int(f()) for f in self._sources)
         if clicks != self._clicks:
             self._clicks = clicks
             self.outside = not self.outside
