@@ -6,7 +6,12 @@
 - ``rtf_session_with_video`` / ``rtf_session_without_video``: real-time factor of the training
   loop (the training Diagram of ``diagrams/training_session.yaml``, practice phase, one
   simulated trainee's plan, ``--trial-s`` s) recording the laparoscope's video at 10 Hz,
-  640 x 480, and the same trial on the same scenario without the laparoscope, in the same run.
+  640 x 480 (rendered in its niced process), and the same trial on the same scenario without
+  the laparoscope, in the same run: ``--pairs`` alternating (without, with) pairs on two Diagrams
+  built once, the medians. Timed: ``run_trial``'s wall time, from ``Simulator.Initialize`` to the
+  trial's end and the trial recorder's close; not the render process's start (before the trial)
+  nor its finishing the video file (after). Per-pair figures, the loop's own ms per video frame,
+  the wait for the file and the load average go to stderr.
 - ``organ_pixel_fraction``: share of the pixels of a headless-Chromium screenshot (1280 x 800) of
   the session replay (``replay.html``, which opens on the laparoscope view) that show an organ's
   tissue colour.
@@ -68,6 +73,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--trial-s", type=float, default=20.0, help="simulated seconds of each timed trial")
     ap.add_argument("--frames", type=int, default=30, help="frames timed per image size")
+    ap.add_argument("--pairs", type=int, default=3,
+                    help="alternating (without, with video) trial pairs; the medians are reported")
     args = ap.parse_args()
 
     from iras_drake.data.trial import TrialMeta
@@ -100,24 +107,42 @@ def main() -> None:
 
     skill, rec = learn_models(cfg, expert_trials(cfg), tmp / "s")
     plan = trainee_plan(cfg, 3)
-    meta = TrialMeta(subject=cfg.trainee, skill_level="trainee", task=TASK, trial_number=3, rate_hz=42.0,
-                     subtask_names=SUBTASKS, extra={"phase": "practice"})
     ref = max(expert_trials(cfg), key=lambda t: t.n_frames)
     quiet = lambda m: None  # noqa: E731
-    rtf, video_file, dur, frame_ms = {}, None, 0.0, None
+    built = {}
     for label, video in (("without", False), ("with", True)):
         sc = training_scenario(cfg, skill, rec)
         sc.laparoscope = (LaparoscopeConfig(video=VideoConfig(True, 10.0, 640, 480)) if video else None)
-        built = build_diagram(sc)
-        print(f"training loop {label} video, {args.trial_s:.0f} s ...", file=sys.stderr, flush=True)
-        path = tmp / f"practice_{label}.h5"
-        fig = run_trial(built, "practice", plan, path, meta, ref, quiet, args.trial_s)
-        rtf[label] = fig["rtf"]
-        if video:
-            video_file, dur = find_video(path), fig["duration_s"]
-            frame_ms = (fig.get("video_frame_ms"), fig.get("video_finish_s"))
-    out["rtf_session_with_video"] = round(rtf["with"], 3)
-    out["rtf_session_without_video"] = round(rtf["without"], 3)
+        built[label] = build_diagram(sc)
+    rtf: dict[str, list[float]] = {"without": [], "with": []}
+    video_file, dur, extra = None, 0.0, []
+    for k in range(args.pairs):  # alternating, so both share the machine's load of the moment
+        for label in ("without", "with"):
+            print(f"pair {k + 1}/{args.pairs}: training loop {label} video, {args.trial_s:.0f} s ...",
+                  file=sys.stderr, flush=True)
+            meta = TrialMeta(subject=cfg.trainee, skill_level="trainee", task=TASK, trial_number=3,
+                             rate_hz=42.0, subtask_names=SUBTASKS, extra={"phase": "practice"})
+            path = tmp / f"practice_{label}_{k}.h5"
+            fig = run_trial(built[label], "practice", plan, path, meta, ref, quiet, args.trial_s)
+            rtf[label].append(fig["rtf"])
+            if label == "with":
+                video_file, dur = find_video(path), fig["duration_s"]
+                extra.append({"loop_ms_per_frame": round(fig.get("video_frame_ms", float("nan")), 3),
+                              "finish_wait_s": round(fig.get("video_finish_s", float("nan")), 2),
+                              "render_ms_per_frame": round(1e3 * built[label].parts.laparoscope.video
+                                                           .render_cost_s, 1),
+                              "load": [round(x, 2) for x in os.getloadavg()]})
+    built["with"].parts.laparoscope.video.close()
+    out["rtf_session_with_video"] = round(float(np.median(rtf["with"])), 3)
+    out["rtf_session_without_video"] = round(float(np.median(rtf["without"])), 3)
+    print(json.dumps({"timed": "run_trial's wall: Simulator.Initialize to AdvanceTo(trial end) and the trial "
+                               "recorder's close; not the render process's start (before) nor its "
+                               "finishing the video file (after)",
+                      "rtf_with": [round(x, 3) for x in rtf["with"]],
+                      "rtf_without": [round(x, 3) for x in rtf["without"]],
+                      "ratio_with_over_without_by_pair": [round(a / b, 3) for a, b in
+                                                          zip(rtf["with"], rtf["without"], strict=True)],
+                      "video": extra}), file=sys.stderr, flush=True)
 
     # the session replay from the default camera, in headless Chromium
     print("short session with Meshcat for the replay ...", file=sys.stderr, flush=True)
@@ -138,8 +163,7 @@ def main() -> None:
     r = VideoReader(video_file)
     out["video_frames_expected"] = int(round(dur * 10.0))
     out["video_frames_read"] = r.n_frames
-    print(json.dumps({"loadavg_before": load0, "loadavg_after": os.getloadavg(),
-                      "loop_ms_per_frame_and_finish_wait_s": frame_ms}), file=sys.stderr)
+    print(json.dumps({"loadavg_before": load0, "loadavg_after": os.getloadavg()}), file=sys.stderr)
     print(json.dumps(out))
 
 

@@ -215,6 +215,9 @@ def test_the_render_process_shows_a_clip_placed_during_the_trial(scene, tmp_path
     r = VideoReader(lap.video.stop(1.0))
     assert r.n_frames == 10
     assert lap.video.render_cost_s > 0
+    proc = lap.video._proc
+    lap.video.close()  # the render process ends
+    assert not proc.is_alive() and proc.exitcode == 0
     # the instruments sag under gravity (no actuation): look at a window around the clip
     a, bb = _duct(SceneDisplay.for_scene(scene))
     u, v = np.round(_project(cfg, a + 0.5 * (bb - a))).astype(int)

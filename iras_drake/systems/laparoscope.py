@@ -534,6 +534,19 @@ class VideoRecorder(LeafSystem):
         else:
             self._control(("abort", None), reply=True)
 
+    def close(self) -> None:
+        """Abort an open video and end the render process (if any); a later ``start`` starts a new one."""
+        self.abort()
+        if self._proc is not None:
+            if self._proc.is_alive():
+                self._queue.put(("quit",))
+                self._queue.put(None)  # then the sender thread ends
+                self._proc.join(timeout=10.0)
+                if self._proc.is_alive():
+                    self._proc.kill()
+                    self._proc.join()
+            self._proc = self._conn = self._queue = self._sender = None
+
 
 def _empty_image():
     from pydrake.systems.sensors import ImageRgba8U
