@@ -8,18 +8,22 @@
   phase) and without them (test phase), on the same Diagram.
 - ``session_s``: wall time of ``iras session`` with its embedded defaults (a real process).
 
-Last line: one JSON object.  Usage: python benchmarks/session.py [--trial-s S] [--no-session]
+Last line: one JSON object (with ``load_average_1min``, the mean 1-minute load read around the
+runs).  Usage: python benchmarks/session.py [--trial-s S] [--no-session] [--scenario YAML]
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
+
+import numpy as np
 
 
 def main() -> None:
@@ -28,6 +32,8 @@ def main() -> None:
                     help="simulated seconds of each cue / no-cue practice run (default 60)")
     ap.add_argument("--trainee-skill", type=float, default=0.3, help="simulated trainee's skill (0..1)")
     ap.add_argument("--no-session", action="store_true", help="skip timing `iras session`")
+    ap.add_argument("--scenario", default=None,
+                    help="a training scenario YAML instead of diagrams/training_session.yaml (other rates)")
     args = ap.parse_args()
 
     from iras_drake.data.format import load_trial
@@ -47,7 +53,8 @@ def main() -> None:
     from iras_drake.learning.pipeline import SkillModel
 
     tmp = Path(tempfile.mkdtemp(prefix="iras-session-bench-"))
-    cfg = SessionConfig(out=str(tmp / "s"), trainee_skill=args.trainee_skill)
+    cfg = SessionConfig(out=str(tmp / "s"), trainee_skill=args.trainee_skill, scenario=args.scenario or "")
+    load = [os.getloadavg()[0]]
     experts = expert_trials(cfg)
     skill, rec = learn_models(cfg, experts, tmp / "s")
     built = build_diagram(training_scenario(cfg, skill, rec))
@@ -62,6 +69,7 @@ def main() -> None:
                         lambda m: print(m, file=sys.stderr), args.trial_s)
         dev[label] = deviation_from_model(load_trial(tmp / f"{label}.h5"), model) * 1e3
         rtf[label] = fig["rtf"]
+        load.append(os.getloadavg()[0])
     out = {
         "rtf_full_loop": rtf["guided"],
         "rtf_full_loop_no_cue": rtf["unguided"],
@@ -70,6 +78,7 @@ def main() -> None:
         "guided_below_unguided": bool(dev["guided"] < dev["unguided"]),
         "trial_s": args.trial_s,
         "trainee_skill": args.trainee_skill,
+        "load_average_1min": float(np.mean(load)),
     }
     if not args.no_session:
         print("timing `iras session` (embedded defaults) ...", file=sys.stderr, flush=True)

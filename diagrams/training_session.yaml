@@ -4,7 +4,8 @@
 # the intention-aware haptic cue, the virtual patient and the recorder. `iras session` fills in
 # mode.skill_model with the model it learns from the expert first; the defaults below are
 # the models shipped in models/ (regenerate: see README).
-# The session runs the trainer at 500 Hz (the data rates are 42 Hz); the 1 kHz and 20 kHz loops
+# The session runs the trainer, its force chain and the hand at 500 Hz, the patient at 125 Hz, the
+# cue at 50 Hz, the estimator and the recorder at the data rate (42 Hz); the 1 kHz and 20 kHz loops
 # are measured by benchmarks/tracking.py. Units: SI (s, m, rad, N).
 name: training_session
 mode:
@@ -24,7 +25,9 @@ supervisor:
   # the grasp rests closed at 0 rad: a narrow wall there, so the trainee's closed grip is not pushed open
   wall_width: [0.08, 0.08, 0.2, 0.01, 0.005]
 haptic_cue:
-  period_s: 0.01
+  # 50 Hz: above the estimator's 42 Hz that picks the subtask; a guidance force on the trainee's
+  # time scale, rate-limited and rendered by the 500 Hz force controller (docs/architecture.md)
+  period_s: 0.02
   max_force_n: 3.0
   phi_n_per_m: 150.0
   threshold_m: 0.005
@@ -39,7 +42,9 @@ hand:
   rate_hz: 500.0
 patient:
   rendering: direct
-  update_period_s: 0.004
+  # 125 Hz: tissue (up to 400 N/m) sampled every 8 ms stays passive against the hand's 8 N*s/m
+  # (Colgate: k T / 2 + b_tissue <= 3.6 < 8); events resolve 0.4 mm of tip travel at 5 cm/s
+  update_period_s: 0.008
 recorder:
   rate_hz: 42.0
 logging:

@@ -178,3 +178,39 @@ def test_fresh_context_starts_in_the_scenario_phase_and_runs(models):
     assert not ct.is_enabled(ct.GetMyContextFromRoot(ctx))  # the idle branch holds
     assert fc.is_enabled(fc.GetMyContextFromRoot(ctx))
     built.simulate(0.1, context=ctx)  # and the default context simulates
+
+
+def test_each_part_samples_at_its_scenario_rate(models, tmp_path):
+    """Patient, cue, hand, force chain and recorder at the rates the session's scenario names,
+    each period a whole number of plant steps (docs/architecture.md, "Speed and rates")."""
+    from iras_drake.data.trial import TrialMeta
+    from iras_drake.experiments.session import TASK
+
+    built = training(models)
+    sc, d = built.scenario, built.diagram
+    dt = sc.plant.time_step_s
+
+    def period(name: str) -> float:
+        return d.GetSubsystemByName(name).GetUniquePeriodicDiscreteUpdateAttribute().period_sec()
+
+    assert period("intent_cue") == pytest.approx(sc.haptic_cue.period_s)
+    assert period("force_controller") == pytest.approx(sc.force_control.period_s)
+    assert period("friction_compensator") == pytest.approx(sc.force_control.period_s)
+    assert period("hand") == pytest.approx(1.0 / sc.hand.rate_hz)
+    for p in (sc.patient.update_period_s, sc.haptic_cue.period_s, sc.force_control.period_s):
+        assert p / dt == pytest.approx(round(p / dt))
+    # the shipped session samples the patient and the cue slower than the plant, not slower than the data
+    assert sc.patient.update_period_s > dt and sc.haptic_cue.period_s > dt
+    assert 1.0 / sc.haptic_cue.period_s >= sc.mode.estimator_rate_hz
+    ctx = built.create_context()
+    rec = built.recorder
+    rec.start(tmp_path / "t.h5", TrialMeta(subject="s", skill_level="trainee", task=TASK, trial_number=0,
+                                           rate_hz=sc.recorder.rate_hz, subtask_names=SUBTASKS))
+    t_end = 0.25
+    built.simulate(t_end, context=ctx)
+    rec.stop()
+    pi = d.GetSubsystemByName("patient_interaction")
+    last = pi.GetOutputPort("patient_state").Eval(pi.GetMyContextFromRoot(ctx)).time
+    per = sc.patient.update_period_s
+    assert last == pytest.approx(np.floor(t_end / per + 1e-9) * per)
+    assert rec.frames_recorded == int(np.floor(t_end * sc.recorder.rate_hz + 1e-9)) + 1

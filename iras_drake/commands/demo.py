@@ -94,11 +94,14 @@ def run(args: argparse.Namespace) -> int:
     serving = meshcat is not None and not args.no_serve and sys.stdin.isatty() and sys.stdout.isatty()
     if serving:  # a live URL only while this process serves it
         print(f"Meshcat: {meshcat.web_url()}", file=sys.stderr, flush=True)
+    from iras_drake.threads import pinned
+
     figs: dict = {"files": {}}
-    if args.part in ("all", "tracking"):
-        figs.update(_tracking(args, scenario, meshcat))
-    if args.part in ("all", "session"):
-        figs["session"] = _session(args, meshcat)
+    with pinned():  # one BLAS thread for the learning and evaluation fits (2 spin-waiting ones cost CPU)
+        if args.part in ("all", "tracking"):
+            figs.update(_tracking(args, scenario, meshcat))
+        if args.part in ("all", "session"):
+            figs["session"] = _session(args, meshcat)
     if args.json:
         print(json.dumps(figs))
     if meshcat is not None and not serving:

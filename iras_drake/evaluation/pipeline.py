@@ -223,8 +223,17 @@ def evaluate(
     """Train the expert HMMs, score every trainee trial, compute metrics and statistics.
 
     ``groups`` maps each trainee subject to a group label (e.g. ``"A"``/``"B"``); a trainee
-    subject without a group, or a trainee trial by the expert's own subject, is an error.
+    subject without a group, or a trainee trial by the expert's own subject, is an error. Every
+    fit and score runs with one BLAS thread (:func:`iras_drake.threads.pinned`).
     """
+    from iras_drake.threads import pinned
+
+    with pinned():
+        return _evaluate(expert_trials, trainee_trials, groups, config, feature_sets, progress, seed)
+
+
+def _evaluate(expert_trials, trainee_trials, groups, config, feature_sets, progress, seed) -> Evaluation:
+    """:func:`evaluate`'s body (its BLAS pinned)."""
     import time
 
     if not expert_trials:

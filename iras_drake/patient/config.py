@@ -42,8 +42,9 @@ class PatientConfig:
     rising edge and re-arms only after its condition clearly ended (hysteresis: the tip out of
     that organ, the pressure below half the threshold, the handle 5 deg below the threshold).
 
-    Rates: ``update_period_s`` is the interaction's sample period (s; 500 Hz by default, as one
-    sample costs about 0.2-0.4 ms of Python); ``scene_period_s`` the Meshcat drawing period (s).
+    Rates: ``update_period_s`` is the interaction's sample period (s; 500 Hz by default, the
+    training session samples at 125 Hz: docs/architecture.md, "Speed and rates"; one sample costs
+    about 0.1 ms of Python); ``scene_period_s`` the Meshcat drawing period (s).
     """
 
     scene: str = ""

@@ -50,6 +50,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from iras_drake.control.force_control import jt_tip_wrench
 from iras_drake.conventions import ARMS, N_ARM_JOINTS, N_JOINTS
 from iras_drake.data.trial import TOOLS, Event
 from iras_drake.patient.config import PatientConfig
@@ -57,7 +58,7 @@ from iras_drake.patient.contact import contact_force, contact_pressure, hold_for
 from iras_drake.patient.geometry import Capsule, segment_segment
 from iras_drake.patient.scene import DUCT, Scene
 from iras_drake.patient.tools import LIBRARY, Tool, tool_by_id, tool_by_name
-from iras_drake.trainer.kinematics import arm_jacobian_world, trocar_position
+from iras_drake.trainer.kinematics import trocar_position
 
 #: Every event kind the patient emits, in a fixed order (the ``event_counts`` output).
 EVENT_KINDS = ("tool_change", "grasp", "release", "cautery", "cautery_outside", "clip", "clip_missed",
@@ -228,19 +229,14 @@ class PatientModel:
         """The state after the sample at time ``t`` (s) with joint state ``x`` (20) and inputs."""
         q, v, tools = _checked_inputs(x, tools)
         tool_objs = [self._tools[i] if 0 <= i < len(self._tools) else tool_by_id(i) for i in tools]
-        jacs = arm_jacobian_world(q.reshape(2, N_ARM_JOINTS))  # (2, 3, 5)
-        # Eq 3.1: E = q4 * (c1 s2, -s1, c1 c2), which is q4 times the translation column of eq 3.2.
-        tips = self._trocar_array + q[[3, 8], None] * jacs[:, :, 3]
+        tips, vtips = _tips_world(q, v, self._trocar_array)
         acc = _Sample(s, t)
         self._tool_changes(acc, tips, tools)
         disp = self._displacement(tips, acc.holds)  # by whichever arm holds the gallbladder
         wrench = np.zeros((2, 3))
-        tau = np.zeros(N_JOINTS)
         for i, arm in enumerate(ARMS):
             tool = tool_objs[i]
-            sl = slice(i * N_ARM_JOINTS, (i + 1) * N_ARM_JOINTS)
-            jac = jacs[i]
-            vtip = jac @ v[sl]
+            vtip = vtips[i]
             p = tips[i]
             handle = float(q[i * N_ARM_JOINTS + 4])
             hold = acc.holds[i]  # as at the start of this arm's sample (before its release)
@@ -248,7 +244,6 @@ class PatientModel:
             contacts = self._contacts(p, tool, disp, skip_group, hold.organ if hold else None)
             f, f_contact = self._tip_force(p, vtip, tool, contacts, hold)
             wrench[i] = f
-            tau[sl] = jac.T @ f
             touching = [c for c in contacts if c.delta > 0]
             deepest = max(touching, key=lambda c: c.delta) if touching else None
             if tool.action == "grasp":
@@ -261,6 +256,7 @@ class PatientModel:
             self._handle_bleeding(acc, arm, p, handle, tool, hold, deepest)
             self._perfusion(acc, arm, p, f_contact, tool, deepest)
         disp = self._displacement(tips, acc.holds)  # after this sample's releases
+        tau = np.array(jt_tip_wrench(q, wrench.ravel().tolist()))  # J^T f per arm (eq 3.2)
         return InteractionState(
             time=float(t), tools=tools, handle=(float(q[4]), float(q[9])), armed=tuple(acc.armed),
             holds=tuple(acc.holds), clips=tuple(acc.clips), divided_at=acc.divided_at,
@@ -442,6 +438,30 @@ class PatientModel:
         duct = self.duct_now(disp)
         length0 = _norm3(self.duct0.b - self.duct0.a)
         return _norm3(duct.b - duct.a) / length0 - 1.0
+
+
+def _tips_world(q: np.ndarray, v: np.ndarray, trocars: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]]:
+    """Tip positions (2, 3; m, world) and velocities (per arm (3,), m/s) from ``q``, ``v`` (10).
+
+    Eq 3.1: ``E = q4 (c1 s2, -s1, c1 c2)`` in the trocar frame, ``R_WT = diag(1, -1, -1)`` to the
+    world; the velocity is ``J v`` with the linear rows of eq 3.2. Scalars: this runs every
+    interaction sample, where numpy's per-call overhead on 3-vectors costs more.
+    """
+    ql, vl = q.tolist(), v.tolist()
+    tips = np.empty((2, 3))
+    vtips = []
+    for i in (0, 1):
+        a = i * N_ARM_JOINTS
+        s1, c1 = math.sin(ql[a]), math.cos(ql[a])
+        s2, c2 = math.sin(ql[a + 1]), math.cos(ql[a + 1])
+        q4, v1, v2, v4 = ql[a + 3], vl[a], vl[a + 1], vl[a + 3]
+        tips[i, 0] = trocars[i, 0] + q4 * (c1 * s2)
+        tips[i, 1] = trocars[i, 1] + q4 * s1
+        tips[i, 2] = trocars[i, 2] + q4 * (-(c1 * c2))
+        vtips.append(np.array([-q4 * s1 * s2 * v1 + q4 * c1 * c2 * v2 + c1 * s2 * v4,
+                               q4 * c1 * v1 + s1 * v4,
+                               q4 * s1 * c2 * v1 + q4 * c1 * s2 * v2 - c1 * c2 * v4]))
+    return tips, vtips
 
 
 def _checked_inputs(x: np.ndarray, tools) -> tuple[np.ndarray, np.ndarray, tuple[int, ...]]:
