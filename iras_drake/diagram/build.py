@@ -468,7 +468,10 @@ def build_diagram(scenario: Scenario, meshcat=None, operator=None, player: bool 
     if sc.station.kind == "device":
         station = add_station(builder, DeviceStation(sc.station.device, plant_cfg))
     else:
-        station = add_station(builder, SimulatedStation(plant_cfg, sc.sensors, sc.controller.rate_hz))
+        # live plant outputs in the multi-rate loop only (its 1 kHz parts then read a state one
+        # 50 us plant step older; at the controller's own rate that step of delay costs tracking)
+        station = add_station(builder, SimulatedStation(plant_cfg, sc.sensors, sc.controller.rate_hz,
+                                                        live_plant_outputs=sc.controller.inner_pd))
     if station.device is not None:  # the hands on a device are real: presence is the device's
         if sc.hand.mode != "none":
             raise ConfigError("must be 'none' with station.kind = 'device' (the hands at a device "

@@ -25,11 +25,14 @@ from iras_drake.trainer.config import PlantConfig, SensorConfig
 class SimulatedStation:
     """The simulated trainer: ``plant`` (URDF, time step, gravity, friction of eq 3.17),
     ``sensors`` (encoder quantisation, force-sensor noise) and the force sensors' sample rate
-    ``sensor_rate_hz`` (Hz; the controller's rate)."""
+    ``sensor_rate_hz`` (Hz; the controller's rate). ``live_plant_outputs``: the plant's live
+    output ports (:func:`~iras_drake.systems.trainer_plant.add_trainer_plant`; the multi-rate
+    loop, whose controller samples slower than the plant steps)."""
 
     plant: PlantConfig
     sensors: SensorConfig
     sensor_rate_hz: float = 1000.0
+    live_plant_outputs: bool = False
 
 
 @dataclass(frozen=True)
@@ -91,9 +94,8 @@ def add_station(builder: DiagramBuilder, config: StationConfig) -> StationHandle
 
 
 def _add_simulated(builder: DiagramBuilder, config: SimulatedStation) -> StationHandles:
-    # live plant outputs only when the plant steps at least twice per sensor/controller period
-    live = config.plant.time_step_s * config.sensor_rate_hz <= 0.5
-    trainer = add_trainer_plant(builder, config.plant, n_force_inputs=2, live_outputs=live)
+    trainer = add_trainer_plant(builder, config.plant, n_force_inputs=2,
+                                live_outputs=config.live_plant_outputs)
     enc = builder.AddNamedSystem("encoders", Encoders(config.sensors.encoder_quantisation))
     builder.Connect(trainer.state, enc.get_input_port())
     s = config.sensors
