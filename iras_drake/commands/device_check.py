@@ -14,7 +14,9 @@ DESCRIPTION = (
     "check of docs/architecture.md ('Device interface'): handshake, status fields and echo, status "
     "sequence, homing, hold and effort modes, the effort limit, the command watchdog (--bound-ms), "
     "clearing faults, refusal of a command of another version, with NaN, out of sequence, and of "
-    "a client without the key. Prints one line per check; exit 0 when all pass, 1 otherwise. "
+    "a client without the key; --profile device (a trainer) also checks that the emulator-only "
+    "inputs are refused, --profile emulator (iras device-emulator --emulator-inputs) that each acts "
+    "(presence, pedal, e-stop, start pose). Prints one line per check; exit 0 when all pass, 1 otherwise. "
     "Do not run it against a trainer with anyone at the handles: it commands small efforts."
 )
 
@@ -26,6 +28,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="the device's command watchdog bound to check, ms (default: %(default)s)")
     p.add_argument("--timeout-ms", type=float, default=500.0,
                    help="how long to wait for each answer, ms (default: %(default)s)")
+    p.add_argument("--profile", choices=("device", "emulator"), default="device",
+                   help="device: a trainer (emulator inputs refused); emulator: they act "
+                   "(default: %(default)s)")
     p.add_argument("--json", action="store_true", help="print the results as one JSON object")
 
 
@@ -42,7 +47,7 @@ def run(args: argparse.Namespace) -> int:
     stranger = DeviceClient(args.endpoint, new_key())
     time.sleep(0.1)  # let the CURVE handshake finish
     try:
-        results = run_checks(client, args.bound_ms * 1e-3, args.timeout_ms * 1e-3, stranger)
+        results = run_checks(client, args.bound_ms * 1e-3, args.timeout_ms * 1e-3, stranger, args.profile)
     finally:
         client.close()
         stranger.close()

@@ -16,7 +16,10 @@ DESCRIPTION = (
     "friction, encoders, force sensors; start pose: the scenario's reference start) paced to the "
     "wall clock, answers every command with a status and brakes to its hold when commands are "
     "late beyond --bound-ms. Prints one JSON object a line: 'listening' (with the endpoint), "
-    "'brake' events and a 'summary' when stopped (SIGINT/SIGTERM or --duration). See "
+    "'brake' events and a 'summary' when stopped (SIGINT/SIGTERM or --duration). The emulated "
+    "world: --presence-off-after, --footswitch-after, --estop-after (s after the first effort "
+    "command); --emulator-inputs accepts the emulator-only inputs from the host (a stand-in hand's "
+    "force, a trial's start pose, presence, pedal, e-stop; a real device refuses them). See "
     "docs/architecture.md, section 'Device interface'."
 )
 
@@ -38,6 +41,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--unhomed", action="store_true", help="report the device as not homed")
     p.add_argument("--broken", default="", choices=("", "no_watchdog", "wrong_version", "ignore_limits"),
                    help="a deliberately non-conforming device, to test the conformance check")
+    p.add_argument("--emulator-inputs", action="store_true",
+                   help="accept the emulator-only inputs (stand-in hand, start pose, switches) from the host")
+    p.add_argument("--presence-off-after", type=float, default=None, metavar="S",
+                   help="both hands leave the handles S s after the first effort command")
+    p.add_argument("--footswitch-after", type=float, default=None, metavar="S",
+                   help="the pedal is pressed S s after the first effort command")
+    p.add_argument("--estop-after", type=float, default=None, metavar="S",
+                   help="the e-stop is pressed S s after the first effort command")
     p.add_argument("--rt-priority", type=int, default=0,
                    help="run at SCHED_FIFO priority 1-99 when permitted (default: 0, normal priority)")
     p.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
@@ -54,6 +65,12 @@ def run(args: argparse.Namespace) -> int:
     check_positive("--rate", args.rate)
     check_positive("--bound-ms", args.bound_ms)
     check_positive("--effort-limit", args.effort_limit)
+    for flag in ("presence_off_after", "footswitch_after", "estop_after"):
+        if getattr(args, flag) is not None and not getattr(args, flag) >= 0:
+            from iras_drake.errors import ConfigError
+
+            raise ConfigError("must be >= 0 (s)", field="--" + flag.replace("_", "-"),
+                              value=getattr(args, flag))
     if args.new_key is not None:
         write_key(args.new_key)
         args.key_file = args.new_key
@@ -63,10 +80,15 @@ def run(args: argparse.Namespace) -> int:
         from iras_drake.trainer.config import PlantConfig
 
         sc.plant = PlantConfig(**{**sc.plant.__dict__, "time_step_s": args.time_step})
-    plant = EmulatedTrainer(sc.plant, sc.sensors, reference_trajectory(sc.trajectory).q[0], args.rate)
+    traj = getattr(sc, "trajectory", None) or Scenario().trajectory  # a mode without one: the default's
+    # the stand-in for the person (emulator inputs only): the scenario's hand, pulled to the host's intent
+    hand = sc.hand if args.emulator_inputs else None
+    plant = EmulatedTrainer(sc.plant, sc.sensors, reference_trajectory(traj).q[0], args.rate, hand)
     emit = json_events()
     cfg = DeviceConfig(args.rate, args.bound_ms * 1e-3, args.effort_limit, not args.unhomed,
-                       broken=args.broken)
+                       broken=args.broken, emulator_inputs=args.emulator_inputs,
+                       presence_off_after_s=args.presence_off_after, footswitch_after_s=args.footswitch_after,
+                       estop_after_s=args.estop_after)
     core = DeviceCore(plant, cfg, events=emit)
     import zmq
 
@@ -79,7 +101,8 @@ def run(args: argparse.Namespace) -> int:
     try:
         with realtime_priority(args.rt_priority) as rt:
             emit({"event": "listening", "endpoint": server.endpoint, "homed": cfg.homed,
-                  "bound_ms": args.bound_ms, "broken": args.broken, "rt_priority": rt})
+                  "bound_ms": args.bound_ms, "broken": args.broken, "rt_priority": rt,
+                  "emulator_inputs": cfg.emulator_inputs})
             serve(server, core, stop=lambda: bool(stopping), duration_s=args.duration)
     finally:
         server.close()

@@ -14,7 +14,8 @@ DESCRIPTION = (
     "--duration s paced to the wall clock (optionally at SCHED_FIFO --rt-priority). Prints the "
     "tip errors (mm) over the samples the device vouched for and the link's figures: round trip "
     "(us), jitter, drops and overruns per 10k periods, faults. --record FILE keeps the run as a "
-    "trial with the link's figures in its metadata. The device moves: nobody at the handles."
+    "trial with the link's figures in its metadata; --meshcat draws the measured pose. The device "
+    "moves: nobody at the handles."
 )
 
 
@@ -28,6 +29,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rt-priority", type=int, default=0,
                    help="SCHED_FIFO priority when permitted (default 0: off)")
     p.add_argument("--record", type=Path, default=None, help="write the run as a trial file (HDF5)")
+    p.add_argument("--meshcat", action="store_true",
+                   help="draw the device's measured pose in Meshcat (view only, localhost; URL on stderr)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
 
@@ -51,7 +54,15 @@ def run(args: argparse.Namespace) -> int:
 
         sc.recorder = sc.recorder or RecorderConfig()
         meta = TrialMeta("device", "unknown", "guidance", 1, sc.recorder.rate_hz)
-    built = build_diagram(sc)
+    meshcat = None
+    if args.meshcat:
+        import sys
+
+        from iras_drake.diagram.visualizer import local_meshcat
+
+        meshcat = local_meshcat()
+        print(f"Meshcat (the device's measured pose): {meshcat.web_url()}", file=sys.stderr, flush=True)
+    built = build_diagram(sc, meshcat=meshcat)
     out = run_realtime(built, args.duration, rt_priority=args.rt_priority, record_to=args.record, meta=meta)
     result = {"duration_s": args.duration, "wall_s": out.wall_s, "link": out.link,
               "tip_max_mm": out.errors.tip_max_mm() if out.errors else None,

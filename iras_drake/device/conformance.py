@@ -6,6 +6,12 @@ handshake, the status fields and their echo, the status sequence, homing, the ho
 modes, the effort limit, the command watchdog (the device must brake and latch
 ``COMMAND_LATE``), ``CLEAR``, and the refusal of a command of another version, a command with
 NaN, a command out of sequence and a client without the key. Each check is a :class:`Check`.
+
+Profiles: ``device`` (a trainer, the default) also checks that the emulator-only inputs
+(:class:`~iras_drake.device.messages.EmulatorInput`) are refused -- nothing but the world may
+set a real trainer's presence, pedal, e-stop or pose; ``emulator`` (``iras device-emulator
+--emulator-inputs``) instead checks that each of them acts: presence off, the pedal, the e-stop
+(brakes, latches ``ESTOP``, no effort applied until released and cleared) and the start pose.
 """
 
 from __future__ import annotations
@@ -19,6 +25,8 @@ from iras_drake.conventions import N_JOINTS
 from iras_drake.device.messages import (
     PROTOCOL_VERSION,
     Command,
+    EmulatorInput,
+    EmulatorOp,
     Fault,
     Homing,
     Mode,
@@ -26,8 +34,11 @@ from iras_drake.device.messages import (
     Status,
     decode_status,
     encode_command,
+    encode_emulator_input,
 )
 from iras_drake.errors import DeviceError
+
+PROFILES = ("device", "emulator")
 
 
 @dataclass
@@ -62,9 +73,19 @@ class _Probe:
             got = nxt
         return decode_status(got)
 
+    def world(self, op: EmulatorOp, **kw) -> Status:
+        """Send an emulator input, then a ``HOLD`` command; the status that answers (the first
+        frame that came: a device answers the refused input itself)."""
+        self.client.send(encode_emulator_input(EmulatorInput(1, op, **kw)))
+        return self.send(Mode.HOLD)
 
-def run_checks(client, bound_s: float = 0.020, timeout_s: float = 0.5, wrong_key_client=None) -> list[Check]:
-    """Every check, in order; a check that cannot run (no answer, a bad status) fails with why."""
+
+def run_checks(client, bound_s: float = 0.020, timeout_s: float = 0.5, wrong_key_client=None,
+               profile: str = "device") -> list[Check]:
+    """Every check of ``profile`` (:data:`PROFILES`), in order; a check that cannot run (no answer,
+    a bad status) fails with why."""
+    if profile not in PROFILES:
+        raise DeviceError(f"must be one of {PROFILES}", field="profile", value=profile)
     p = _Probe(client, timeout_s)
     out: list[Check] = []
 
@@ -141,6 +162,46 @@ def run_checks(client, bound_s: float = 0.020, timeout_s: float = 0.5, wrong_key
         got = wrong_key_client.recv(0.3)
         return got is None, "no answer to a client without the key" if got is None else "answered!"
 
+    def refuses_world():
+        s = p.world(EmulatorOp.PANEL, presence=(False, False), footswitch=True, estop=True)
+        ok = bool(s.fault & Fault.COMMAND_INVALID) and not s.estop and not s.footswitch and all(s.presence)
+        p.send(Mode.CLEAR)
+        return ok, f"an emulator input: fault {Fault(s.fault)!r}, presence {s.presence}, estop {s.estop}"
+
+    def presence():
+        off = p.world(EmulatorOp.PANEL, presence=(False, True))
+        on = p.world(EmulatorOp.PANEL)
+        return off.presence == (False, True) and on.presence == (True, True), \
+            f"left hand off: {off.presence}; back: {on.presence}"
+
+    def footswitch():
+        down = p.world(EmulatorOp.PANEL, footswitch=True)
+        up = p.world(EmulatorOp.PANEL)
+        return down.footswitch and not up.footswitch, f"pressed: {down.footswitch}; released: {up.footswitch}"
+
+    def estop():
+        p.send(Mode.CLEAR)
+        p.send(Mode.EFFORT)
+        s = p.world(EmulatorOp.PANEL, estop=True)
+        held = p.send(Mode.EFFORT)
+        still = p.send(Mode.CLEAR)
+        p.world(EmulatorOp.PANEL)
+        cleared = p.send(Mode.CLEAR)
+        ok = (s.estop and bool(s.fault & Fault.ESTOP) and held.mode_applied != Mode.EFFORT
+              and np.allclose(held.setpoint_jf, 0) and bool(still.fault & Fault.ESTOP)
+              and cleared.fault == Fault.NONE and not cleared.estop)
+        return ok, (f"pressed: fault {Fault(s.fault)!r}, effort then {held.mode_applied.name}; clear while "
+                    f"pressed: {Fault(still.fault)!r}; released and cleared: {Fault(cleared.fault)!r}")
+
+    def pose():
+        q0 = p.send(Mode.HOLD).position
+        target = q0.copy()
+        target[4] = target[9] = 0.2  # both grasps
+        s = p.world(EmulatorOp.POSE, pose=target)
+        p.world(EmulatorOp.POSE, pose=q0)
+        err = float(np.abs(s.position - target).max())
+        return err < 1e-3, f"placed at the pose within {err:.2g}"
+
     check("handshake", handshake)
     check("status_fields", fields)
     check("status_sequence", sequence)
@@ -154,4 +215,11 @@ def run_checks(client, bound_s: float = 0.020, timeout_s: float = 0.5, wrong_key
     check("refuses_nan", refused("nan", Fault.COMMAND_INVALID, effort=np.r_[np.nan, np.zeros(N_JOINTS - 1)]))
     check("refuses_out_of_sequence", refused("seq", Fault.COMMAND_SEQUENCE, seq=1))
     check("refuses_without_key", wrong_key)
+    if profile == "device":
+        check("refuses_emulator_inputs", refuses_world)
+    else:
+        check("emulator_presence", presence)
+        check("emulator_footswitch", footswitch)
+        check("emulator_estop", estop)
+        check("emulator_pose", pose)
     return out

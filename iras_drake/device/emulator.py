@@ -9,6 +9,15 @@ latches ``Fault.COMMAND_LATE`` until a ``CLEAR``. Refused commands (another vers
 of range, sequence not increasing) brake too and latch their fault bit. A device that is not
 homed stays ``DISABLED`` and applies no effort.
 
+Emulator inputs (``EmulatorInput``, accepted only with ``DeviceConfig.emulator_inputs``; a device
+refuses them): ``HAND`` -- the stand-in hand's intent and the patient's tissue force, acting
+with the efforts from the next command on (the hand's impedance runs in the plant, at its rate;
+its presence is reported); ``POSE`` -- put the braked device
+at a trial's start pose; ``PANEL`` -- the presence sensors, the pedal and the e-stop. The same
+switches can be scheduled (``presence_off_after_s``, ``footswitch_after_s``, ``estop_after_s``:
+seconds after the first ``EFFORT`` command). Pressing the e-stop brakes to the hold and latches
+``Fault.ESTOP``; no effort is applied until it is released and the host sends ``CLEAR``.
+
 ``broken`` makes a deliberately non-conforming device (for the conformance command's own test):
 ``no_watchdog`` never brakes on late commands, ``wrong_version`` answers with protocol version 9,
 ``ignore_limits`` applies efforts beyond the command's ``effort_limit``.
@@ -25,14 +34,18 @@ import numpy as np
 
 from iras_drake.conventions import N_JOINTS
 from iras_drake.device.messages import (
+    KIND_EMULATOR,
     PROTOCOL_VERSION,
+    EmulatorOp,
     Fault,
     Homing,
     Mode,
     OperatingState,
     Status,
     decode_command,
+    decode_emulator_input,
     encode_status,
+    peek_kind,
     peek_version,
 )
 from iras_drake.device.stats import DEFAULT_BOUND_S, Watchdog
@@ -45,7 +58,10 @@ BROKEN = ("no_watchdog", "wrong_version", "ignore_limits")
 class DeviceConfig:
     """``rate_hz``: physics and watchdog ticks per second; ``bound_s``: the command watchdog (s);
     ``effort_limit``: the device's own limit per joint (N*m, N); ``homed``; ``presence`` of the
-    hands on the two handles; ``broken``: one of :data:`BROKEN` or empty."""
+    hands on the two handles; ``broken``: one of :data:`BROKEN` or empty; ``emulator_inputs``:
+    accept :class:`~iras_drake.device.messages.EmulatorInput`; the ``*_after_s`` schedules (s
+    after the first effort command, None: never): both hands off, the pedal pressed, the e-stop
+    pressed."""
 
     rate_hz: float = 1000.0
     bound_s: float = DEFAULT_BOUND_S
@@ -53,6 +69,10 @@ class DeviceConfig:
     homed: bool = True
     presence: tuple[bool, bool] = (True, True)
     broken: str = ""
+    emulator_inputs: bool = False
+    presence_off_after_s: float | None = None
+    footswitch_after_s: float | None = None
+    estop_after_s: float | None = None
 
 
 class DeviceCore:
@@ -75,8 +95,13 @@ class DeviceCore:
         self.watchdog = Watchdog(cfg.bound_s)
         self.pending = False  # physics to catch up on once the reply is sent
         self._prev_effort = np.zeros(N_JOINTS)
+        #: the emulated switches (presence per handle, pedal, e-stop) and the stand-in hand:
+        #: (intent, tissue_jf, footswitch) received, and the one acting now / before
+        self.panel = {"presence": tuple(cfg.presence), "footswitch": False, "estop": False}
+        self._hand_in = self._hand = self._prev_hand = None
+        self.first_effort_ns: int | None = None
         self.counts = {"commands": 0, "effort_commands": 0, "refused": 0, "brakes": 0, "statuses": 0,
-                       "ticks": 0, "tick_us_total": 0.0, "late_ticks": 0}
+                       "ticks": 0, "tick_us_total": 0.0, "late_ticks": 0, "emulator_inputs": 0}
         self.plant.brake(0.0)
 
     def now_s(self) -> float:
@@ -99,10 +124,59 @@ class DeviceCore:
             return OperatingState.FAULT
         return OperatingState.ENABLED if self.mode == Mode.EFFORT else OperatingState.HOLD
 
-    def handle(self, frame: bytes) -> bytes:
-        """Apply one command frame (or refuse it) and return the status frame that answers it."""
-        self.counts["commands"] += 1
+    def _schedule(self, now: int) -> None:
+        """Apply the scheduled switches that are due."""
+        if self.first_effort_ns is None:
+            return
+        age = (now - self.first_effort_ns) * 1e-9
+        c = self.cfg
+        off = c.presence_off_after_s
+        if off is not None and age >= off and any(self.panel["presence"]):
+            self.panel["presence"] = (False, False)
+            self.events({"event": "presence_off", "t_ns": now})
+        if c.footswitch_after_s is not None and age >= c.footswitch_after_s and not self.panel["footswitch"]:
+            self.panel["footswitch"] = True
+            self.events({"event": "footswitch", "t_ns": now})
+        if c.estop_after_s is not None and age >= c.estop_after_s and not self.panel["estop"]:
+            self._set_estop(True)
+
+    def _set_estop(self, pressed: bool) -> None:
+        if pressed and not self.panel["estop"]:
+            self.panel["estop"] = True
+            self._brake(Fault.ESTOP, "the e-stop was pressed")
+        elif not pressed:
+            self.panel["estop"] = False
+
+    def _emulator_input(self, frame: bytes) -> bytes | None:
+        """An emulator input: applied (no answer) with ``emulator_inputs``, else refused."""
+        try:
+            m = decode_emulator_input(frame)
+        except DeviceError as exc:
+            self.counts["refused"] += 1
+            self._brake(Fault.COMMAND_INVALID, str(exc))
+            return self.status()
+        self.counts["emulator_inputs"] += 1
+        if m.op == EmulatorOp.HAND:
+            self._hand_in = (m.intent, m.tissue_jf, m.footswitch)
+        elif m.op == EmulatorOp.POSE:
+            if self.mode == Mode.EFFORT:
+                self.events({"event": "refused", "why": "POSE while applying efforts", "t_ns": self.clock()})
+            else:
+                self.plant.set_pose(m.pose)
+        else:
+            self.panel["presence"] = m.presence
+            self.panel["footswitch"] = m.footswitch
+            self._set_estop(m.estop)
+        return None
+
+    def handle(self, frame: bytes) -> bytes | None:
+        """Apply one command frame (or refuse it) and return the status frame that answers it
+        (None for an emulator input, which is not answered)."""
         now = self.clock()
+        if peek_kind(frame) == KIND_EMULATOR and self.cfg.emulator_inputs:
+            return self._emulator_input(frame)
+        self.counts["commands"] += 1
+        self._schedule(now)
         try:
             cmd = decode_command(frame)
         except DeviceError as exc:
@@ -112,7 +186,7 @@ class DeviceCore:
             self._brake(bit, str(exc))
             return self.status()
         if cmd.mode == Mode.CLEAR:
-            self.fault = Fault.NONE
+            self.fault = Fault.ESTOP if self.panel["estop"] else Fault.NONE  # a pressed e-stop stays
             self.expect = cmd.sequence
             self.mode = Mode.HOLD
             self.plant.brake(self.now_s())
@@ -126,10 +200,13 @@ class DeviceCore:
         self.expect = cmd.sequence
         self.echo = (cmd.sequence, cmd.host_time_ns)
         self.watchdog.feed(now)
+        if cmd.mode == Mode.EFFORT and self.first_effort_ns is None:
+            self.first_effort_ns = now
         if cmd.mode == Mode.EFFORT and self.cfg.homed and not self.fault:
             if self.mode == Mode.EFFORT:  # the previous effort acted until now (after the reply)
                 self.pending = True
-            self._prev_effort = self.effort
+            self._prev_effort, self._prev_hand = self.effort, self._hand
+            self._hand = self._hand_in
             lim = np.minimum(cmd.effort_limit, self.cfg.effort_limit)
             clip = self.cfg.broken != "ignore_limits"
             self.effort = np.clip(cmd.servo_jf, -lim, lim) if clip else cmd.servo_jf
@@ -146,14 +223,16 @@ class DeviceCore:
         """Step the plant up to now with the effort that acted before the last command."""
         if self.pending:
             self.pending = False
-            self.plant.advance(self.now_s(), self._prev_effort)
+            self.plant.advance(self.now_s(), self._prev_effort, self._prev_hand)
 
     def tick(self) -> None:
-        """The periodic part: command watchdog, then physics up to the wall clock."""
-        if self.mode == Mode.EFFORT and self.cfg.broken != "no_watchdog" and self.watchdog.late(self.clock()):
+        """The periodic part: scheduled switches, command watchdog, then physics up to the wall clock."""
+        now = self.clock()
+        self._schedule(now)
+        if self.mode == Mode.EFFORT and self.cfg.broken != "no_watchdog" and self.watchdog.late(now):
             self._brake(Fault.COMMAND_LATE, f"no command for more than {self.cfg.bound_s * 1e3:.0f} ms")
         if self.mode == Mode.EFFORT:
-            self.plant.advance(self.now_s(), self.effort)
+            self.plant.advance(self.now_s(), self.effort, self._hand)
 
     def status(self) -> bytes:
         self.seq += 1
@@ -162,10 +241,19 @@ class DeviceCore:
         hold = self.mode != Mode.EFFORT
         s = Status(self.seq, self.echo[0], self.echo[1], self.clock(), q, v,
                    self.plant.hold_pose() if hold else q, np.zeros(N_JOINTS) if hold else self.effort,
-                   wrench, self.cfg.presence, False, False,
+                   wrench, *self._switches(),
                    Homing.HOMED if self.cfg.homed else Homing.NOT_HOMED, self.state(), self.mode,
                    self.fault, 9 if self.cfg.broken == "wrong_version" else PROTOCOL_VERSION)
         return encode_status(s)
+
+    def _switches(self) -> tuple[tuple[bool, bool], bool, bool]:
+        """(presence, footswitch, estop) as reported: the panel's, and the stand-in hand's."""
+        pres, foot = self.panel["presence"], self.panel["footswitch"]
+        if self._hand_in is not None:
+            hand = self.plant.hand_presence()
+            pres = (pres[0] and hand[0], pres[1] and hand[1])
+            foot = foot or self._hand_in[2]
+        return pres, foot, self.panel["estop"]
 
 
 def serve(server, core: DeviceCore, stop=lambda: False, duration_s: float | None = None) -> None:
@@ -176,8 +264,10 @@ def serve(server, core: DeviceCore, stop=lambda: False, duration_s: float | None
     while not stop() and (end is None or core.clock() < end):
         msg = server.recv(max(0.0, (nxt - core.clock()) * 1e-9))
         if msg is not None:
-            server.reply(msg[0], core.handle(msg[1]))
-            core.after_reply()
+            answer = core.handle(msg[1])
+            if answer is not None:
+                server.reply(msg[0], answer)
+                core.after_reply()
             continue
         now = core.clock()
         if now >= nxt:

@@ -7,6 +7,10 @@ version, NaN/inf, a value out of its documented range), a sequence that does not
 watchdog bound (default 20 ms) latch a named :class:`HostFault`. From then on the host sends only
 ``HOLD`` and returns no status, so nothing downstream takes the device's values as good. A device
 that reports itself not homed is never sent ``EFFORT`` (fault ``not_homed``).
+
+Against ``iras device-emulator --emulator-inputs`` only, :meth:`HostLink.step` also carries the
+stand-in hand's force (``emulated_hand``), and :meth:`HostLink.place` / :meth:`HostLink.panel`
+set the emulated world (a trial's start pose; presence, pedal, e-stop); a device refuses them.
 """
 
 from __future__ import annotations
@@ -17,9 +21,13 @@ from enum import IntFlag
 
 import numpy as np
 
-from iras_drake.conventions import N_JOINTS
+from iras_drake.conventions import JOINT_LOWER, JOINT_UPPER, N_JOINTS
 from iras_drake.device.messages import (
+    MAX_EFFORT,
+    MAX_SPEED,
     Command,
+    EmulatorInput,
+    EmulatorOp,
     Fault,
     Homing,
     Mode,
@@ -27,9 +35,13 @@ from iras_drake.device.messages import (
     Status,
     decode_status,
     encode_command,
+    encode_emulator_input,
 )
 from iras_drake.device.stats import DEFAULT_BOUND_S, LinkStats, Watchdog
 from iras_drake.errors import DeviceError
+
+_INTENT_LO = np.r_[JOINT_LOWER, np.full(N_JOINTS, -MAX_SPEED)]
+_INTENT_HI = np.r_[JOINT_UPPER, np.full(N_JOINTS, MAX_SPEED)]
 
 
 class HostFault(IntFlag):
@@ -55,7 +67,11 @@ def fault_names(bits: int) -> list[str]:
 class DeviceLinkConfig:
     """Host side of the link. ``status_bound_s``: the watchdog on status (s); ``reply_wait_s``:
     how long a step waits for its answer (s); ``connect_timeout_s``: how long :meth:`HostLink.start`
-    waits for a first status; ``effort_limit``: per joint, sent with every command (N*m, N)."""
+    waits for a first status; ``effort_limit``: per joint, sent with every command (N*m, N);
+    ``emulated_hand``: the simulated trainee's intent drives the emulator's stand-in hand through
+    emulator inputs (``iras device-emulator --emulator-inputs`` only: a device refuses them);
+    ``rt_priority``: the host runs a session's trials at this ``SCHED_FIFO`` priority (1-99) when
+    permitted, 0: normal priority (:mod:`iras_drake.device.realtime`)."""
 
     endpoint: str = "tcp://127.0.0.1:5600"
     key_file: str = ""
@@ -64,6 +80,8 @@ class DeviceLinkConfig:
     connect_timeout_s: float = 2.0
     period_s: float = 0.001
     effort_limit: float = 20.0
+    emulated_hand: bool = False
+    rt_priority: int = 0
 
     def __post_init__(self) -> None:
         from iras_drake.config import check_positive
@@ -72,6 +90,10 @@ class DeviceLinkConfig:
         check_endpoint(self.endpoint)
         for name in ("status_bound_s", "reply_wait_s", "connect_timeout_s", "period_s", "effort_limit"):
             check_positive(f"device.{name}", getattr(self, name))
+        if not (isinstance(self.rt_priority, int) and 0 <= self.rt_priority <= 99):
+            from iras_drake.errors import ConfigError
+
+            raise ConfigError("must be an integer 0-99", field="device.rt_priority", value=self.rt_priority)
 
 
 class HostLink:
@@ -93,6 +115,21 @@ class HostLink:
         self._limit = np.full(N_JOINTS, cfg.effort_limit)
         self._sent_ns: dict[int, int] = {}
         self.started = False
+        self.emulator_seq = 0
+
+    def _emulator(self, m: EmulatorInput) -> bool:
+        self.emulator_seq += 1
+        m.sequence = self.emulator_seq
+        return self.client.send(encode_emulator_input(m))
+
+    def place(self, q) -> bool:
+        """Put the braked emulator at ``q`` (10; rad, m), a trial's start (emulator input ``POSE``)."""
+        return self._emulator(EmulatorInput(0, EmulatorOp.POSE, pose=np.asarray(q, float)))
+
+    def panel(self, presence=(True, True), footswitch: bool = False, estop: bool = False) -> bool:
+        """Set the emulator's presence sensors, pedal and e-stop (emulator input ``PANEL``)."""
+        return self._emulator(EmulatorInput(0, EmulatorOp.PANEL, presence=tuple(presence),
+                                            footswitch=footswitch, estop=estop))
 
     @property
     def ok(self) -> bool:
@@ -184,13 +221,20 @@ class HostLink:
         self.watchdog.feed(self.clock())
         return self.last if self.ok else None
 
-    def step(self, effort) -> Status | None:
+    def step(self, effort, hand=None) -> Status | None:
         """One control period: command ``effort`` (10; N*m, N) -- ``HOLD`` once faulted --, wait
         up to ``reply_wait_s`` for its answer, take every status that came and check the
         watchdog. Returns the newest good status, or None once faulted. An answer later than
-        ``reply_wait_s`` counts as ``late`` and is taken at the next period."""
+        ``reply_wait_s`` counts as ``late`` and is taken at the next period. ``hand``: the
+        stand-in hand's ``(intent (20), tissue_jf (10))``, sent first as an emulator input (only
+        with ``emulated_hand``)."""
         if not self.started:
             self.start()
+        if hand is not None and self.cfg.emulated_hand:
+            intent, tissue = hand
+            if np.all(np.isfinite(intent)) and np.all(np.isfinite(tissue)):  # else: keep the last
+                self._emulator(EmulatorInput(0, EmulatorOp.HAND, np.clip(intent, _INTENT_LO, _INTENT_HI),
+                                             np.clip(tissue, -MAX_EFFORT, MAX_EFFORT)))  # in range
         if self.ok and not np.all(np.isfinite(effort)):
             self._send(Mode.HOLD)
         else:

@@ -9,6 +9,12 @@ names follow CRTK where one fits (``measured_js``, ``setpoint_js``, ``setpoint_j
 
 - :class:`Command`, host -> device, one per host control period (default 1 kHz).
 - :class:`Status`, device -> host, one in reply to every command (so at the command rate).
+- :class:`EmulatorInput`, host -> ``iras device-emulator`` only (kind 3): what a real trainer gets
+  from the world, not from the host -- the stand-in hand's intent (the emulator runs the hand's
+  impedance on its side, at its plant's rate) and the patient's tissue force, the start pose
+  of a trial, the presence sensors, the pedal and the e-stop. It is never answered; a device
+  refuses it as an invalid command (brakes, latches ``COMMAND_INVALID``, answers with a status),
+  and so does the emulator unless it was started with ``--emulator-inputs``.
 
 :func:`decode_status` / :func:`decode_command` refuse (raise :class:`~iras_drake.errors.DeviceError`
 naming the field and value) a wrong magic, size, kind or version, non-finite numbers and values
@@ -30,6 +36,7 @@ PROTOCOL_VERSION = 1
 MAGIC = b"IRDV"
 KIND_STATUS = 1
 KIND_COMMAND = 2
+KIND_EMULATOR = 3
 
 _HEADER = struct.Struct("<4sHBB")
 #: Status body: sequence, echo_sequence, echo_host_time_ns, device_time_ns, q 10, v 10,
@@ -43,6 +50,11 @@ _STATUS_SIZE_BODY = _S_HEAD.size + 8 * _N_FLOAT + _S_TAIL.size
 _C_HEAD = struct.Struct("<QqB7x")
 STATUS_SIZE = _HEADER.size + _STATUS_SIZE_BODY
 COMMAND_SIZE = _HEADER.size + _C_HEAD.size + 8 * 2 * N_JOINTS
+#: Emulator input body: sequence, op, switches (bit 0/1 presence left/right, 2 footswitch,
+#: 3 e-stop), reserved 6, values 30 (HAND: intent q 10, v 10, tissue_jf 10; POSE: q 10, zeros).
+_E_HEAD = struct.Struct("<QBB6x")
+_E_VALUES = 3 * N_JOINTS
+EMULATOR_SIZE = _HEADER.size + _E_HEAD.size + 8 * _E_VALUES
 
 #: Documented ranges a status value must lie in (else the host faults): positions within the
 #: travel of Fig 3-3 widened by this margin (rad or m), speeds (rad/s, m/s), wrench (N, N*m).
@@ -89,6 +101,32 @@ class Fault(IntFlag):
     COMMAND_SEQUENCE = 8  #: a command whose sequence did not increase was refused
     ESTOP = 16  #: the e-stop was pressed
     SENSOR = 32  #: an encoder or force-sensor fault
+
+
+class EmulatorOp(IntEnum):
+    """``EmulatorInput.op``: what the stand-in for the world does."""
+
+    HAND = 1  #: the stand-in hand's intent, the patient's tissue force, the hand's pedal
+    POSE = 2  #: put the braked device at ``values[:10]`` (a trial's start pose; only while holding)
+    PANEL = 3  #: the emulated presence sensors, pedal and e-stop (``switches``)
+
+
+@dataclass
+class EmulatorInput:
+    """Host -> emulator (see the module docstring). ``intent`` (20; rad, m, rad/s, m/s): the pose
+    the stand-in hand pulls the handles towards (its impedance runs on the emulator);
+    ``tissue_jf`` (10; N*m, N): the virtual patient's generalized force, rendered directly;
+    ``pose`` (10; rad, m) for ``POSE``; ``presence``, ``footswitch``, ``estop``: the switches."""
+
+    sequence: int
+    op: EmulatorOp
+    intent: np.ndarray = field(default_factory=lambda: np.zeros(2 * N_JOINTS))
+    tissue_jf: np.ndarray = field(default_factory=lambda: np.zeros(N_JOINTS))
+    pose: np.ndarray | None = None
+    presence: tuple[bool, bool] = (True, True)
+    footswitch: bool = False
+    estop: bool = False
+    version: int = PROTOCOL_VERSION
 
 
 @dataclass
@@ -142,6 +180,26 @@ def encode_command(c: Command) -> bytes:
     floats = np.concatenate([c.servo_jf, c.effort_limit]).astype("<f8")
     return b"".join((_HEADER.pack(MAGIC, c.version, KIND_COMMAND, 0),
                      _C_HEAD.pack(c.sequence, c.host_time_ns, int(c.mode)), floats.tobytes()))
+
+
+def encode_emulator_input(m: EmulatorInput) -> bytes:
+    """The emulator input as one frame (:data:`EMULATOR_SIZE` bytes)."""
+    sw = ((1 if m.presence[0] else 0) | ((1 if m.presence[1] else 0) << 1) | (int(m.footswitch) << 2)
+          | (int(m.estop) << 3))
+    if m.op == EmulatorOp.POSE:
+        vals = np.r_[np.asarray(m.pose, float), np.zeros(2 * N_JOINTS)]
+    else:
+        vals = np.r_[np.asarray(m.intent, float), np.asarray(m.tissue_jf, float)]
+    return b"".join((_HEADER.pack(MAGIC, m.version, KIND_EMULATOR, 0),
+                     _E_HEAD.pack(m.sequence, int(m.op), sw), vals.astype("<f8").tobytes()))
+
+
+def peek_kind(frame: bytes) -> int | None:
+    """The kind field of a frame with the protocol's magic, else None."""
+    if len(frame) < _HEADER.size:
+        return None
+    magic, _, kind, _ = _HEADER.unpack_from(frame)
+    return kind if magic == MAGIC else None
 
 
 def _header(frame: bytes, kind: int, size: int, what: str) -> int:
@@ -227,6 +285,33 @@ def decode_command(frame: bytes) -> Command:
     return Command(seq, host_ns, Mode(mode), arr[:N_JOINTS], arr[N_JOINTS:], version)
 
 
-__all__ = ["PROTOCOL_VERSION", "STATUS_SIZE", "COMMAND_SIZE", "Mode", "OperatingState", "Homing",
+_E_FIELDS = (("emulator.intent.position", N_JOINTS), ("emulator.intent.velocity", N_JOINTS),
+             ("emulator.tissue_jf", N_JOINTS))
+_E_POSE = (("emulator.pose", N_JOINTS), ("emulator.unused", 2 * N_JOINTS))
+_E_LO = np.r_[_LO, np.full(N_JOINTS, -MAX_SPEED), np.full(N_JOINTS, -MAX_EFFORT)]
+_E_HI = np.r_[_HI, np.full(N_JOINTS, MAX_SPEED), np.full(N_JOINTS, MAX_EFFORT)]
+
+
+def decode_emulator_input(frame: bytes) -> EmulatorInput:
+    """An emulator input from one frame; raises :class:`DeviceError` for anything not to be applied."""
+    version = _header(frame, KIND_EMULATOR, EMULATOR_SIZE, "emulator")
+    seq, op, sw = _E_HEAD.unpack_from(frame, _HEADER.size)
+    if op not in (1, 2, 3) or sw > 15:
+        raise DeviceError("outside the documented range", field="emulator.op" if op not in (1, 2, 3)
+                          else "emulator.switches", value=op if op not in (1, 2, 3) else sw)
+    arr = np.frombuffer(frame, "<f8", _E_VALUES, _HEADER.size + _E_HEAD.size).astype(float)
+    if op == EmulatorOp.POSE:
+        _check_block(arr, np.r_[_LO + POSITION_MARGIN, np.zeros(2 * N_JOINTS)],
+                     np.r_[_HI - POSITION_MARGIN, np.zeros(2 * N_JOINTS)], _E_POSE)
+    else:
+        _check_block(arr, _E_LO, _E_HI, _E_FIELDS)
+    return EmulatorInput(seq, EmulatorOp(op), arr[:2 * N_JOINTS], arr[2 * N_JOINTS:],
+                         arr[:N_JOINTS] if op == EmulatorOp.POSE else None, (bool(sw & 1), bool(sw & 2)),
+                         bool(sw & 4), bool(sw & 8), version)
+
+
+__all__ = ["EmulatorInput", "EmulatorOp", "encode_emulator_input", "decode_emulator_input", "peek_kind",
+           "EMULATOR_SIZE", "PROTOCOL_VERSION", "STATUS_SIZE", "COMMAND_SIZE", "Mode", "OperatingState",
+           "Homing",
            "Fault", "Status", "Command", "encode_status", "encode_command", "decode_status",
            "decode_command", "peek_version", "MAX_EFFORT"]

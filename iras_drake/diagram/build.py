@@ -473,10 +473,13 @@ def build_diagram(scenario: Scenario, meshcat=None, operator=None, player: bool 
         station = add_station(builder, SimulatedStation(plant_cfg, sc.sensors, sc.controller.rate_hz,
                                                         live_plant_outputs=sc.controller.inner_pd))
     if station.device is not None:  # the hands on a device are real: presence is the device's
-        if sc.hand.mode != "none":
-            raise ConfigError("must be 'none' with station.kind = 'device' (the hands at a device "
-                              "are real)", field="hand.mode", value=sc.hand.mode)
-        hand = HandHandles(None, station.presence, None)
+        emulated = sc.station.device.emulated_hand  # the emulator's stand-in hand follows the intent
+        if sc.hand.mode != ("intent" if emulated else "none"):
+            raise ConfigError("must be 'none' with station.kind = 'device' (the hands at a device are "
+                              "real), 'intent' with station.device.emulated_hand (the emulator's stand-in)",
+                              field="hand.mode", value=sc.hand.mode)
+        hand = HandHandles(None, station.presence,
+                           station.device.GetInputPort("intended_state") if emulated else None)
     else:
         hand = add_hand(builder, sc.hand, station)
     p = Parts(station, hand)
@@ -485,6 +488,9 @@ def build_diagram(scenario: Scenario, meshcat=None, operator=None, player: bool 
     if sc.patient is not None:
         p.patient = add_patient(builder, sc.patient, station.state, meshcat)
         if sc.patient.rendering == "direct":
+            if station.tissue_force is None:
+                raise ConfigError("a device renders the patient only through its motors: "
+                                  "'force_control'", field="patient.rendering", value="direct")
             builder.Connect(p.patient.tissue_force, station.tissue_force)
     estop = builder.AddNamedSystem("estop", PassThrough(1))
     builder.ExportInput(estop.get_input_port(), "estop")

@@ -113,7 +113,8 @@ def _add_simulated(builder: DiagramBuilder, config: SimulatedStation) -> Station
 
 def _add_device(builder: DiagramBuilder, config: DeviceStation) -> StationHandles:
     """The driver of :mod:`iras_drake.systems.device_station` connected to ``config.link``; the
-    controllers' model plant lives outside the Diagram."""
+    controllers' model plant lives outside the Diagram. With ``link.emulated_hand`` the patient's
+    ``tissue_force`` is the driver's (it travels to ``iras device-emulator --emulator-inputs``)."""
     from iras_drake.device.host import HostLink
     from iras_drake.device.transport import DeviceClient, load_key
     from iras_drake.systems.device_station import add_device_station
@@ -125,5 +126,6 @@ def _add_device(builder: DiagramBuilder, config: DeviceStation) -> StationHandle
         trainer.plant, None, trainer.permutation, trainer.urdf,
         PlantModel(trainer.plant, trainer.permutation),
         None, drv.GetOutputPort("state"), drv.GetOutputPort("measured_state"),
-        drv.GetOutputPort("handle_wrench"), drv.GetInputPort("actuation"), None, None, None, None,
+        drv.GetOutputPort("handle_wrench"), drv.GetInputPort("actuation"), None,
+        None, None, drv.GetInputPort("tissue_force") if cfg.emulated_hand else None,
         drv.GetOutputPort("presence"), drv.GetOutputPort("footswitch"), drv.GetOutputPort("estop"), drv)

@@ -5,12 +5,16 @@ simulated hand); :func:`run_realtime` runs a built Diagram at the wall clock
 (``Simulator.set_target_realtime_rate``), optionally at a real-time scheduling priority, and
 returns the tracking errors over the samples the device vouched for (``device_ok``) with the
 link's figures (round trip, jitter, drops, overruns, faults; docs/architecture.md, "Device
-interface").
+interface"). :class:`DeviceTrial` is one trial of a training session against a device: paced to
+the wall clock, ended as *faulted* at a link fault with what was recorded before it, the link's
+figures kept in the trial's metadata.
 """
 
 from __future__ import annotations
 
+import contextlib
 import copy
+import gc
 import time
 from dataclasses import dataclass
 
@@ -91,13 +95,13 @@ def run_realtime(built: BuiltDiagram, duration_s: float, realtime: float = 1.0, 
 START_TOLERANCE = np.array([0.05, 0.05, 0.05, 0.005, 0.05] * 2)
 
 
-def _check_start(built: BuiltDiagram, device, ctx) -> None:
+def _check_start(built: BuiltDiagram, device, ctx, q0=None) -> None:
     from iras_drake.errors import DeviceError
 
     q = device.GetOutputPort("measured_state").Eval(device.GetMyContextFromRoot(ctx))[:N_JOINTS]
     if not device.link.ok:
         return  # the link's fault already holds the device; the run reports it
-    off = np.abs(q - built.initial_q())
+    off = np.abs(q - (built.initial_q() if q0 is None else np.asarray(q0, float)))
     if (off > START_TOLERANCE).any():
         j = int(np.argmax(off / START_TOLERANCE))
         device.link.hold()
@@ -135,3 +139,96 @@ def _run(built: BuiltDiagram, duration_s: float, realtime: float, on_time) -> Re
     errors = tracking_errors(q[ok], q_ref[ok]) if ok.any() and ref is not None else None
     return RealtimeRun(state.sample_times()[:n], q, q_ref, ok, errors,
                        device.link.report() if device is not None else {}, wall, ctx)
+
+
+@contextlib.contextmanager
+def _no_gc_pauses():
+    """No cyclic garbage collection inside the block: a full collection of the training Diagram's
+    objects stalls the loop for tens of ms, beyond the link's 20 ms watchdogs. What exists is
+    frozen (never scanned); a collection runs after the block."""
+    was = gc.isenabled()
+    gc.freeze()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was:
+            gc.enable()
+        gc.unfreeze()
+
+
+class DeviceTrial:
+    """One recorded trial of ``built`` (a device station) starting at ``q0`` (10; rad, m).
+
+    Before the trial's context is initialised, an emulator with a stand-in hand
+    (``link.emulated_hand``) is put at ``q0`` (emulator input ``POSE``); a real device must be
+    there already (:meth:`attach` refuses to start farther than :data:`START_TOLERANCE`).
+    :meth:`attach` paces the Simulator to the wall clock (at ``link.rt_priority`` when permitted)
+    and stops it at a link fault; at the
+    fault the recorder is stopped at once -- the trial keeps the frames before it, marked
+    ``extra["device_faulted"]`` with the fault's names and time, and never a sample after it
+    (the driver's outputs are NaN from then on). :meth:`finish` holds the device and returns the
+    link's figures; :meth:`meta` is the trial's metadata with them (``extra["device_link"]``).
+    """
+
+    def __init__(self, built: BuiltDiagram, q0, meta) -> None:
+        self.built, self.q0, self._meta = built, np.asarray(q0, float), meta
+        self.device = built.parts.station.device
+        self.fault_time_s: float | None = None
+        self._rt, self.rt = None, False
+        if self.device.link.cfg.emulated_hand:
+            self.device.link.place(self.q0)
+        self.device.on_fault = self._faulted
+
+    @property
+    def faulted(self) -> bool:
+        return self.fault_time_s is not None
+
+    def meta(self):
+        import dataclasses
+
+        link = self.device.link.report()
+        extra = {**self._meta.extra, "device_link": link}
+        if self.faulted:
+            extra["device_faulted"] = {"time_s": self.fault_time_s, "faults": link["faults"],
+                                       "reason": link["fault_reason"]}
+        return dataclasses.replace(self._meta, extra=extra)
+
+    def _faulted(self, t_s: float) -> None:
+        self.fault_time_s = float(t_s)
+        rec = self.built.recorder
+        if rec is not None and rec.writer is not None:
+            if rec.writer.n_frames:
+                rec.stop(self.meta())
+            else:
+                rec.abort()  # nothing good was recorded: no trial file
+
+    def attach(self, sim, ctx) -> None:
+        """Pace ``sim`` to the wall clock and end it at a link fault; call after ``Initialize``
+        (it checks the start pose, raising :class:`~iras_drake.errors.DeviceError`)."""
+        import contextlib
+
+        from pydrake.systems.framework import EventStatus
+
+        from iras_drake.device.realtime import realtime_priority
+
+        sim.set_target_realtime_rate(1.0)
+        link, diagram = self.device.link, self.built.diagram
+        self._rt = contextlib.ExitStack()
+        self.rt = self._rt.enter_context(realtime_priority(link.cfg.rt_priority))
+        self._rt.enter_context(_no_gc_pauses())
+        sim.set_monitor(lambda c: EventStatus.Succeeded() if link.ok
+                        else EventStatus.ReachedTermination(diagram, "device link fault"))
+        _check_start(self.built, self.device, ctx, self.q0)
+
+    def finish(self) -> dict:
+        """Hold the device, detach; the link's figures (and the fault, if any), JSON-ready."""
+        self.device.link.hold()
+        self.device.on_fault = None
+        if self._rt is not None:
+            self._rt.close()
+            self._rt = None
+        out = {"device_link": {**self.device.link.report(), "rt_priority": self.rt}, "faulted": self.faulted}
+        if self.faulted:
+            out["fault_time_s"] = self.fault_time_s
+        return out

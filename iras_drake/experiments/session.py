@@ -287,6 +287,11 @@ def run_trial(built, phase: str, plan, path: Path, meta, reference=None, progres
         q0 = plan.measured_js[0]
     if max_s > 0:
         duration = min(duration, max_s)
+    device = None
+    if built.parts.station.device is not None:  # at the wall clock; a link fault ends the trial
+        from iras_drake.experiments.device import DeviceTrial
+
+        device = DeviceTrial(built, q0, meta)
     ctx = built.create_context(trial_plan, phase, q0)
     rec = built.recorder
     rec.start(path, meta, labels=True)
@@ -299,19 +304,28 @@ def run_trial(built, phase: str, plan, path: Path, meta, reference=None, progres
     if record_view:
         built.visualizer.StartRecording()
     sim = built.simulator(ctx)
-    sim.Initialize()
     wall0 = time.perf_counter()
     steps = max(1, int(duration // 10))
     try:
+        sim.Initialize()
+        if device is not None:
+            device.attach(sim, ctx)
         for k in range(1, steps + 1):
             sim.AdvanceTo(duration * k / steps)
+            if device is not None and device.faulted:
+                duration = ctx.get_time()
+                break
             progress(f"{phase}: {duration * k / steps:6.1f} / {duration:.1f} s simulated")
     except BaseException:
         rec.abort()
         if video is not None:
             video.abort()
+        if device is not None:
+            device.finish()
         raise
-    rec.stop()
+    dev = device.finish() if device is not None else {}
+    if rec.writer is not None:
+        rec.stop(device.meta() if device is not None else None)
     wall = time.perf_counter() - wall0
     if video is not None:  # after the trial: the render process finishing the file is not loop time
         video.stop(duration)
@@ -325,7 +339,7 @@ def run_trial(built, phase: str, plan, path: Path, meta, reference=None, progres
             "max_cue_force_n": float(np.linalg.norm(cue, axis=-1).max()) if cue.size else 0.0,
             **({"video_frame_ms": 1e3 * float(np.median(video.frame_cost_s)),  # the loop's share
                 "video_finish_s": video.finish_s}  # waited at the end for the render process
-               if video is not None and video.frame_cost_s else {})}
+               if video is not None and video.frame_cost_s else {}), **dev}
 
 
 def deviation_from_model(trial, model, rate_hz: float = 50.0) -> float:
@@ -423,6 +437,11 @@ def run_session(cfg: SessionConfig, stop_after: int | None = None, progress=_pro
             write_json_atomic(state_path, state)
             result.trials.append(fig)
             ran += 1
+            if fig.get("faulted"):  # the device faulted: the trial keeps what it recorded; stop here
+                progress(f"trial {i + 1} ended at {fig['fault_time_s']:.2f} s by a device fault "
+                         f"({', '.join(fig['device_link']['faults'])}); run again to continue")
+                result.figures["device_fault"] = fig["device_link"]
+                return result
         if built.meshcat is not None:
             lap = built.laparoscope
             if lap is not None:  # the replay opens on the laparoscope; a second file from outside
@@ -451,7 +470,8 @@ def run_session(cfg: SessionConfig, stop_after: int | None = None, progress=_pro
 
     recorded = {c["phase"]: [] for c in result.trials}
     for c in result.trials:
-        recorded[c["phase"]].append(load_trial(c["file"]))
+        if not c.get("faulted"):  # a trial a device fault cut short is kept, not scored
+            recorded[c["phase"]].append(load_trial(c["file"]))
     tests = [t for ph in cfg.evaluate_phases for t in recorded.get(ph, [])]
     progress(f"evaluating {len(tests)} {'/'.join(cfg.evaluate_phases)} trial(s) against the expert's HMMs")
     ev = evaluate(experts, tests, {cfg.trainee: "trainee"}, progress=lambda m: progress(m))

@@ -14,6 +14,16 @@ that is not homed or reports a fault) the device is commanded to hold, and the o
 no consumer can take for good: state and wrench NaN (the supervisor then holds and a recorder
 writes NaN, not a plausible sample), presence 0, e-stop 1, ``device_ok`` 0.
 
+With ``link.cfg.emulated_hand`` (``iras device-emulator --emulator-inputs`` only) the driver also
+has inputs ``intended_state`` (20: the pose the simulated trainee wants; the emulator's stand-in
+hand pulls the handles there, its impedance running beside the emulator's plant) and
+``tissue_force`` (10: the virtual patient's force, rendered directly as by an ideal haptic
+device), sent with every command; the device's presence, force sensors and encoders report
+back what the stand-in did, as a person's would be.
+
+``on_fault``: a callable of the simulation time (s) called once when the link faults during an
+update, before any later event of the step (a recorder stopped there keeps only good samples).
+
 The link (a socket) is an I/O resource outside the Context, like a Meshcat connection; every
 signal the Diagram computes with is in the Context. ``overruns``: updates that started more than
 one period behind the wall clock (counted on the link's statistics).
@@ -53,6 +63,11 @@ class DeviceStation(LeafSystem):
         self.link = link
         self._period = float(period_s)
         self._u = self.DeclareVectorInputPort("actuation", N_JOINTS)
+        self._hand = None
+        if link.cfg.emulated_hand:
+            self._hand = (self.DeclareVectorInputPort("intended_state", 2 * N_JOINTS),
+                          self.DeclareVectorInputPort("tissue_force", N_JOINTS))
+        self.on_fault = None
         self._x = self.DeclareDiscreteState(self._faulted(np.zeros(_N)))
         # half a period after the controllers: it sends the command they computed at t and its
         # answer is the measured state they read at t + period (one period less delay than t + 0)
@@ -97,6 +112,8 @@ class DeviceStation(LeafSystem):
     def _init(self, context, discrete_state) -> None:
         self._write(self.link.start(), discrete_state)  # a fresh context is a new run
         self._wall0 = time.monotonic() - context.get_time()
+        if not self.link.ok and self.on_fault is not None:
+            self.on_fault(context.get_time())
 
     def _update(self, context, discrete_state) -> None:
         if self._wall0 is None:
@@ -105,7 +122,11 @@ class DeviceStation(LeafSystem):
         if behind > self._period:
             self.link.stats.overruns += 1
         self.link.stats.behind_s.append(behind)
-        self._write(self.link.step(self._u.Eval(context)), discrete_state)
+        hand = None if self._hand is None else tuple(p.Eval(context) for p in self._hand)
+        was_ok = self.link.ok
+        self._write(self.link.step(self._u.Eval(context), hand), discrete_state)
+        if was_ok and not self.link.ok and self.on_fault is not None:
+            self.on_fault(context.get_time())
 
     def report(self) -> dict:
         """The link's figures and faults (JSON-ready)."""
@@ -123,6 +144,26 @@ def model_plant(urdf=None, time_step_s: float = 0.001):
     load_trainer_model(plant, urdf)
     plant.Finalize()
     return plant, joint_permutation(plant)
+
+
+class MeasuredPositions(LeafSystem):
+    """Input ``measured_state`` (20, project order); output the plant-order positions (10) for a
+    drawing, sampled every ``period_s`` (s) and held; a non-finite sample (a faulted link) keeps
+    the last good pose."""
+
+    def __init__(self, permutation: np.ndarray, period_s: float) -> None:
+        super().__init__()
+        self._to_plant = np.asarray(permutation, float).T  # q_plant = P^T q_project
+        self._in = self.DeclareVectorInputPort("measured_state", 2 * N_JOINTS)
+        self._x = self.DeclareDiscreteState(N_JOINTS)
+        self.DeclarePeriodicDiscreteUpdateEvent(period_s, 0.0, self._update)
+        self.DeclareInitializationDiscreteUpdateEvent(self._update)
+        self.DeclareStateOutputPort("positions", self._x)
+
+    def _update(self, context, discrete_state) -> None:
+        q = self._in.Eval(context)[:N_JOINTS]
+        if np.all(np.isfinite(q)):
+            discrete_state.get_mutable_vector(self._x).SetFromVector(self._to_plant @ q)
 
 
 class _Port:
