@@ -19,6 +19,9 @@ from iras_drake.scenario import scenarios_dir
 pytestmark = pytest.mark.xdist_group("device_wallclock")
 
 SCENARIO = scenarios_dir() / "device" / "training_session.yaml"
+#: Both watchdogs here (ms): the scenario's 20 ms hold on a quiet machine; at a load of ~15 on 2
+#: cores a stall of 20-60 ms comes every few seconds (the benchmark measures the 20 ms figures).
+BOUND_MS = 100
 
 
 @pytest.fixture(scope="module")
@@ -29,13 +32,14 @@ def key_file(tmp_path_factory):
 
 
 def _emulator(key_file) -> Emulator:
-    return Emulator(key_file, "--scenario", str(SCENARIO), "--emulator-inputs", "--rate", "500")
+    return Emulator(key_file, "--scenario", str(SCENARIO), "--emulator-inputs", "--rate", "500",
+                    "--bound-ms", str(BOUND_MS))
 
 
 def _config(tmp_path: Path, endpoint: str, key_file, name: str, seconds: float) -> SessionConfig:
     sc = tmp_path / f"{name}.yaml"
     sc.write_text(SCENARIO.read_text().replace("tcp://127.0.0.1:5600", endpoint)
-                  .replace('key_file: ""', f"key_file: {key_file}"))
+                  .replace('key_file: ""', f"key_file: {key_file}\n    status_bound_s: {BOUND_MS / 1e3}"))
     return SessionConfig(out=str(tmp_path / name), familiarisation=0, cycles=1, tests=0, report=False,
                          max_trial_s=seconds, scenario=str(sc), skill_model="models/skills/cholecystectomy",
                          recognizer="models/recognizer/cholecystectomy")
@@ -49,8 +53,7 @@ def test_a_practice_trial_runs_against_the_emulator_with_the_link_figures(tmp_pa
         summary = emu.stop()
     assert [t["phase"] for t in res.trials] == ["guided", "practice"][: len(res.trials)]
     practice = res.trials[-1]
-    if practice.get("faulted"):  # one stall beyond the 20 ms bound on a loaded machine: see the next test
-        pytest.xfail(f"the device link faulted: {practice['device_link']['faults']}")
+    assert not practice["faulted"], practice["device_link"]
     assert summary["emulator_inputs"] > 0.8 * summary["effort_commands"] > 0  # the stand-in's intent came
     trial = load_trial(practice["file"])
     link = trial.meta.extra["device_link"]  # the link's figures are kept with the trial
@@ -90,6 +93,7 @@ def test_a_device_fault_mid_trial_ends_it_as_faulted_and_keeps_the_good_samples(
         if last.get("faulted") and last["device_link"]["faults"] == ["status_late"] and len(killed) == 2:
             break
     assert last["phase"] == "guided" and last["faulted"], last
+    assert last["device_link"]["status_bound_ms"] == BOUND_MS
     assert "device_fault" in res.figures and len(res.trials) == 1  # the session stopped there
     assert 0.2 < last["fault_time_s"] < 2.9
     assert last["duration_s"] == pytest.approx(last["fault_time_s"], abs=0.01)

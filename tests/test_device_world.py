@@ -252,7 +252,6 @@ def test_meshcat_draws_the_device_s_measured_pose(tmp_path):
         emu.stop()
     if run.link["faults"]:
         assert not run.ok[-1]  # a stall faulted the run (the fault tests cover it): the last pose still drawn
-    q = run.q[run.ok][-1]  # the device holds after the run: its last good measured pose was drawn last
     path = "/drake/visualizer/iras_trainer/left_instrument"
     assert meshcat.HasPath(path)
     packed = meshcat._GetPackedTransform(path)  # what a browser would be sent for that body
@@ -260,9 +259,13 @@ def test_meshcat_draws_the_device_s_measured_pose(tmp_path):
     drawn = np.asarray(msg["matrix"], float).reshape(4, 4).T  # column-major
     plant, perm = model_plant()
     ctx = plant.CreateDefaultContext()
-    plant.SetPositions(ctx, perm.T @ q)
     body = plant.GetBodyByName("left_instrument")
-    want = plant.EvalBodyPoseInWorld(ctx, body).GetAsMatrix4()
-    assert np.abs(drawn[:3, 3] - want[:3, 3]).max() < 2e-3, (drawn, want)
-    plant.SetPositions(ctx, np.zeros(N_JOINTS))  # ... and not a default pose
-    assert np.abs(drawn[:3, 3] - plant.EvalBodyPoseInWorld(ctx, body).translation()).max() > 5e-3
+
+    def tip(q):
+        plant.SetPositions(ctx, perm.T @ q)
+        return plant.EvalBodyPoseInWorld(ctx, body).translation()
+
+    # the drawn pose is one of the last measured poses (the drawing samples at its own period)
+    err = min(np.abs(drawn[:3, 3] - tip(qk)).max() for qk in run.q[run.ok][-10:])
+    assert err < 5e-4, err
+    assert np.abs(drawn[:3, 3] - tip(np.zeros(N_JOINTS))).max() > 5e-3  # ... not a default pose
