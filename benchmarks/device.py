@@ -8,6 +8,17 @@ host process killed while driving the emulator: time from its last command until
 brakes (its command watchdog). Both watchdogs have the default bound (20 ms). Both ends run at
 SCHED_FIFO priority ``--rt-priority`` when permitted (0: normal priority).
 
+What ``round_trip_us`` measures: per command of the tracking run (1), the host's monotonic clock
+from just before the command frame is handed to ZeroMQ (``HostLink._send``: encoded, then
+``send``) to the moment the host decodes the status that echoes that command's sequence
+(``HostLink._take``). It spans host encode + ZeroMQ/CURVE send + loopback TCP + the emulator's
+receive, decode and answer (the plant steps only after the answer is sent, apart from the
+emulator's own 1 kHz tick, which can be under way when a command arrives) + the way back and the
+host's decode. An answer later than the host's ``reply_wait_s`` (0.6 ms) is taken at the next
+period, so its round trip includes up to one host period and the host Diagram's step. (4) The
+same link without the Diagram (``HostLink.step`` at 1 kHz holding the arms against gravity, 3 s)
+is printed to stderr beside it: what the link itself costs on this machine now.
+
 Last line, one JSON object: ``round_trip_us`` {p50, p99, max} over the run's commands,
 ``dropped_per_10k``, ``tip_error_mm`` {in_process, device} (maximum over both arms, as Table 3-2
 reports), ``watchdog_fault_ms`` and ``brake_ms`` (the worst of the repeats), ``overruns_per_10k``
@@ -121,6 +132,23 @@ def main() -> None:
     from iras_drake.systems.force_controller import PlantModel
 
     model = PlantModel(*model_plant())
+
+    # (4) the bare link: the same host loop without the Diagram, 3 s at 1 kHz
+    emu = Emulator(key, args.rt_priority)
+    hl = HostLink(DeviceClient(emu.endpoint, load_key(key)), DeviceLinkConfig(endpoint=emu.endpoint))
+    with realtime_priority(args.rt_priority):
+        s = hl.start()
+        t0 = time.perf_counter()
+        for i in range(1, 3001):
+            s = hl.step(model.gravity_hold(s.position)) or s
+            d = t0 + i * 1e-3 - time.perf_counter()
+            if d > 0:
+                time.sleep(d)
+    bare = hl.report()
+    hl.client.close()
+    emu.stop()
+    print(f"bare link (no Diagram), 3 s: round trip us {bare['round_trip_us']}, late {bare['late']}, "
+          f"faults {bare['faults']}", file=sys.stderr)
     fault_ms = []
     for _ in range(args.repeats):
         emu = Emulator(key, args.rt_priority)
