@@ -27,7 +27,9 @@ run beside their baselines:
 * ``estimator_vs_numpy_rescoring`` / ``estimator_vs_hmmlearn``: see ``benchmarks/recognition.py``,
   here on the shipped recogniser and a trial of the synthetic trainee cohort.
 * ``cohort_sessions_per_hour``: ``iras cohort``'s sessions (``--cohort-trainees`` trainees,
-  trials cut to ``--cohort-trial-s``) on a LocalCluster of 1 and of 2 workers, workers warm.
+  trials cut to ``--cohort-trial-s``) on a LocalCluster of 1 and of 2 workers, workers warm (their
+  Diagrams built), the two run in turn twice (median); the cores the sessions got are logged
+  (on a shared machine 2 workers cannot get 2 cores: read the ratio with the load).
 * ``load_average_1min``: the mean of the 1-minute load average read before each measurement (the
   machine is shared: figures taken under load are pessimistic).
 
@@ -146,17 +148,46 @@ def estimator_figures() -> dict:
     return estimator_baselines(model, tf, 600)
 
 
-def cohort_rates(trainees: int, trial_s: float) -> dict:
-    """Sessions per hour of the same cohort on a LocalCluster of 1 and of 2 workers."""
-    from iras_drake.experiments.cohort import CohortConfig, run_cohort
+def cohort_rates(trainees: int, trial_s: float, rounds: int = 2) -> dict:
+    """Sessions per hour of the same cohort (same trainees, seeds and trial length) on a
+    LocalCluster of 1 and of 2 single-threaded workers, both clusters up and warm (every worker has
+    built its Diagram) before any clock starts; the two run in turn ``rounds`` times, so they share
+    the machine's load, and each figure is the median of its rounds. Logged beside each run: the
+    load, the sessions' CPU seconds over the wall (the cores they got) and the driver's CPU."""
+    from iras_drake.experiments.cohort import CohortConfig, local_cluster, run_cohort
 
-    out = {}
-    for k in (1, 2):
-        folder = tempfile.mkdtemp(prefix=f"iras-speed-cohort-{k}-")
-        cfg = CohortConfig(out=folder, trainees=trainees, seed=1, max_trial_s=trial_s, report=False)
-        res = run_cohort(cfg, workers=k, progress=False)
-        out[f"{k}_worker" if k == 1 else f"{k}_workers"] = res.figures["sessions_per_hour"]
-        _log(f"cohort of {trainees} on {k} worker(s): {res.figures['sessions_wall_s']:.1f} s")
+    spin = ("import time\nt = time.perf_counter() + 1.0\nwhile time.perf_counter() < t: pass\n"
+            "print(time.process_time())")
+
+    def cores_available() -> float:
+        """CPU seconds two processes spinning for 1 s together get: the cores a 2-worker cohort
+        can have now (on a shared machine the kernel shares the CPU between sessions, so two
+        processes of one session may get no more than one)."""
+        procs = [subprocess.Popen([sys.executable, "-c", spin], stdout=subprocess.PIPE, text=True)
+                 for _ in range(2)]
+        return sum(float(p.communicate()[0]) for p in procs)
+
+    clusters = {k: local_cluster(k) for k in (1, 2)}
+    rates: dict[int, list[float]] = {1: [], 2: []}
+    try:
+        for r in range(rounds):
+            for k, cluster in clusters.items():
+                folder = tempfile.mkdtemp(prefix=f"iras-speed-cohort-{k}-")
+                cfg = CohortConfig(out=folder, trainees=trainees, seed=1, max_trial_s=trial_s, report=False)
+                load0, cores = os.getloadavg()[0], cores_available()
+                f = run_cohort(cfg, scheduler=cluster.scheduler_address, progress=False).figures
+                rates[k].append(f["sessions_per_hour"])
+                _log(f"cohort round {r + 1}/{rounds}, {k} worker(s): {trainees} sessions in "
+                     f"{f['sessions_wall_s']:.1f} s ({f['sessions_per_hour']:.0f}/h), sessions' CPU "
+                     f"{f['sessions_cpu_s']:.1f} s = {f['cores_busy']:.2f} cores busy, driver CPU "
+                     f"{f['driver_cpu_s']:.1f} s; before: load {load0:.1f}, two spinning processes got "
+                     f"{cores:.2f} cores")
+    finally:
+        for cluster in clusters.values():
+            cluster.close()
+    out = {"1_worker": float(np.median(rates[1])), "2_workers": float(np.median(rates[2]))}
+    _log(f"cohort: 2 workers / 1 worker = {out['2_workers'] / out['1_worker']:.2f} (rounds: "
+         + ", ".join(f"{b / a:.2f}" for a, b in zip(rates[1], rates[2], strict=True)) + ")")
     return out
 
 
@@ -165,7 +196,7 @@ def main() -> None:
     ap.add_argument("--speed-duration", type=float, default=5.0, help="simulated s per 1 kHz measurement")
     ap.add_argument("--repeats", type=int, default=3, help="measurements to take the best of")
     ap.add_argument("--trial-s", type=float, default=20.0, help="simulated s of the training-loop run")
-    ap.add_argument("--cohort-trainees", type=int, default=4, help="trainees of the cohort measurement")
+    ap.add_argument("--cohort-trainees", type=int, default=6, help="trainees of the cohort measurement")
     ap.add_argument("--cohort-trial-s", type=float, default=3.0, help="trials cut to this many s")
     ap.add_argument("--no-demo", action="store_true", help="skip timing `iras demo` (demo_cpu_s null)")
     ap.add_argument("--no-cohort", action="store_true", help="skip the cohort (its key null)")

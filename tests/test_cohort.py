@@ -71,8 +71,8 @@ def test_worker_killed_mid_run_loses_no_session(in_process, tmp_path):
                 busy = {w: ks for w, ks in client.processing().items() if ks}
                 if busy:
                     worker, keys = next(iter(busy.items()))
-                    time.sleep(1.0)  # let the session get under way
-                    killed.update(pid=pids[worker], keys=list(keys))
+                    time.sleep(0.3)  # let the session get under way (a session takes seconds)
+                    killed.update(pid=pids[worker], keys=[str(k) for k in keys])
                     os.kill(pids[worker], signal.SIGKILL)
                     return
                 time.sleep(0.05)
@@ -84,5 +84,21 @@ def test_worker_killed_mid_run_loses_no_session(in_process, tmp_path):
     got = _trials(res.dataset)
     assert len(got) == 3 * 3
     assert sorted(s["trainee"] for s in res.sessions) == ["trainee_000", "trainee_001", "trainee_002"]
-    assert killed["pid"] not in {s["worker_pid"] for s in res.sessions}  # its session ran again elsewhere
+    rerun = [s for s in res.sessions if f"iras-cohort-{s['trainee']}" in killed["keys"]]
+    assert rerun and all(s["worker_pid"] != killed["pid"] for s in rerun)  # its session ran again elsewhere
     _assert_same(got, ref_trials)
+
+
+def test_a_cohort_session_equals_iras_session_for_that_trainee(in_process, tmp_path):
+    # The cohort runs every session on its process's one Diagram (a fresh Context per trial);
+    # the trials equal those `iras session` records for the same trainee, skill and seed.
+    from iras_drake.data.format import load_trial
+    from iras_drake.experiments.session import SessionConfig, run_session
+
+    ref, ref_trials = in_process
+    spec = ref.sessions[1]  # the second session on the in-process Diagram
+    res = run_session(SessionConfig(out=str(tmp_path), trainee=spec["trainee"], trainee_skill=spec["skill"],
+                                    seed=spec["seed"], familiarisation=0, cycles=1, tests=1, max_trial_s=0.3,
+                                    report=False), progress=lambda m: None)
+    got = {f: load_trial(c["file"]) for f, c in zip(spec["files"], res.trials, strict=True)}
+    _assert_same(got, {f: ref_trials[f] for f in spec["files"]})

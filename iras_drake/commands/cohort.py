@@ -13,7 +13,8 @@ drawn from [--skill-min, --skill-max] by --seed, one Dask task per trainee. By d
 LocalCluster of --workers processes (one thread each) on loopback (127.0.0.1), its dashboard off
 (--dashboard: on, on loopback); --scheduler tcp://HOST:PORT uses a running cluster instead (its
 workers need this package); --workers 0 runs every session in this process. Each worker builds
-its own Diagram; only this process writes: OUT/dataset (every trial), OUT/cohort.json (the
+its own Diagram once and runs all its sessions on it (a fresh Context per trial); only this
+process writes: OUT/dataset (every trial), OUT/cohort.json (the
 sessions done) and OUT/report (the tests of all trainees against the expert). A worker that dies
 has its session rerun elsewhere; nothing is recorded twice. Run the same command again to resume
 a stopped cohort."""
@@ -57,8 +58,10 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(figs))
         return 0
-    print(f"cohort of {cfg.trainees} trainees: {figs['sessions_run']} sessions in {figs['wall_s']:.0f} s, "
-          f"{figs['trials']} trials in {result.dataset}")
+    rate = (f" ({figs['sessions_per_hour']:.0f} sessions/h once the workers were up)"
+            if figs["sessions_per_hour"] else "")
+    print(f"cohort of {cfg.trainees} trainees: {figs['sessions_run']} sessions in {figs['wall_s']:.0f} s"
+          f"{rate}, {figs['trials']} trials in {result.dataset}")
     if result.report is not None:
         print(f"report: {result.report}")
     return 0

@@ -1,19 +1,21 @@
 """A cohort: whole training sessions (thesis 6.1.2) of N synthetic trainees, in parallel on Dask.
 
 The driver prepares what every session shares (the expert's skill model and the intention
-recogniser, as folders of arrays + JSON), then runs one task per trainee: a worker process
-builds its own training Diagram, runs that trainee's whole session
-(:func:`iras_drake.experiments.session.run_session`) in a scratch folder of its own and returns the recorded
-trials as :class:`~iras_drake.data.trial.Trial` objects (numpy arrays; Diagrams and Contexts never
-leave the worker). The driver alone writes: each finished session's trials go into the one
-dataset (``out/dataset``), the session's entry into ``out/cohort.json``, and at the end one
-evaluation report (``out/report``) scores every trainee's tests against the expert.
+recogniser, as folders of arrays + JSON), then runs one task per trainee. Every worker process
+first builds its session kit (:func:`session_kit`: the models unpacked, the training Diagram
+built) before the clock starts, and runs each of its sessions on that one Diagram with a fresh
+Context per trial (the curriculum of :func:`iras_drake.experiments.session.run_session`, the same
+trials), in a scratch folder; it returns the recorded trials as
+:class:`~iras_drake.data.trial.Trial` objects (numpy arrays; Diagrams and Contexts never leave
+the worker). The driver alone writes: each finished session's trials go into the one dataset
+(``out/dataset``), the session's entry into ``out/cohort.json``, and at the end one evaluation
+report (``out/report``) scores every trainee's tests against the expert.
 
 Failure: a worker that dies mid-session loses nothing but that session's partial work; the
-scheduler reruns the task on another worker, and since only the driver records, and only a
-finished task's result, nothing is recorded twice (``Dataset.add`` also refuses an existing
-file). A driver stopped and started again with the same settings skips the trainees already in
-``cohort.json``.
+scheduler reruns the task on another worker (and should it give the task up, the driver submits
+it again, up to three times), and since only the driver records, and only a finished task's
+result, nothing is recorded twice (``Dataset.add`` also refuses an existing file). A driver
+stopped and started again with the same settings skips the trainees already in ``cohort.json``.
 
 Schedulers: a ``LocalCluster`` on loopback (``workers`` processes of one thread each, dashboard
 off unless asked for, and then on loopback too), an existing scheduler (``scheduler`` address),
@@ -23,9 +25,12 @@ run must equal). Every fit and every session runs with one BLAS thread (``pinned
 
 from __future__ import annotations
 
+import atexit
 import dataclasses
+import hashlib
 import json
 import os
+import shutil
 import tempfile
 import time
 from dataclasses import dataclass, field
@@ -38,6 +43,8 @@ from iras_drake.errors import ConfigError, ModelError
 from iras_drake.files import write_json_atomic
 
 COHORT_VERSION = 1
+#: Times the driver submits a session again after the scheduler gave it up with a lost worker.
+_RETRIES = 3
 
 
 @dataclass
@@ -109,30 +116,88 @@ def unpack_folder(files: dict[str, bytes], dest: Path, stem: str) -> str:
     return str(root)
 
 
+#: The session kit of this process (unpacked models, the expert's reference trial, the built
+#: training Diagram), keyed by the models' content: a worker builds its Diagram once and runs
+#: every later session on it, with a fresh Context per trial. One kit per process (Python
+#: LeafSystems are never freed, so a second set of models replaces the first).
+_KIT: dict = {}
+
+
+def _models_key(models: dict) -> str:
+    h = hashlib.sha256()
+    for name in sorted(models):
+        stem, files = models[name]
+        h.update(f"{name}\0{stem}\0".encode())
+        for rel in sorted(files):
+            h.update(rel.encode() + b"\0" + hashlib.sha256(files[rel]).digest())
+    return h.hexdigest()
+
+
+def session_kit(models: dict) -> dict:
+    """This process's kit for ``models`` (see :data:`_KIT`), built on first use: ``paths`` (the
+    model folders), ``built`` (the training Diagram) and ``reference`` (the expert's longest
+    trial, which times the guided replay's footswitch)."""
+    key = _models_key(models)
+    kit = _KIT.get(key)
+    if kit is None:
+        from iras_drake.diagram import build_diagram
+        from iras_drake.experiments.session import (
+            SessionConfig,
+            expert_trials,
+            learn_models,
+            training_scenario,
+        )
+        from iras_drake.threads import pinned
+
+        _KIT.clear()
+        root = Path(tempfile.mkdtemp(prefix="iras-cohort-models-"))
+        atexit.register(shutil.rmtree, root, True)
+        paths = {k: unpack_folder(files, root / k, stem) for k, (stem, files) in models.items()}
+        cfg = SessionConfig(out=str(root), report=False, **paths)
+        with pinned():
+            experts = expert_trials(cfg)
+            skill, rec = learn_models(cfg, experts, root)
+            built = build_diagram(training_scenario(cfg, skill, rec))
+        kit = {"paths": paths, "built": built, "reference": max(experts, key=lambda t: t.n_frames)}
+        _KIT[key] = kit
+    return kit
+
+
 def run_trainee(spec: dict, session: dict, models: dict) -> dict:
-    """One trainee's whole session in a scratch folder (a Dask task; also run in process).
+    """One trainee's whole session (a Dask task; also run in process): the curriculum of
+    :func:`iras_drake.experiments.session.run_session` on this process's Diagram
+    (:func:`session_kit`), each trial recorded in a scratch folder and read back.
 
     ``spec``: :meth:`CohortConfig.trainee_specs` entry; ``session``: SessionConfig fields shared
     by the cohort; ``models``: ``{"skill_model": (stem, files), "recognizer": (stem, files)}``.
-    Returns ``{"spec", "trials": [Trial], "figures": [dict], "wall_s", "pid"}`` (``pid``: the
-    process that ran it).
+    Returns ``{"spec", "trials": [Trial], "figures": [dict], "wall_s", "cpu_s", "pid"}`` (``pid``:
+    the process that ran it; ``cpu_s``: its CPU seconds for this session).
     """
     from iras_drake.data.format import load_trial
-    from iras_drake.experiments.session import SessionConfig, run_session
+    from iras_drake.data.trial import TrialMeta
+    from iras_drake.experiments.session import SUBTASKS, TASK, SessionConfig, run_trial, trainee_plan
     from iras_drake.threads import pinned
 
-    t0 = time.perf_counter()
-    with tempfile.TemporaryDirectory(prefix=f"iras-cohort-{spec['trainee']}-") as tmp:
-        paths = {k: unpack_folder(files, Path(tmp) / "models" / k, stem)
-                 for k, (stem, files) in models.items()}
-        cfg = SessionConfig(out=str(Path(tmp) / "session"), trainee=spec["trainee"],
-                            trainee_skill=spec["skill"], seed=spec["seed"], report=False, **session, **paths)
-        with pinned():
-            result = run_session(cfg, progress=lambda m: None)
-        trials = [load_trial(c["file"]) for c in result.trials]
-        figures = [{k: v for k, v in c.items() if k not in ("file", "wall_s", "rtf")} for c in result.trials]
+    t0, c0 = time.perf_counter(), time.process_time()
+    kit = session_kit(models)
+    built = kit["built"]
+    trials, figures = [], []
+    with tempfile.TemporaryDirectory(prefix=f"iras-cohort-{spec['trainee']}-") as tmp, pinned():
+        cfg = SessionConfig(out=tmp, trainee=spec["trainee"], trainee_skill=spec["skill"], seed=spec["seed"],
+                            report=False, **session, **kit["paths"])
+        phases = cfg.curriculum()
+        for i, phase in enumerate(phases):  # as run_session records them
+            plan = None if phase == "guided" else trainee_plan(cfg, i)
+            meta = TrialMeta(subject=cfg.trainee, skill_level=f"trainee ({cfg.trainee_skill:.2f})", task=TASK,
+                             trial_number=i, rate_hz=built.scenario.recorder.rate_hz, subtask_names=SUBTASKS,
+                             extra={"phase": phase, "skill": cfg.trainee_skill,
+                                    "test_session": phases[: i + 1].count("test")})
+            path = Path(tmp) / f"{i:02d}_{phase}.h5"
+            fig = run_trial(built, phase, plan, path, meta, kit["reference"], lambda m: None, cfg.max_trial_s)
+            trials.append(load_trial(path))
+            figures.append({k: v for k, v in fig.items() if k not in ("file", "wall_s", "rtf")})
     return {"spec": spec, "trials": trials, "figures": figures, "wall_s": time.perf_counter() - t0,
-            "pid": os.getpid()}
+            "cpu_s": time.process_time() - c0, "pid": os.getpid()}
 
 
 # --- the driver ----------------------------------------------------------------------------------
@@ -205,14 +270,18 @@ def run_cohort(cfg: CohortConfig, workers: int = 2, scheduler: str | None = None
             return
         files = [os.path.relpath(dataset.add(t), dataset.root) for t in res["trials"]]
         state["sessions"].append({**res["spec"], "files": files, "figures": res["figures"],
-                                  "wall_s": res["wall_s"], "worker_pid": res["pid"]})
+                                  "wall_s": res["wall_s"], "cpu_s": res["cpu_s"], "worker_pid": res["pid"]})
         done.add(name)
+        cpu.append(res["cpu_s"])
         write_json_atomic(state_path, state)
         pbar.update(1)
 
-    clock = {"start": time.perf_counter()}  # when the sessions start (after the workers are up)
+    cpu: list[float] = []  # CPU seconds of each session recorded by this call
+    clock = {"start": time.perf_counter(), "cpu": time.process_time()}  # reset once the workers are warm
     try:
         if todo and workers == 0 and scheduler is None:
+            session_kit(models)  # warm, as the workers are
+            clock.update(start=time.perf_counter(), cpu=time.process_time())
             for spec in todo:
                 record(run_trainee(spec, session, models))
         elif todo:
@@ -221,12 +290,15 @@ def run_cohort(cfg: CohortConfig, workers: int = 2, scheduler: str | None = None
         pbar.close()
     now = time.perf_counter()
     wall, sessions_wall = now - t0, now - clock["start"]
+    driver_cpu = time.process_time() - clock["cpu"]
     state["sessions"].sort(key=lambda s: s["index"])
     write_json_atomic(state_path, state)
     result = CohortResult(out, dataset.root, state["sessions"])
     result.figures = {"trainees": cfg.trainees, "sessions_run": len(todo), "wall_s": wall,
                       "sessions_wall_s": sessions_wall,
                       "sessions_per_hour": 3600.0 * len(todo) / sessions_wall if todo else None,
+                      "sessions_cpu_s": float(sum(cpu)), "driver_cpu_s": driver_cpu,
+                      "cores_busy": float(sum(cpu)) / sessions_wall if todo else None,
                       "trials": len(dataset)}
     if cfg.report:
         result.report = _report(cfg, dataset, state["sessions"], out)
@@ -234,38 +306,71 @@ def run_cohort(cfg: CohortConfig, workers: int = 2, scheduler: str | None = None
     return result
 
 
-def _warm() -> int:
-    """Import what a session needs (run on every worker before the clock starts)."""
-    import iras_drake.diagram  # noqa: F401
-    import iras_drake.experiments.session  # noqa: F401
-
+def _warm(models: dict) -> int:
+    """Build this worker's session kit (run on every worker before the clock starts)."""
+    session_kit(models)
     return os.getpid()
 
 
+def local_cluster(workers: int, dashboard: bool = False):
+    """The cohort's LocalCluster: ``workers`` processes of one thread each on loopback (Dask's
+    nanny starts them with one BLAS/OpenMP thread), the dashboard off unless asked for; the
+    workers' statistical profiler (a thread sampling the session's stack every 10 ms) runs only
+    with the dashboard, which shows it."""
+    import dask
+    from distributed import LocalCluster
+
+    with dask.config.set({"distributed.worker.profile.enabled": bool(dashboard)}):
+        return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                            dashboard_address="127.0.0.1:0" if dashboard else None,
+                            worker_dashboard_address=None, silence_logs=40)
+
+
 def _run_dask(todo, session, models, workers, scheduler, dashboard, record, on_started, clock) -> None:
-    from distributed import Client, LocalCluster, as_completed
+    from concurrent.futures import CancelledError
+
+    from distributed import Client, KilledWorker, as_completed
 
     cluster = None
     if scheduler is None:
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                               host="127.0.0.1", dashboard_address="127.0.0.1:0" if dashboard else None,
-                               worker_dashboard_address=None, silence_logs=40)
+        cluster = local_cluster(workers, dashboard)
         if dashboard:
             print(f"[cohort] Dask dashboard (loopback): {cluster.dashboard_link}", flush=True)
     try:
         with Client(cluster if cluster is not None else scheduler) as client:
             if cluster is not None:
                 client.wait_for_workers(workers)
-            client.run(_warm)
-            clock["start"] = time.perf_counter()
             shared = {"session": session, "models": models}
             fut_models = client.scatter(shared, broadcast=True)
-            futures = [client.submit(_task, spec, fut_models, key=f"iras-cohort-{spec['trainee']}",
-                                     pure=False) for spec in todo]
+            client.run(_warm, models)
+            clock.update(start=time.perf_counter(), cpu=time.process_time())
+            tries = {spec["trainee"]: 0 for spec in todo}
+
+            def submit(spec: dict):
+                key = f"iras-cohort-{spec['trainee']}" + (f"-retry{tries[spec['trainee']]}"
+                                                          if tries[spec["trainee"]] else "")
+                fut = client.submit(_task, spec, fut_models, key=key, pure=False)
+                specs[fut.key] = spec
+                return fut
+
+            specs: dict = {}
+            pending = as_completed([submit(spec) for spec in todo])
             if on_started is not None:
                 on_started(client)
-            for fut in as_completed(futures):
-                record(fut.result())
+            for fut in pending:
+                spec = specs.pop(fut.key)
+                try:
+                    res = fut.result()
+                except (CancelledError, KilledWorker):
+                    # the scheduler gave the task up with a lost worker (its data, or too many
+                    # deaths): run that session again, with the models sent again
+                    tries[spec["trainee"]] += 1
+                    if tries[spec["trainee"]] > _RETRIES:
+                        raise
+                    fut_models = client.scatter(shared, broadcast=True)
+                    pending.add(submit(spec))
+                    continue
+                record(res)
                 fut.release()
     finally:
         if cluster is not None:
@@ -294,4 +399,4 @@ def _report(cfg: CohortConfig, dataset, sessions: list[dict], out: Path) -> Path
                                "Groups: skill below / above the middle of the cohort's range."])
 
 
-__all__ = ["CohortConfig", "CohortResult", "run_cohort", "run_trainee"]
+__all__ = ["CohortConfig", "CohortResult", "local_cluster", "run_cohort", "run_trainee", "session_kit"]
