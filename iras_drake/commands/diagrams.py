@@ -49,6 +49,7 @@ def run(args: argparse.Namespace) -> int:
     for i, f in enumerate(files, 1):
         print(f"[{i}/{len(files)}] {f.name}", file=sys.stderr, flush=True)
         built = build_diagram(load_scenario(f))
-        out = render_svg(built.diagram, f.with_suffix(".svg"), args.depth)
+        nested = built.diagram is not built.core  # the core inside the root with its input source
+        out = render_svg(built.diagram, f.with_suffix(".svg"), args.depth + int(nested))
         print(out)
     return 0

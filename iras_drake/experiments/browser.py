@@ -53,7 +53,7 @@ def run_browser_session(channel, dataset, subject: str, task: str = "free", skil
         lap_view.also_clicked_by(lambda: channel.clicks(BUTTON_VIEW))
     ctx = acq.create_context(q0=np.asarray(teleop.start_q, float))
     sim = acq.simulator(ctx)
-    lap = acq.parts.laparoscope
+    lap = acq.laparoscope
     video = lap.video if lap is not None else None
     video_codec = acq.scenario.laparoscope.video.codec if video is not None else "h264"
     if realtime:
