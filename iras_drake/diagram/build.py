@@ -161,6 +161,11 @@ class BuiltDiagram:
         return self.parts.recorder.system if self.parts.recorder else None
 
     @property
+    def device(self):
+        """The device station's driver system (a real trainer over its link), or None."""
+        return self.parts.station.device
+
+    @property
     def laparoscope(self):
         """The laparoscope part (camera, anatomy, video writer), or None."""
         return self.parts.laparoscope

@@ -48,7 +48,7 @@ def run_browser_session(channel, dataset, subject: str, task: str = "free", skil
 
         sc.laparoscope = LaparoscopeConfig()
     acq = build_diagram(sc, meshcat=meshcat, operator=teleop)
-    lap_view = acq.parts.laparoscope.view if acq.parts.laparoscope is not None else None
+    lap_view = acq.laparoscope.view if acq.laparoscope is not None else None
     if lap_view is not None and BUTTON_VIEW in channel.buttons:  # the control page's view button too
         lap_view.also_clicked_by(lambda: channel.clicks(BUTTON_VIEW))
     ctx = acq.create_context(q0=np.asarray(teleop.start_q, float))

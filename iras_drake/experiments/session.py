@@ -287,7 +287,7 @@ def run_trial(built, phase: str, plan, path: Path, meta, reference=None, progres
     if max_s > 0:
         duration = min(duration, max_s)
     device = None
-    if built.parts.station.device is not None:  # at the wall clock; a link fault ends the trial
+    if built.device is not None:  # at the wall clock; a link fault ends the trial
         from iras_drake.experiments.device import DeviceTrial
 
         device = DeviceTrial(built, q0, meta)
