@@ -139,6 +139,20 @@ def test_meshcat_draws_organs_marks_and_clips(run):
     assert len(mc.StaticHtml()) > len(empty) + 10_000
 
 
+def test_meshcat_gets_a_held_drawing_once_pinned_before_it_changes(run):
+    """The scene sends a path's drawing only when it changes; a value held over skipped frames is
+    sent again at the last frame before the change, so a recording (which interpolates between
+    keyframes) holds it until then instead of gliding."""
+    scene = run["h"].drawing
+    sent = []
+    frames = [(0.0, "a"), (1 / 30, "a"), (2 / 30, "a"), (3 / 30, "b"), (4 / 30, "b")]
+    scene._sent.clear()
+    for t, key in frames:
+        scene._keyed("/test/path", key, lambda tt, key=key: sent.append((round(tt * 30), key)), t)
+        scene._last_t = t  # what a publish does after drawing its frame
+    assert sent == [(0, "a"), (2, "a"), (3, "b")]
+
+
 def test_tissue_force_pushes_the_trainer_out_of_the_liver():
     """Closed loop with the real trainer plant: a tip started 10 mm into the liver is pushed out."""
     from iras_drake.systems.trainer_plant import add_trainer_plant

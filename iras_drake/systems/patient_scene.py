@@ -68,6 +68,10 @@ class PatientScene(LeafSystem):
         self.DeclarePeriodicPublishEvent(self._cfg.scene_period_s, 0.0, self._publish)
         self.DeclareInitializationPublishEvent(self._publish)
         self.DeclareForcedPublishEvent(self._publish)
+        # What this system last sent to Meshcat per path (key, how to draw it, time): a mirror of
+        # the Meshcat scene, not run state; a run's first frame clears it and draws everything.
+        self._sent: dict[str, tuple] = {}
+        self._last_t = 0.0
         self._setup()
 
     # -- static drawing ---------------------------------------------------------------------
@@ -145,24 +149,34 @@ class PatientScene(LeafSystem):
             mc.Delete(f"{root}/marks")
             mc.Delete(f"{root}/clips")
             n_marks = n_clips = 0
+            self._sent.clear()  # and what this system sent there: everything is drawn afresh
         disp = s.displacement
-        mc.SetTransform(f"{root}/gallbladder", RigidTransform(disp), t)
+        disp_key = tuple(disp.tolist())
+        self._keyed(f"{root}/gallbladder", disp_key,
+                    lambda tt: mc.SetTransform(f"{root}/gallbladder", RigidTransform(disp), tt), t)
         duct = self._model.duct_now(disp)
         ab = duct.b - duct.a
-        if s.divided_at is None:
-            self._duct_segment(0, duct.a, duct.b, t)
-            mc.SetProperty(f"{root}/duct/segment_1", "visible", False, t)  # one part until divided
-        else:
-            cut = duct.a + s.divided_at * ab
-            gap = DUCT_GAP_M * ab / max(float(np.linalg.norm(ab)), 1e-9)
-            self._duct_segment(0, duct.a, cut - gap, t)
-            self._duct_segment(1, cut + gap, duct.b, t)
+
+        def draw_duct(tt: float) -> None:
+            if s.divided_at is None:
+                self._duct_segment(0, duct.a, duct.b, tt)
+                mc.SetProperty(f"{root}/duct/segment_1", "visible", False, tt)  # one part until divided
+            else:
+                cut = duct.a + s.divided_at * ab
+                gap = DUCT_GAP_M * ab / max(float(np.linalg.norm(ab)), 1e-9)
+                self._duct_segment(0, duct.a, cut - gap, tt)
+                self._duct_segment(1, cut + gap, duct.b, tt)
+
+        self._keyed(f"{root}/duct", (disp_key, s.divided_at), draw_duct, t)
         for k, clip in enumerate(s.clips):
             path = f"{root}/clips/{k}"
             if k >= n_clips:
                 mc.SetObject(path, MBox(0.0015, 0.009, 0.0015), Rgba(0.75, 0.75, 0.8, 1.0))
                 self._appear(path, clip.time)
-            mc.SetTransform(path, RigidTransform(_z_to(ab), duct.a + clip.s * ab), t)
+                self._sent.pop(path, None)
+            pose = RigidTransform(_z_to(ab), duct.a + clip.s * ab)
+            self._keyed(path, (disp_key, clip.s),
+                        lambda tt, path=path, pose=pose: mc.SetTransform(path, pose, tt), t)
         marks = [e for e in s.events if e.kind in MARK_COLORS]
         for j in range(n_marks, len(marks)):
             e = marks[j]
@@ -171,7 +185,9 @@ class PatientScene(LeafSystem):
             mc.SetObject(path, MSphere(0.0015), MARK_COLORS[e.kind])
             mc.SetTransform(path, RigidTransform(np.asarray(e.position, float)), t)
             self._appear(path, e.time)
-        mc.SetProperty(f"{root}/smoke", "visible", bool(s.smoke), t)
+        smoke = bool(s.smoke)
+        self._keyed(f"{root}/smoke", smoke,
+                    lambda tt: mc.SetProperty(f"{root}/smoke", "visible", smoke, tt), t)
         if s.smoke:  # puffs rising from the burning hook
             for k in range(SMOKE_PUFFS):
                 rise = 0.003 * (k + 1) + 0.002 * ((t * 4 + 0.25 * k) % 1.0)
@@ -190,6 +206,19 @@ class PatientScene(LeafSystem):
                 for k, sign in enumerate((1.0, -1.0)):
                     rot = RotationMatrix.MakeXRotation(sign * half)
                     mc.SetTransform(f"{path}/jaw_{k}", RigidTransform(rot, hinge), t)
+        self._last_t = t
+
+    def _keyed(self, path: str, key, draw, t: float) -> None:
+        """``draw(t)`` unless what ``path`` shows (``key``) is what was last sent to Meshcat. A value
+        held over skipped frames is sent again at the last frame before it changes, so a recording
+        (which interpolates between its keyframes) holds it until then."""
+        old = self._sent.get(path)
+        if old is not None and old[0] == key:
+            return
+        if old is not None and old[2] < self._last_t:
+            old[1](self._last_t)
+        draw(t)
+        self._sent[path] = (key, draw, t)
 
     def _draw_tool(self, path: str, tool) -> None:
         """The tip of ``tool`` in its frame (z along the shaft into the patient, tip at the origin):
