@@ -187,7 +187,7 @@ def test_each_part_samples_at_its_scenario_rate(models, tmp_path):
     from iras_drake.experiments.session import TASK
 
     built = training(models)
-    sc, d = built.scenario, built.diagram
+    sc, d = built.scenario, built.core  # the parts' Diagram (the trial player sits outside it)
     dt = sc.plant.time_step_s
 
     def period(name: str) -> float:
