@@ -162,11 +162,16 @@ def served():
         server.close()
 
 
+#: The served emulators' command watchdog here (s): the device and the checks share this process
+#: (and its GIL) on a loaded machine, where 20 ms between two commands is not assured.
+BOUND_S = 0.2
+
+
 def _check(endpoint, key, profile):
     client, stranger = DeviceClient(endpoint, key), DeviceClient(endpoint, new_key())
     time.sleep(0.1)
     try:
-        return {r.name: r for r in run_checks(client, 0.02, 1.0, stranger, profile)}
+        return {r.name: r for r in run_checks(client, BOUND_S, 1.0, stranger, profile)}
     finally:
         client.close()
         stranger.close()
@@ -174,11 +179,11 @@ def _check(endpoint, key, profile):
 
 @pytest.mark.xdist_group("device_wallclock")
 def test_the_conformance_profiles_tell_a_device_from_an_emulator(served):
-    ep, key, _ = served()
+    ep, key, _ = served(bound_s=BOUND_S)
     dev = _check(ep, key, "device")
     assert all(r.passed for r in dev.values()), [r for r in dev.values() if not r.passed]
     assert "refuses_emulator_inputs" in dev and len(dev) == 14
-    ep, key, _ = served(emulator_inputs=True)
+    ep, key, _ = served(emulator_inputs=True, bound_s=BOUND_S)
     emu = _check(ep, key, "emulator")
     assert all(r.passed for r in emu.values()), [r for r in emu.values() if not r.passed]
     assert {"emulator_presence", "emulator_footswitch", "emulator_estop", "emulator_pose"} <= set(emu)
@@ -189,7 +194,7 @@ def test_the_conformance_profiles_tell_a_device_from_an_emulator(served):
 
 @pytest.mark.xdist_group("device_wallclock")
 def test_the_conformance_check_fails_a_broken_device(served):
-    ep, key, _ = served(broken="no_watchdog")
+    ep, key, _ = served(broken="no_watchdog", bound_s=BOUND_S)
     res = _check(ep, key, "device")
     assert not res["command_watchdog"].passed and res["handshake"].passed
 
