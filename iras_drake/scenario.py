@@ -213,7 +213,9 @@ class StationChoice:
     """Which station the Diagram drives: ``kind`` ``simulated`` (the plant, friction and sensors in
     process) or ``device`` (a trainer or ``iras device-emulator`` behind the device protocol, at
     ``device.endpoint`` with the key of ``device.key_file``; see docs/architecture.md, "Device
-    interface"). With a device, ``hand.mode`` must be ``none`` and runs are paced to the wall clock."""
+    interface"). With a device, runs are paced to the wall clock and ``hand.mode`` is ``none`` (the
+    person at the handles), except against the emulator with ``device.emulated_hand`` (its stand-in
+    hand plays the trainee's intent on the emulator's side of the link)."""
 
     kind: Literal["simulated", "device"] = "simulated"
     device: DeviceLinkConfig = field(default_factory=DeviceLinkConfig)

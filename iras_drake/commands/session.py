@@ -50,7 +50,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--expert-subject", help="the expert's subject name in that dataset (default: expert)")
     p.add_argument("--trainee-dataset", help="dataset folder with the trainee's own recordings as plans")
     p.add_argument("--skill-model", help="a skill model folder (iras learn) instead of learning one")
-    p.add_argument("--recognizer", help="a stacked-HMM folder instead of training one")
+    p.add_argument("--recognizer", help="a saved recogniser instead of training one: a stacked-HMM "
+                   "folder, or a causal segmental model (.npz) with mode.estimator.kind segmental")
     p.add_argument("--scenario", help="a training scenario YAML (default: diagrams/training_session.yaml)")
     p.add_argument("--meshcat", action="store_true", help="show the trials in Meshcat and write replay.html")
     p.add_argument("--video", action="store_true",
@@ -61,18 +62,27 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true", help="print the figures as one JSON object")
 
 
-def run(args: argparse.Namespace) -> int:
+def session_config(args: argparse.Namespace):
+    """The session's config: the ``--config`` file (or the defaults) with every option given on
+    the command line on top. ``0`` is a value (``--familiarisation 0``); only an absent option
+    (None) or an unset flag (False) leaves the file's value."""
     import dataclasses
 
     from iras_drake.config import from_dict, to_dict
-    from iras_drake.experiments.session import SessionConfig, load_session_config, run_session
+    from iras_drake.experiments.session import SessionConfig, load_session_config
 
     base = load_session_config(args.config) if args.config else SessionConfig()
-    over = {f.name: getattr(args, f.name) for f in dataclasses.fields(SessionConfig)
-            if getattr(args, f.name, None) not in (None, False)}
+    over = {f.name: v for f in dataclasses.fields(SessionConfig)
+            if (v := getattr(args, f.name, None)) is not None and v is not False}
     over["out"] = args.out or "iras_out/session"
     over.pop("trainee", None)
-    cfg = from_dict(SessionConfig, {**to_dict(base), **over})
+    return from_dict(SessionConfig, {**to_dict(base), **over})
+
+
+def run(args: argparse.Namespace) -> int:
+    from iras_drake.experiments.session import run_session
+
+    cfg = session_config(args)
     if args.trainee:
         return _run_trainee(args, cfg)
     meshcat = None
