@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import os
 import resource
 import shutil
@@ -224,13 +225,16 @@ def validate_arrays(arrays: dict[str, np.ndarray], meta: TrialMeta | None, where
             raise TrialFormatError(f"{where}: field {name!r} has per-frame shape {a.shape[1:]}, "
                                    f"expected {shape}")
         if a.dtype.kind == "f":
-            bad = ~np.isfinite(a.reshape(n, -1)).all(axis=1) if n else np.zeros(0, bool)
+            lim = PLAUSIBLE.get(name, PLAUSIBLE["extra"])
+            if not a.size or (math.isfinite(float(a.sum())) and -lim <= a.min() and a.max() <= lim):
+                continue  # all finite and plausible: three whole-array reductions, no temporaries
+            # (a finite sum rules out NaN and inf; a sum that overflows is checked frame by frame)
+            bad = ~np.isfinite(a.reshape(n, -1)).all(axis=1)
             i = _first_bad(bad)
             if i is not None:
                 raise TrialFormatError(f"{where}: field {name!r} has a non-finite value (NaN or inf) at "
                                        f"frame {start_frame + i}")
-            lim = PLAUSIBLE.get(name, PLAUSIBLE["extra"])
-            big = (np.abs(a.reshape(n, -1)) > lim).any(axis=1) if n else np.zeros(0, bool)
+            big = (np.abs(a.reshape(n, -1)) > lim).any(axis=1)
             i = _first_bad(big)
             if i is not None:
                 raise TrialFormatError(f"{where}: field {name!r} = {a[i].ravel().tolist()[:10]} at frame "
