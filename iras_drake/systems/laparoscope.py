@@ -305,8 +305,8 @@ def _render_worker(conn, spec: RenderWorkerSpec) -> None:
     changing parts; renders frame messages (:func:`frame_message`) into the open video, one file
     at a time (see :class:`VideoRecorder`). Its first message is ``("ready", frame cost s)``."""
     import dataclasses
+    import json
     import os
-    import pickle
     import time
 
     from pydrake.systems.framework import DiagramBuilder
@@ -360,7 +360,7 @@ def _render_worker(conn, spec: RenderWorkerSpec) -> None:
                 writer.abort()
                 writer, error = None, f"{type(exc).__name__}: {exc}"
             continue
-        msg = pickle.loads(data)
+        msg = json.loads(data)  # a control message: [kind, argument]
         if msg[0] == "open":
             error = None
             try:
@@ -456,13 +456,13 @@ class VideoRecorder(LeafSystem):
     def _send_loop(conn, q) -> None:
         """The sender thread: writes queued messages to the pipe in order (blocks here, not in the
         loop, when the render process is behind)."""
-        import pickle
+        import json
 
         while True:
             item = q.get()
             if item is None:
                 return
-            conn.send_bytes(item if isinstance(item, bytes) else pickle.dumps(item))
+            conn.send_bytes(item if isinstance(item, bytes) else json.dumps(item).encode())
 
     def _control(self, msg, reply: bool):
         """Queue a control message behind the frames; with ``reply``, wait for the answer."""
