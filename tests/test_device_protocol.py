@@ -221,7 +221,10 @@ def test_messages_without_the_key_never_reach_the_device():
         time.sleep(0.2)
         frame = encode_command(Command(1, 0, Mode.EFFORT))
         stranger.send(frame)
-        imposter.send(frame)
+        try:  # never block: once its handshake is refused the imposter may have no peer at all
+            imposter.send(frame, zmq.NOBLOCK)
+        except zmq.Again:  # not even queued, so it cannot reach the device
+            pass
         time.sleep(0.2)
         assert stranger.recv(0.1) is None and not imposter.poll(100)
         assert dev.modes == [] and dev.server.keys.refused >= 1
