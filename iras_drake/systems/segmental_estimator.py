@@ -28,6 +28,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
+from iras_drake.conventions import N_JOINTS
 from iras_drake.systems.intention_estimator import declare_estimator_ports
 
 
@@ -61,7 +62,7 @@ class SegmentalEstimator(LeafSystem):
     def _update(self, context, state):
         rec = self._rec
         rec.set_state(context.get_abstract_state(self._run).get_value())
-        rec.step_joints(self._state_port.Eval(context)[:10])
+        rec.step_joints(self._state_port.Eval(context)[:N_JOINTS])
         state.get_mutable_abstract_state(self._run).set_value(rec.get_state())
         ds = state.get_mutable_discrete_state()
         if rec.label >= 0:
