@@ -20,10 +20,12 @@ same link without the Diagram (``HostLink.step`` at 1 kHz holding the arms again
 is printed to stderr beside it: what the link itself costs on this machine now.
 
 Last line, one JSON object: ``round_trip_us`` {p50, p99, max} over the run's commands,
-``dropped_per_10k``, ``tip_error_mm`` {in_process, device} (maximum over both arms, as Table 3-2
-reports), ``watchdog_fault_ms`` and ``brake_ms`` (the worst of the repeats), ``overruns_per_10k``
-(host periods started more than one period behind the wall clock). Targets: p99 <= 500 us,
-watchdog_fault_ms and brake_ms <= bound + 10, dropped_per_10k <= 1.
+``dropped_per_10k``, ``tip_error_mm`` {in_process, device, device_lockstep} (maximum over both
+arms, as Table 3-2 reports; ``device_lockstep``: run (1) again against ``iras device-emulator
+--lockstep``, whose plant steps one period per command: the same closed loop as in process, at
+whatever pace the host keeps), ``watchdog_fault_ms`` and ``brake_ms`` (the worst of the
+repeats), ``overruns_per_10k`` (host periods started more than one period behind the wall
+clock). Targets: p99 <= 500 us, watchdog_fault_ms and brake_ms <= bound + 10, dropped_per_10k <= 1.
 """
 
 from __future__ import annotations
@@ -69,9 +71,10 @@ RUNNING: list = []  # emulators started here, stopped on the way out whatever ha
 
 
 class Emulator:
-    def __init__(self, key: str, prio: int) -> None:
-        self.proc = subprocess.Popen([sys.executable, "-m", "iras_drake.cli", "device-emulator", "--endpoint",
-                                      "tcp://127.0.0.1:0", "--key-file", key, "--rt-priority", str(prio)],
+    def __init__(self, key: str, prio: int, *extra: str) -> None:
+        cmd = [sys.executable, "-m", "iras_drake.cli", "device-emulator", "--endpoint", "tcp://127.0.0.1:0",
+               "--key-file", key, "--rt-priority", str(prio), *extra]
+        self.proc = subprocess.Popen(cmd,
                                      stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
         RUNNING.append(self)
         self.events: list[dict] = []
@@ -126,6 +129,14 @@ def main() -> None:
     link = dev.link
     print(f"tracking {args.duration:.0f} s: link {json.dumps(link)}", file=sys.stderr)
     print(f"tip rms mm: device {dev.errors.tip_rms_m}, in process {ref.errors.tip_rms_m}", file=sys.stderr)
+
+    # (1b) the same against the emulator in lockstep (one plant period per command, after its answer)
+    emu = Emulator(key, args.rt_priority, "--lockstep")
+    built = build_diagram(device_scenario(sc, emu.endpoint, key))
+    lock = run_realtime(built, args.duration, rt_priority=args.rt_priority)
+    emu.stop()
+    print(f"lockstep {args.duration:.0f} s: wall {lock.wall_s:.2f} s, tip rms mm {lock.errors.tip_rms_m}, "
+          f"link {json.dumps(lock.link)}", file=sys.stderr)
 
     # (2) the device dies while the host drives it (holding the arms against gravity)
     from iras_drake.systems.device_station import model_plant
@@ -192,7 +203,8 @@ def main() -> None:
     print(f"load average before {load0}, after {os.getloadavg()}; rt priority granted: "
           f"{link.get('rt_priority')}", file=sys.stderr)
     tip = {"in_process": max(ref.errors.tip_max_mm().values()),
-           "device": max(dev.errors.tip_max_mm().values())}
+           "device": max(dev.errors.tip_max_mm().values()),
+           "device_lockstep": max(lock.errors.tip_max_mm().values())}
     print(json.dumps({
         "round_trip_us": link["round_trip_us"],
         "dropped_per_10k": link["dropped_per_10k"],

@@ -14,6 +14,7 @@ from iras_drake.device.messages import (
     COMMAND_SIZE,
     STATUS_SIZE,
     Command,
+    DeviceFlags,
     Fault,
     Homing,
     Mode,
@@ -36,7 +37,8 @@ def _status(seq=1, echo=0, q=None, homing=Homing.HOMED, version=1, **kw) -> Stat
 
 def test_messages_round_trip_with_every_field():
     s = _status(7, 5, presence=(True, False), footswitch=True, estop=True,
-                operating_state=OperatingState.ENABLED, mode_applied=Mode.EFFORT, fault=Fault.SENSOR)
+                operating_state=OperatingState.ENABLED, mode_applied=Mode.EFFORT, fault=Fault.SENSOR,
+                flags=DeviceFlags.LOCKSTEP)
     frame = encode_status(s)
     assert len(frame) == STATUS_SIZE
     d = decode_status(frame)
@@ -45,7 +47,8 @@ def test_messages_round_trip_with_every_field():
     np.testing.assert_array_equal(d.measured_cf, s.measured_cf)
     assert d.presence == (True, False) and d.footswitch and d.estop
     assert d.operating_state == OperatingState.ENABLED and d.mode_applied == Mode.EFFORT
-    assert d.fault == Fault.SENSOR
+    assert d.fault == Fault.SENSOR and d.flags == DeviceFlags.LOCKSTEP
+    assert decode_status(encode_status(_status())).flags == DeviceFlags.NONE
     c = Command(9, 99, Mode.EFFORT, np.arange(10.0) - 5, np.full(10, 6.0))
     assert len(encode_command(c)) == COMMAND_SIZE
     dc = decode_command(encode_command(c))
@@ -60,6 +63,7 @@ def test_messages_round_trip_with_every_field():
     (encode_status(_status())[:-1], "status.size"),
     (b"XXXX" + encode_status(_status())[4:], "status.magic"),
     (encode_command(Command(1, 0)), "status.kind"),
+    (encode_status(_status(flags=2)), "status.flags"),
 ])
 def test_a_status_not_to_be_trusted_is_refused_with_its_field(frame, field):
     with pytest.raises(DeviceError) as err:

@@ -17,7 +17,6 @@ import numpy as np
 import pytest
 
 from iras_drake.cli import main
-from iras_drake.conventions import ENCODER_RESOLUTION
 from iras_drake.device.host import DeviceLinkConfig, HostFault, HostLink
 from iras_drake.device.messages import Mode
 from iras_drake.device.transport import DeviceClient, load_key, write_key
@@ -25,6 +24,7 @@ from iras_drake.diagram import build_diagram
 from iras_drake.experiments.device import device_scenario, run_realtime
 from iras_drake.experiments.guidance import run_guidance
 from iras_drake.scenario import load_scenario, scenarios_dir
+from iras_drake.trainer.tracking import tracking_errors
 
 pytestmark = pytest.mark.xdist_group("device_wallclock")
 
@@ -100,48 +100,70 @@ def _device_run(emulator, key_file, out, capsys, duration: float) -> dict:
     return result
 
 
-def test_tracking_against_the_emulator_matches_the_in_process_run(scenario, emulator, key_file, tmp_path,
-                                                                  capsys):
-    from iras_drake.data.format import load_trial
+def test_tracking_against_the_lockstep_emulator_matches_the_in_process_run(scenario, key_file):
+    """The same closed loop through the protocol: ``--lockstep`` steps the emulated plant one period
+    per command, so a loaded machine slows the run instead of changing it."""
+    import copy
 
     duration = 3.0
-    ref = run_guidance(build_diagram(scenario), duration)
-    rms_ref = 1e3 * np.mean(list(ref.errors.tip_rms_m.values()))
-    # Up to three runs at the wall clock, the best one compared: on a loaded 2-core machine a run
-    # can lose periods to other processes; the typical figure under load is the benchmark's. One
-    # stall beyond the 20 ms bound faults a run (correctly: see the fault tests), so a faulted run
-    # is one of the three as well.
-    # A run ends where the reference ends, and a replay starts only from the reference's start pose,
-    # so each further run gets an emulator of its own (started at that pose).
-    runs, spares = [], []
+    sc = copy.deepcopy(scenario)
+    sc.logging.rate_hz = 1000.0  # one log sample per period: the alignment below is one sample
+    ref = run_guidance(build_diagram(sc), duration)
+    # watchdogs of 100 ms both ways: this test is about the loop through the protocol, and a stall
+    # of a loaded machine beyond 20 ms would fault it (the watchdog tests below keep 20 ms)
+    emu = Emulator(key_file, "--lockstep", "--bound-ms", "100")
     try:
-        for attempt in range(3):
-            emu = emulator if attempt == 0 else Emulator(key_file)
-            if attempt:
-                spares.append(emu)
-            run = _device_run(emu, key_file, tmp_path / f"run{attempt}.h5", capsys, duration)
-            runs.append(run)
-            if not run["link"]["faults"] and np.mean(list(run["tip_rms_mm"].values())) <= 1.25 * rms_ref:
+        built = build_diagram(device_scenario(sc, emu.endpoint, str(key_file), status_bound_s=0.1))
+        run = run_realtime(built, duration, rt_priority=RT)
+    finally:
+        emu.stop()
+    assert run.link["faults"] == [] and run.link["lockstep"] and run.link["late"] == 0, run.link
+    assert run.ok.all() and abs(run.t[-1] - duration) < 1e-9
+    # the issue's bound on what the host logs: at most 25 % above the in-process run's RMS tip error
+    rms_ref = np.mean(list(ref.errors.tip_rms_m.values()))
+    assert np.mean(list(run.errors.tip_rms_m.values())) <= 1.25 * rms_ref, (run.errors, ref.errors)
+    # and it is the same loop: the driver's state at t is the device's state at t - period (the
+    # status of the previous exchange), so compared at the time each state was measured, the
+    # device run's RMS tip errors are the in-process run's within 25 % both ways, per arm; the
+    # maximum (one instant, at the reference's largest acceleration, t = 2 s) within twice the in-process one
+    aligned = tracking_errors(run.q[1:], run.q_ref[:-1])
+    for arm, e in ref.errors.tip_rms_m.items():
+        assert abs(aligned.tip_rms_m[arm] - e) <= 0.25 * e, (arm, aligned.tip_rms_m, ref.errors.tip_rms_m)
+        assert aligned.tip_max_mm()[arm] <= 2.0 * ref.errors.tip_max_mm()[arm], (arm, aligned, ref.errors)
+
+
+def test_tracking_against_the_free_running_emulator_at_the_wall_clock(scenario, emulator, key_file, tmp_path,
+                                                                      capsys):
+    """The hardware-like emulator (its plant follows the wall clock whatever the host does): the run
+    is a trial with the link's figures, and tracks within loose bounds that hold on a loaded 2-core
+    machine, where late periods leave an effort acting longer (the benchmark gives the tight
+    figures). Up to two runs: one stall beyond the 20 ms bound faults a run (correctly)."""
+    from iras_drake.data.format import load_trial
+
+    duration = 2.0
+    ref = run_guidance(build_diagram(scenario), duration)
+    runs, spare = [], None
+    try:
+        for attempt in range(2):
+            emu = emulator
+            if attempt:  # a replay starts only at the reference's start: a fresh emulator
+                emu = spare = Emulator(key_file)
+            runs.append(_device_run(emu, key_file, tmp_path / f"run{attempt}.h5", capsys, duration))
+            if not runs[-1]["link"]["faults"]:
                 break
     finally:
-        for emu in spares:
-            emu.stop()
+        if spare is not None:
+            spare.stop()
     clean = [r for r in runs if not r["link"]["faults"]]
     assert clean, [r["link"] for r in runs]
-    dev = min(clean, key=lambda r: np.mean(list(r["tip_rms_mm"].values())))
+    dev = clean[0]
     link = dev["link"]
-    assert link["dropped_per_10k"] <= 10 and link["round_trip_us"]["p50"] > 0 and "overruns_per_10k" in link
+    assert not link["lockstep"] and link["dropped_per_10k"] <= 10 and link["round_trip_us"]["p50"] > 0
+    assert "overruns_per_10k" in link
+    for arm in ("left", "right"):  # sub-millimetre RMS, within 2 mm of four times the in-process maximum
+        assert dev["tip_rms_mm"][arm] <= 1.0, dev
+        assert dev["tip_max_mm"][arm] <= 4.0 * ref.errors.tip_max_mm()[arm] + 2.0, dev
     trial = load_trial(dev["record"])  # the run is a trial, with the link's figures kept in it
-    # the RMS tip error (both arms together) at most 25 % above the in-process run's, plus what one
-    # encoder count of pitch moves the tip at the run's deepest insertion (Table 3-1): below that
-    # the two runs cannot be told apart by the trainer's own sensors, and at ~0.06 mm RMS one late
-    # period on a loaded 2-core machine is worth that much (the benchmark gives the tight figures).
-    # The maximum, which one late period sets, looser: within 1 mm of four times the in-process one.
-    quantum_mm = 1e3 * ENCODER_RESOLUTION[0] * float(np.max(trial.measured_js[:, [3, 8]]))
-    rms_dev = np.mean(list(dev["tip_rms_mm"].values()))
-    assert rms_dev <= 1.25 * rms_ref + quantum_mm, (dev, ref.errors.tip_rms_m, quantum_mm)
-    for arm in ("left", "right"):
-        assert dev["tip_max_mm"][arm] <= 4.0 * ref.errors.tip_max_mm()[arm] + 1.0, dev
     assert trial.meta.extra["device_link"]["sent"] == link["sent"]
     assert abs(trial.time[-1] - duration) < 0.05 and np.isfinite(trial.measured_js).all()
 

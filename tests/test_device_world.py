@@ -274,3 +274,37 @@ def test_meshcat_draws_the_device_s_measured_pose(tmp_path):
     err = min(np.abs(drawn[:3, 3] - tip(qk)).max() for qk in run.q[run.ok][-10:])
     assert err < 5e-4, err
     assert np.abs(drawn[:3, 3] - tip(np.zeros(N_JOINTS))).max() > 5e-3  # ... not a default pose
+
+
+def test_a_lockstep_emulator_steps_one_period_per_command_whatever_the_wall_clock():
+    """``--lockstep``: the plant's motion depends on the commands only, not on when they come; the
+    status says so, answers each command with the state it acts from, and the command watchdog
+    still runs on the wall clock."""
+    from iras_drake.device.messages import DeviceFlags
+
+    sc = Scenario()
+    effort = np.zeros(N_JOINTS)  # no effort: the arms fall under gravity
+    finals = {}
+    for lockstep in (True, False):
+        for spacing_s in (0.0002, 0.004):
+            trainer = EmulatedTrainer(sc.plant, sc.sensors, Q0, 1000.0)
+            core, clock = _core(trainer, lockstep=lockstep)
+            host = Host(core, clock)
+            first = host.cmd(Mode.EFFORT, effort, dt_s=spacing_s)
+            assert bool(first.flags & DeviceFlags.LOCKSTEP) == lockstep
+            if lockstep:  # the first answer: the state the first command acts from (at rest, braked)
+                assert np.allclose(first.position, core.plant.hold_pose()) and not first.velocity.any()
+            for _ in range(49):
+                s = host.cmd(Mode.EFFORT, effort, dt_s=spacing_s)
+            if lockstep:
+                assert trainer.ctx.get_time() == pytest.approx(50 * 1e-3)  # 50 periods, not 50 x spacing
+                clock.ns += int(5e-3 * 1e9)
+                core.tick()  # a tick moves nothing in lockstep
+                assert np.array_equal(core.plant.read()[0], host.cmd(Mode.EFFORT, effort, 0.0).position)
+            finals[lockstep, spacing_s] = s.position
+            assert core.state().name == "ENABLED"
+            clock.ns += int(30e-3 * 1e9)  # beyond the 20 ms bound: the watchdog brakes, lockstep or not
+            core.tick()
+            assert core.fault & Fault.COMMAND_LATE and core.mode == Mode.HOLD
+    assert np.array_equal(finals[True, 0.0002], finals[True, 0.004])
+    assert np.abs(finals[False, 0.0002] - finals[False, 0.004]).max() > 1e-4  # free-running: it does

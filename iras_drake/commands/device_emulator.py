@@ -15,7 +15,10 @@ DESCRIPTION = (
     "key file, readable by its owner only, and uses it). Steps the trainer of --scenario (plant, "
     "friction, encoders, force sensors; start pose: the scenario's reference start) paced to the "
     "wall clock, answers every command with a status and brakes to its hold when commands are "
-    "late beyond --bound-ms. Prints one JSON object a line: 'listening' (with the endpoint), "
+    "late beyond --bound-ms. With --lockstep the plant instead steps one period per effort command, "
+    "right after answering it (the host then waits for each answer: a loaded host slows the emulated "
+    "world rather than staling its commands; for tests and comparisons, not what hardware "
+    "does). Prints one JSON object a line: 'listening' (with the endpoint), "
     "'brake' events and a 'summary' when stopped (SIGINT/SIGTERM or --duration). The emulated "
     "world: --presence-off-after, --footswitch-after, --estop-after (s after the first effort "
     "command); --emulator-inputs accepts the emulator-only inputs from the host (a stand-in hand's "
@@ -38,6 +41,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="command watchdog bound, ms (default: %(default)s)")
     p.add_argument("--effort-limit", type=float, default=30.0,
                    help="the device's own effort limit per joint, N*m or N (default: %(default)s)")
+    p.add_argument("--lockstep", action="store_true",
+                   help="step the plant one period per effort command, after answering it "
+                        "(default: free-running at the wall clock, as hardware)")
     p.add_argument("--unhomed", action="store_true", help="report the device as not homed")
     p.add_argument("--broken", default="", choices=("", "no_watchdog", "wrong_version", "ignore_limits"),
                    help="a deliberately non-conforming device, to test the conformance check")
@@ -85,7 +91,7 @@ def run(args: argparse.Namespace) -> int:
     hand = sc.hand if args.emulator_inputs else None
     plant = EmulatedTrainer(sc.plant, sc.sensors, reference_trajectory(traj).q[0], args.rate, hand)
     emit = json_events()
-    cfg = DeviceConfig(args.rate, args.bound_ms * 1e-3, args.effort_limit, not args.unhomed,
+    cfg = DeviceConfig(args.rate, args.bound_ms * 1e-3, args.effort_limit, not args.unhomed, args.lockstep,
                        broken=args.broken, emulator_inputs=args.emulator_inputs,
                        presence_off_after_s=args.presence_off_after, footswitch_after_s=args.footswitch_after,
                        estop_after_s=args.estop_after)
@@ -102,7 +108,7 @@ def run(args: argparse.Namespace) -> int:
         with realtime_priority(args.rt_priority) as rt:
             emit({"event": "listening", "endpoint": server.endpoint, "homed": cfg.homed,
                   "bound_ms": args.bound_ms, "broken": args.broken, "rt_priority": rt,
-                  "emulator_inputs": cfg.emulator_inputs})
+                  "emulator_inputs": cfg.emulator_inputs, "lockstep": cfg.lockstep})
             serve(server, core, stop=lambda: bool(stopping), duration_s=args.duration)
     finally:
         server.close()

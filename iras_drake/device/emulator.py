@@ -18,6 +18,16 @@ switches can be scheduled (``presence_off_after_s``, ``footswitch_after_s``, ``e
 seconds after the first ``EFFORT`` command). Pressing the e-stop brakes to the hold and latches
 ``Fault.ESTOP``; no effort is applied until it is released and the host sends ``CLEAR``.
 
+With ``DeviceConfig.lockstep`` (``iras device-emulator --lockstep``) the plant does not follow the
+wall clock: it steps exactly one period per accepted ``EFFORT`` command, right after answering it
+with the state that command acts from (so the host's controllers, one period later, read the state
+their previous effort acted from: the one-period delay of the in-process sampled loop), and the
+status carries ``DeviceFlags.LOCKSTEP``. The host then waits
+for each answer; a host that falls behind the wall clock (a loaded machine) slows the emulated
+world with it instead of leaving its efforts acting for longer, as in the lockstep mode of
+simulators used for hardware-in-the-loop tests. The command watchdog still runs on the wall clock.
+The default (free-running) is what a trainer does: its plant moves on whatever the host does.
+
 ``broken`` makes a deliberately non-conforming device (for the conformance command's own test):
 ``no_watchdog`` never brakes on late commands, ``wrong_version`` answers with protocol version 9,
 ``ignore_limits`` applies efforts beyond the command's ``effort_limit``.
@@ -36,6 +46,7 @@ from iras_drake.conventions import N_JOINTS
 from iras_drake.device.messages import (
     KIND_EMULATOR,
     PROTOCOL_VERSION,
+    DeviceFlags,
     EmulatorOp,
     Fault,
     Homing,
@@ -57,7 +68,8 @@ BROKEN = ("no_watchdog", "wrong_version", "ignore_limits")
 @dataclass
 class DeviceConfig:
     """``rate_hz``: physics and watchdog ticks per second; ``bound_s``: the command watchdog (s);
-    ``effort_limit``: the device's own limit per joint (N*m, N); ``homed``; ``presence`` of the
+    ``effort_limit``: the device's own limit per joint (N*m, N); ``lockstep``: one plant period per
+    effort command (the module docstring); ``homed``; ``presence`` of the
     hands on the two handles; ``broken``: one of :data:`BROKEN` or empty; ``emulator_inputs``:
     accept :class:`~iras_drake.device.messages.EmulatorInput`; the ``*_after_s`` schedules (s
     after the first effort command, None: never): both hands off, the pedal pressed, the e-stop
@@ -67,6 +79,7 @@ class DeviceConfig:
     bound_s: float = DEFAULT_BOUND_S
     effort_limit: float = 30.0
     homed: bool = True
+    lockstep: bool = False
     presence: tuple[bool, bool] = (True, True)
     broken: str = ""
     emulator_inputs: bool = False
@@ -94,6 +107,9 @@ class DeviceCore:
         self.fault = Fault.NONE
         self.watchdog = Watchdog(cfg.bound_s)
         self.pending = False  # physics to catch up on once the reply is sent
+        self.period_s = 1.0 / cfg.rate_hz
+        self.sim_s = 0.0  # the plant's time in lockstep (s): one period per effort command
+        self.flags = DeviceFlags.LOCKSTEP if cfg.lockstep else DeviceFlags.NONE
         self._prev_effort = np.zeros(N_JOINTS)
         #: the emulated switches (presence per handle, pedal, e-stop) and the stand-in hand:
         #: (intent, tissue_jf, footswitch) received, and the one acting now / before
@@ -211,19 +227,26 @@ class DeviceCore:
             clip = self.cfg.broken != "ignore_limits"
             self.effort = np.clip(cmd.servo_jf, -lim, lim) if clip else cmd.servo_jf
             if self.mode != Mode.EFFORT:
-                self.plant.release(self.now_s())
+                self.plant.release(self.sim_s if self.cfg.lockstep else self.now_s())
             self.mode = Mode.EFFORT
             self.counts["effort_commands"] += 1
+            if self.cfg.lockstep:  # this command acts for the next period, once answered
+                self.pending = True
         elif cmd.mode == Mode.HOLD and self.mode == Mode.EFFORT:
             self.mode = Mode.HOLD
             self.plant.brake(self.now_s())
         return self.status()
 
     def after_reply(self) -> None:
-        """Step the plant up to now with the effort that acted before the last command."""
+        """Step the plant up to now with the effort that acted before the last command (lockstep:
+        one period with the last command's effort)."""
         if self.pending:
             self.pending = False
-            self.plant.advance(self.now_s(), self._prev_effort, self._prev_hand)
+            if self.cfg.lockstep:
+                self.sim_s += self.period_s
+                self.plant.advance(self.sim_s, self.effort, self._hand)
+            else:
+                self.plant.advance(self.now_s(), self._prev_effort, self._prev_hand)
 
     def tick(self) -> None:
         """The periodic part: scheduled switches, command watchdog, then physics up to the wall clock."""
@@ -231,7 +254,7 @@ class DeviceCore:
         self._schedule(now)
         if self.mode == Mode.EFFORT and self.cfg.broken != "no_watchdog" and self.watchdog.late(now):
             self._brake(Fault.COMMAND_LATE, f"no command for more than {self.cfg.bound_s * 1e3:.0f} ms")
-        if self.mode == Mode.EFFORT:
+        if self.mode == Mode.EFFORT and not self.cfg.lockstep:
             self.plant.advance(self.now_s(), self.effort, self._hand)
 
     def status(self) -> bytes:
@@ -243,7 +266,7 @@ class DeviceCore:
                    self.plant.hold_pose() if hold else q, np.zeros(N_JOINTS) if hold else self.effort,
                    wrench, *self._switches(),
                    Homing.HOMED if self.cfg.homed else Homing.NOT_HOMED, self.state(), self.mode,
-                   self.fault, 9 if self.cfg.broken == "wrong_version" else PROTOCOL_VERSION)
+                   self.fault, 9 if self.cfg.broken == "wrong_version" else PROTOCOL_VERSION, self.flags)
         return encode_status(s)
 
     def _switches(self) -> tuple[tuple[bool, bool], bool, bool]:

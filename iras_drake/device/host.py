@@ -8,6 +8,10 @@ watchdog bound (default 20 ms) latch a named :class:`HostFault`. From then on th
 ``HOLD`` and returns no status, so nothing downstream takes the device's values as good. A device
 that reports itself not homed is never sent ``EFFORT`` (fault ``not_homed``).
 
+A device whose status carries ``DeviceFlags.LOCKSTEP`` (``iras device-emulator --lockstep``) steps
+once per command and answers after the step: :meth:`HostLink.step` then waits for every answer
+(up to the watchdog bound), so the controllers always read the state their last command made.
+
 Against ``iras device-emulator --emulator-inputs`` only, :meth:`HostLink.step` also carries the
 stand-in hand's force (``emulated_hand``), and :meth:`HostLink.place` / :meth:`HostLink.panel`
 set the emulated world (a trial's start pose; presence, pedal, e-stop); a device refuses them.
@@ -26,6 +30,7 @@ from iras_drake.device.messages import (
     MAX_EFFORT,
     MAX_SPEED,
     Command,
+    DeviceFlags,
     EmulatorInput,
     EmulatorOp,
     Fault,
@@ -132,6 +137,11 @@ class HostLink:
                                             footswitch=footswitch, estop=estop))
 
     @property
+    def lockstep(self) -> bool:
+        """The device steps once per command (its last status says so)."""
+        return self.last is not None and bool(self.last.flags & DeviceFlags.LOCKSTEP)
+
+    @property
     def ok(self) -> bool:
         return self.fault == HostFault.NONE
 
@@ -223,11 +233,11 @@ class HostLink:
 
     def step(self, effort, hand=None) -> Status | None:
         """One control period: command ``effort`` (10; N*m, N) -- ``HOLD`` once faulted --, wait
-        up to ``reply_wait_s`` for its answer, take every status that came and check the
-        watchdog. Returns the newest good status, or None once faulted. An answer later than
-        ``reply_wait_s`` counts as ``late`` and is taken at the next period. ``hand``: the
-        stand-in hand's ``(intent (20), tissue_jf (10))``, sent first as an emulator input (only
-        with ``emulated_hand``)."""
+        up to ``reply_wait_s`` (a lockstep device: up to ``status_bound_s``) for its answer, take
+        every status that came and check the watchdog. Returns the newest good status, or None
+        once faulted. An answer later than the wait counts as ``late`` and is taken at the next
+        period. ``hand``: the stand-in hand's ``(intent (20), tissue_jf (10))``, sent first as an
+        emulator input (only with ``emulated_hand``)."""
         if not self.started:
             self.start()
         if hand is not None and self.cfg.emulated_hand:
@@ -239,7 +249,7 @@ class HostLink:
             self._send(Mode.HOLD)
         else:
             self._send(Mode.EFFORT if self.ok else Mode.HOLD, effort)
-        self._drain(self.cfg.reply_wait_s)
+        self._drain(self.cfg.status_bound_s if self.lockstep else self.cfg.reply_wait_s)
         if self.seq in self._sent_ns:
             self.stats.late += 1
         self.stats.steps += 1
@@ -258,5 +268,5 @@ class HostLink:
         out = self.stats.summary()
         out.update(endpoint=self.cfg.endpoint, status_bound_ms=self.cfg.status_bound_s * 1e3,
                    faults=fault_names(int(self.fault)), fault_reason=self.fault_reason,
-                   modes_sent=dict(self.modes_sent))
+                   lockstep=self.lockstep, modes_sent=dict(self.modes_sent))
         return out

@@ -41,7 +41,7 @@ KIND_EMULATOR = 3
 _HEADER = struct.Struct("<4sHBB")
 #: Status body: sequence, echo_sequence, echo_host_time_ns, device_time_ns, q 10, v 10,
 #: setpoint_js 10, setpoint_jf 10, measured_cf 12, presence, footswitch, estop, homing,
-#: operating_state, mode_applied, reserved u16, fault u32.
+#: operating_state, mode_applied, flags u16 (:class:`DeviceFlags`), fault u32.
 _S_HEAD = struct.Struct("<QQqq")
 _N_FLOAT = 4 * N_JOINTS + 12
 _S_TAIL = struct.Struct("<BBBBBBHI")
@@ -103,6 +103,16 @@ class Fault(IntFlag):
     SENSOR = 32  #: an encoder or force-sensor fault
 
 
+class DeviceFlags(IntFlag):
+    """``Status.flags``: how the device runs (constant for a connection; a hardware device sends 0)."""
+
+    NONE = 0
+    #: the device steps its plant exactly one period per accepted ``EFFORT`` command, after
+    #: answering it (``iras device-emulator --lockstep``): the host then waits for every answer,
+    #: and a loaded machine slows the run instead of staling its commands
+    LOCKSTEP = 1
+
+
 class EmulatorOp(IntEnum):
     """``EmulatorInput.op``: what the stand-in for the world does."""
 
@@ -150,6 +160,7 @@ class Status:
     mode_applied: Mode = Mode.HOLD  #: the mode of the last accepted command
     fault: Fault = Fault.NONE
     version: int = PROTOCOL_VERSION
+    flags: DeviceFlags = DeviceFlags.NONE
 
 
 @dataclass
@@ -172,7 +183,7 @@ def encode_status(s: Status) -> bytes:
                      _S_HEAD.pack(s.sequence, s.echo_sequence, s.echo_host_time_ns, s.device_time_ns),
                      floats.astype("<f8").tobytes(),
                      _S_TAIL.pack(pres, int(s.footswitch), int(s.estop), int(s.homing),
-                                  int(s.operating_state), int(s.mode_applied), 0, int(s.fault))))
+                                  int(s.operating_state), int(s.mode_applied), int(s.flags), int(s.fault))))
 
 
 def encode_command(c: Command) -> bytes:
@@ -263,15 +274,16 @@ def decode_status(frame: bytes) -> Status:
     arr = np.frombuffer(frame, "<f8", _N_FLOAT, off).astype(float)
     _check_block(arr, _S_LO, _S_HI, _S_FIELDS)
     n = N_JOINTS
-    pres, foot, estop, homing, state, mode, _, fault = _S_TAIL.unpack_from(frame, off + 8 * _N_FLOAT)
+    pres, foot, estop, homing, state, mode, flags, fault = _S_TAIL.unpack_from(frame, off + 8 * _N_FLOAT)
     for name, val, top in (("presence", pres, 3), ("footswitch", foot, 1), ("estop", estop, 1),
                            ("homing", homing, 2), ("operating_state", state, 3), ("mode_applied", mode, 2),
-                           ("fault", fault, 63)):
+                           ("flags", flags, 1), ("fault", fault, 63)):
         if val > top:
             raise DeviceError("outside the documented range", field=f"status.{name}", value=val)
     return Status(head[0], head[1], head[2], head[3], arr[:n], arr[n:2 * n], arr[2 * n:3 * n],
                   arr[3 * n:4 * n], arr[4 * n:], (bool(pres & 1), bool(pres & 2)), bool(foot), bool(estop),
-                  Homing(homing), OperatingState(state), Mode(mode), Fault(fault), version)
+                  Homing(homing), OperatingState(state), Mode(mode), Fault(fault), version,
+                  DeviceFlags(flags))
 
 
 def decode_command(frame: bytes) -> Command:
