@@ -4,6 +4,7 @@ bounds loose enough for a loaded 2-core machine (the tight figures are ``benchma
 
 from __future__ import annotations
 
+import dataclasses
 import threading
 from pathlib import Path
 
@@ -102,3 +103,33 @@ def test_a_device_fault_mid_trial_ends_it_as_faulted_and_keeps_the_good_samples(
     assert trial.n_frames >= 5 and np.isfinite(trial.measured_js).all()
     assert trial.time[-1] <= last["fault_time_s"] + 1e-9
     assert trial.meta.extra["device_link"]["faults"] == ["status_late"]
+
+
+def test_a_session_trial_with_a_person_at_the_handles(tmp_path, key_file):
+    """A real trainer: no simulated hand (``hand.mode: none``, no emulator inputs), so the person's
+    hands move the device and the device's own pedal is theirs. The session runs unchanged: the
+    trial starts where the instruments are, the pedal it records (and the patient gets) is the
+    device's, and no gesture labels are recorded (nobody knows the person's). Nobody is at the
+    emulator's handles, so its presence sensors say so (with them forced on, the light grasp axis,
+    which nothing then holds, sped up under force control until the host refused its speed)."""
+    emu = Emulator(key_file, "--scenario", str(SCENARIO), "--rate", "500", "--bound-ms", str(BOUND_MS),
+                   "--footswitch-after", "0.5", "--presence-off-after", "0")
+    try:
+        cfg = _config(tmp_path, emu.endpoint, key_file, "person", 1.5)
+        sc = Path(cfg.scenario)
+        sc.write_text(sc.read_text().replace("  mode: intent\n", "  mode: none\n")
+                      .replace("emulated_hand: true", "emulated_hand: false")
+                      .replace("rendering: direct", "rendering: force_control"))  # by the motors
+        cfg = dataclasses.replace(cfg, familiarisation=1, cycles=0)
+        res = run_session(cfg, progress=lambda m: None)
+    finally:
+        summary = emu.stop()
+    assert [t["phase"] for t in res.trials] == ["familiarisation"]
+    fam = res.trials[0]
+    assert not fam["faulted"], (fam["device_link"]["faults"], fam["device_link"]["fault_reason"])
+    assert summary["emulator_inputs"] == 0 and summary["refused"] == 0 and summary["effort_commands"] > 500
+    trial = load_trial(fam["file"])
+    assert trial.subtask is None and trial.primitive is None  # unlabelled
+    assert np.isfinite(trial.measured_js).all() and abs(trial.time[-1] - 1.5) < 0.05
+    pressed = trial.footswitch > 0.5  # the emulator's pedal, pressed 0.5 s after the first effort
+    assert not pressed[trial.time < 0.3].any() and pressed[trial.time > 0.8].all()

@@ -95,6 +95,11 @@ class Parts:
     laparoscope: object | None = None  # LaparoscopePart (iras_drake.diagram.laparoscope), if any
     haptic_input: object | None = None  # the passive modes' f_des input port (N per axis)
 
+    @property
+    def person_at_handles(self) -> bool:
+        """A device with no simulated hand: a person's hands move it, and its pedal is theirs."""
+        return self.station.device is not None and self.hand.intended_state is None
+
 
 @dataclass
 class _Wired:
@@ -308,7 +313,8 @@ def _trial_inputs(builder, p: Parts, default: TrialPlan, to_hand: bool = True) -
         builder.Connect(p.trial.intended_state, p.hand.intended_state)
     if p.patient is not None:
         builder.Connect(p.trial.tool_id, p.patient.tool_id)
-        builder.Connect(p.trial.footswitch, p.patient.footswitch)
+        builder.Connect(p.station.footswitch if p.person_at_handles else p.trial.footswitch,
+                        p.patient.footswitch)
 
 
 def _passive_chain(builder, sc: Scenario, p: Parts, estop, f_des: OutputPort) -> _Wired:
@@ -382,9 +388,9 @@ def _training(builder, sc: Scenario, p: Parts, estop) -> _Wired:
     from iras_drake.learning.pipeline import SkillModel
 
     cfg = sc.mode
-    if p.hand.intended_state is None:
+    if p.hand.intended_state is None and not p.person_at_handles:
         raise ConfigError(f"hand.mode = {sc.hand.mode!r}: the training loop needs 'intent' "
-                         "(the simulated trainee's hand)")
+                         "(the simulated trainee's hand) or a device (a person at its handles)")
     skill_path = resolve_path(cfg.skill_model)
     if not skill_path.exists():
         raise ModelError(f"mode.skill_model = {cfg.skill_model!r}: no model folder there")
@@ -422,7 +428,8 @@ def _training(builder, sc: Scenario, p: Parts, estop) -> _Wired:
     _trial_inputs(builder, p, TrialPlan.still(p.reference.system.initial_state()[:N_JOINTS]), to_hand=False)
     intent = add_switch(builder, "intent_switch", 2 * N_JOINTS, {
         "plan": p.trial.intended_state, "reference": p.reference.desired_state})
-    builder.Connect(intent.output, p.hand.intended_state)
+    if not p.person_at_handles:  # a person's hands need no intent (nor go along: the device moves them)
+        builder.Connect(intent.output, p.hand.intended_state)
     gates = {"active": (p.position.system, sup_a.system),
              "passive": (p.force.controller, p.force.compensator, sup_p.system), "cue": (p.intention.cue,)}
     p.phases = add_phase(builder, (control, haptic, intent), gates)
@@ -533,7 +540,8 @@ def build_diagram(scenario: Scenario, meshcat=None, operator=None, player: bool 
         loggers[name].set_name(f"log_{name}")
     if sc.recorder is not None:
         p.recorder = add_recorder(builder, sc.recorder, station, p.trial,
-                                  p.patient.events if p.patient is not None else None)
+                                  p.patient.events if p.patient is not None else None,
+                                  pedal=station.footswitch if p.person_at_handles else None)
     if meshcat is not None:
         p.visualizer = add_visualizer(builder, sc.visualizer, station, meshcat)
     if sc.laparoscope is not None:

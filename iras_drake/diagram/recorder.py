@@ -19,17 +19,21 @@ class RecorderHandles:
 
 
 def add_recorder(builder: DiagramBuilder, config, station: StationHandles, plan: TrialInputs | None = None,
-                 events: OutputPort | None = None) -> RecorderHandles:
+                 events: OutputPort | None = None, pedal: OutputPort | None = None) -> RecorderHandles:
     """A recorder at ``config.rate_hz`` of the station's state and handle wrench, with the plan's
-    tools, footswitch and labels (if a plan plays) and the patient's ``events`` (if any)."""
+    tools, footswitch and labels (if a plan plays) and the patient's ``events`` (if any).
+    ``pedal``: the footswitch to record instead of the plan's (a person's, at a device)."""
     rec = builder.AddNamedSystem("recorder", Recorder(config.rate_hz))
     builder.Connect(station.state, rec.GetInputPort("state"))
     builder.Connect(station.handle_wrench, rec.GetInputPort("handle_wrench"))
+    if pedal is None and plan is None and station.footswitch is not None:
+        pedal = station.footswitch  # a device's own pedal
     if plan is not None:
         for name in ("tool_id", "footswitch", "subtask", "primitive"):
-            builder.Connect(getattr(plan, name), rec.GetInputPort(name))
-    elif station.footswitch is not None:  # a device's own pedal
-        builder.Connect(station.footswitch, rec.GetInputPort("footswitch"))
+            if not (name == "footswitch" and pedal is not None):
+                builder.Connect(getattr(plan, name), rec.GetInputPort(name))
+    if pedal is not None:
+        builder.Connect(pedal, rec.GetInputPort("footswitch"))
     if events is not None:
         builder.Connect(events, rec.GetInputPort("events"))
     return RecorderHandles(rec)

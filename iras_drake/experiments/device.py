@@ -158,7 +158,8 @@ def _no_gc_pauses():
 
 
 class DeviceTrial:
-    """One recorded trial of ``built`` (a device station) starting at ``q0`` (10; rad, m).
+    """One recorded trial of ``built`` (a device station) starting at ``q0`` (10; rad, m; None:
+    wherever the device is, a person's own trial).
 
     Before the trial's context is initialised, an emulator with a stand-in hand
     (``link.emulated_hand``) is put at ``q0`` (emulator input ``POSE``); a real device must be
@@ -172,11 +173,11 @@ class DeviceTrial:
     """
 
     def __init__(self, built: BuiltDiagram, q0, meta) -> None:
-        self.built, self.q0, self._meta = built, np.asarray(q0, float), meta
+        self.built, self.q0, self._meta = built, None if q0 is None else np.asarray(q0, float), meta
         self.device = built.parts.station.device
         self.fault_time_s: float | None = None
         self._rt, self.rt = None, False
-        if self.device.link.cfg.emulated_hand:
+        if self.device.link.cfg.emulated_hand and self.q0 is not None:
             self.device.link.place(self.q0)
         self.device.on_fault = self._faulted
 
@@ -219,7 +220,8 @@ class DeviceTrial:
         self._rt.enter_context(_no_gc_pauses())
         sim.set_monitor(lambda c: EventStatus.Succeeded() if link.ok
                         else EventStatus.ReachedTermination(diagram, "device link fault"))
-        _check_start(self.built, self.device, ctx, self.q0)
+        if self.q0 is not None:
+            _check_start(self.built, self.device, ctx, self.q0)
 
     def finish(self) -> dict:
         """Hold the device, detach; the link's figures (and the fault, if any), JSON-ready."""

@@ -287,13 +287,16 @@ def run_trial(built, phase: str, plan, path: Path, meta, reference=None, progres
     if max_s > 0:
         duration = min(duration, max_s)
     device = None
+    person = built.parts.person_at_handles  # a person at a device: the plan sets the trial's schedule
     if built.device is not None:  # at the wall clock; a link fault ends the trial
         from iras_drake.experiments.device import DeviceTrial
 
-        device = DeviceTrial(built, q0, meta)
+        # only the guided replay needs the instruments at its start (the controllers pull them
+        # there); a person's own trial starts where their hands hold the instruments
+        device = DeviceTrial(built, None if person and phase != "guided" else q0, meta)
     ctx = built.create_context(trial_plan, phase, q0)
     rec = built.recorder
-    rec.start(path, meta, labels=True)
+    rec.start(path, meta, labels=not person)  # a person's gestures are not known: no labels
     video = built.video
     if video is not None:  # the laparoscope's video beside the trial file (docs/architecture.md)
         from iras_drake.view.video import video_path_for
@@ -474,7 +477,9 @@ def run_session(cfg: SessionConfig, stop_after: int | None = None, progress=_pro
     tests = [t for ph in cfg.evaluate_phases for t in recorded.get(ph, [])]
     progress(f"evaluating {len(tests)} {'/'.join(cfg.evaluate_phases)} trial(s) against the expert's HMMs")
     ev = evaluate(experts, tests, {cfg.trainee: "trainee"}, progress=lambda m: progress(m))
-    notes = ["The trainee is simulated: a synthetic surgeon of the stated skill."]
+    person = scenario.station.kind == "device" and not scenario.station.device.emulated_hand
+    notes = ["The trainee is the person at the trainer's handles." if person
+             else "The trainee is simulated: a synthetic surgeon of the stated skill."]
     from iras_drake.view.replay import trial_videos
 
     result.report = write_report(ev, out / "report", title=f"IRAS training session: {cfg.trainee}",
