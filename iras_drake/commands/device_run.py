@@ -67,7 +67,7 @@ def run(args: argparse.Namespace) -> int:
     result = {"duration_s": args.duration, "wall_s": out.wall_s, "link": out.link,
               "tip_max_mm": out.errors.tip_max_mm() if out.errors else None,
               "tip_rms_mm": {k: v * 1e3 for k, v in out.errors.tip_rms_m.items()} if out.errors else None,
-              "record": str(args.record) if args.record else None}
+              "record": str(args.record) if args.record and args.record.exists() else None}
     if args.json:
         print(json.dumps(result))
     else:

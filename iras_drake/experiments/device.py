@@ -64,30 +64,56 @@ def run_realtime(built: BuiltDiagram, duration_s: float, realtime: float = 1.0, 
     ``rt_priority``: run at that ``SCHED_FIFO`` priority when permitted
     (:mod:`iras_drake.device.realtime`). ``record_to``: record the run to this trial file (the
     scenario needs a ``recorder``) with ``meta`` (a TrialMeta); the link's figures are kept in
-    its ``extra["device_link"]``. The device is commanded to hold at the end."""
+    its ``extra["device_link"]``; at a link fault the recording stops there (the frames before it
+    are kept, marked ``extra["device_faulted"]``; no file if there were none). The device is
+    commanded to hold at the end."""
+    import dataclasses
+
     from iras_drake.device.realtime import realtime_priority
 
     rec = built.recorder
+    device = built.parts.station.device
     if record_to is not None:
         if rec is None:
             from iras_drake.errors import ConfigError
 
             raise ConfigError("recording needs a recorder: section in the scenario", field="recorder")
         rec.start(record_to, meta)
+        if device is not None:
+            device.on_fault = lambda t_s: _stop_at_fault(rec, meta, device.link.report(), t_s)
     try:
         with realtime_priority(rt_priority) as rt:
             run = _run(built, duration_s, realtime, on_time)
     except BaseException:
-        if record_to is not None:
+        if record_to is not None and rec.writer is not None:
             rec.abort()
         raise
+    finally:
+        if device is not None:
+            device.on_fault = None
     if run.link:
         run.link["rt_priority"] = rt
-    if record_to is not None:
-        import dataclasses
-
+    if record_to is not None and rec.writer is not None:
         rec.stop(dataclasses.replace(meta, extra={**meta.extra, "device_link": run.link}))
     return run
+
+
+def _fault_meta(meta, link: dict, t_s: float):
+    """``meta`` with the link's figures and the fault (names, reason, simulation time s)."""
+    import dataclasses
+
+    return dataclasses.replace(meta, extra={**meta.extra, "device_link": link, "device_faulted": {
+        "time_s": float(t_s), "faults": link["faults"], "reason": link["fault_reason"]}})
+
+
+def _stop_at_fault(rec, meta, link: dict, t_s: float) -> None:
+    """Stop ``rec``'s trial at a link fault: the frames so far kept (marked), or no file without any."""
+    if rec.writer is None:
+        return
+    if rec.writer.n_frames:
+        rec.stop(_fault_meta(meta, link, t_s))
+    else:
+        rec.abort()
 
 
 #: How far (rad; m for the translations) a device may be from the reference's start when a run
@@ -189,20 +215,14 @@ class DeviceTrial:
         import dataclasses
 
         link = self.device.link.report()
-        extra = {**self._meta.extra, "device_link": link}
         if self.faulted:
-            extra["device_faulted"] = {"time_s": self.fault_time_s, "faults": link["faults"],
-                                       "reason": link["fault_reason"]}
-        return dataclasses.replace(self._meta, extra=extra)
+            return _fault_meta(self._meta, link, self.fault_time_s)
+        return dataclasses.replace(self._meta, extra={**self._meta.extra, "device_link": link})
 
     def _faulted(self, t_s: float) -> None:
         self.fault_time_s = float(t_s)
-        rec = self.built.recorder
-        if rec is not None and rec.writer is not None:
-            if rec.writer.n_frames:
-                rec.stop(self.meta())
-            else:
-                rec.abort()  # nothing good was recorded: no trial file
+        if self.built.recorder is not None:
+            _stop_at_fault(self.built.recorder, self._meta, self.device.link.report(), t_s)
 
     def attach(self, sim, ctx) -> None:
         """Pace ``sim`` to the wall clock and end it at a link fault; call after ``Initialize``
