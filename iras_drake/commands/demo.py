@@ -101,7 +101,7 @@ def run(args: argparse.Namespace) -> int:
         if args.part in ("all", "tracking"):
             figs.update(_tracking(args, scenario, meshcat))
         if args.part in ("all", "session"):
-            figs["session"] = _session(args, meshcat)
+            figs["session"] = _session(args, meshcat, serving)
     if args.json:
         print(json.dumps(figs))
     if meshcat is not None and not serving:
@@ -146,14 +146,15 @@ def _tracking(args, scenario, meshcat) -> dict:
     return figs
 
 
-def _session(args, meshcat) -> dict:
+def _session(args, meshcat, serving: bool) -> dict:
     from iras_drake.experiments.session import SessionConfig, run_session
 
     print("[2/2] short training session: learn the expert, one guided replay, one practice run with "
           "intention-aware cues ...", file=sys.stderr, flush=True)
     cfg = SessionConfig(out=str(args.out / "session"), trainee_skill=args.trainee_skill, familiarisation=0,
                         cycles=1, tests=0, evaluate_phases=("practice",), meshcat=meshcat is not None)
-    res = run_session(cfg, meshcat=meshcat)
+    # not served: nobody sees the live drawing, and the replay records the guided trial only
+    res = run_session(cfg, meshcat=meshcat, draw_unrecorded=serving)
     figs = res.figures
     if not args.json:
         print(f"\nshort session ({figs['trials']} trials, {figs['session_s']:.0f} s):")

@@ -15,6 +15,7 @@ import numpy as np
 
 from iras_drake.control.config import ForceControlConfig
 from iras_drake.conventions import N_ARM_JOINTS, N_JOINTS
+from iras_drake.fastcheck import all_finite
 from iras_drake.trainer.friction import default_axes
 from iras_drake.trainer.kinematics import R_WORLD_TROCAR
 
@@ -116,8 +117,8 @@ class ForceControlLaw:
         raw = (e - self._e_prev) / self.dt
         de = self._alpha * self._de + (1.0 - self._alpha) * raw
         # a bad sample must not poison the filter (the supervisor stops it)
-        self._de = de if np.isfinite(de).all() else np.where(np.isfinite(de), de, self._de)
-        self._e_prev = e if np.isfinite(e).all() else np.where(np.isfinite(e), e, self._e_prev)
+        self._de = de if all_finite(de) else np.where(np.isfinite(de), de, self._de)
+        self._e_prev = e if all_finite(e) else np.where(np.isfinite(e), e, self._e_prev)
         f = f_des + cfg.kpf * e
         f += cfg.kvf * self._de
         if f_comp is not None:

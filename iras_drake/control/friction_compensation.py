@@ -32,6 +32,7 @@ import numpy as np
 
 from iras_drake.control.config import CompensationConfig
 from iras_drake.conventions import N_ARM_JOINTS
+from iras_drake.fastcheck import all_finite, every
 from iras_drake.trainer.friction import StribeckParams, stribeck_force
 
 
@@ -81,7 +82,7 @@ class FrictionCompensator:
 
     def _bound(self, f: np.ndarray) -> np.ndarray:
         f = self.gain * f
-        if not np.isfinite(f).all():  # the rare path: a non-finite sample compensates nothing
+        if not all_finite(f):  # the rare path: a non-finite sample compensates nothing
             f = np.where(np.isfinite(f), f, 0.0)
         if self.max_compensation_n < np.inf:
             np.minimum(f, self.max_compensation_n, out=f)
@@ -91,7 +92,7 @@ class FrictionCompensator:
 
 def _finite(x: np.ndarray) -> np.ndarray:
     """``np.nan_to_num(x)`` (nan -> 0, inf -> the largest float), without its cost when all finite."""
-    return x if np.isfinite(x).all() else np.nan_to_num(x)
+    return x if all_finite(x) else np.nan_to_num(x)
 
 
 class NoCompensation(FrictionCompensator):
@@ -254,7 +255,7 @@ class DisturbanceObserverCompensator(FrictionCompensator):
         dt = self.dt
         q = np.asarray(inputs.q, dtype=float)
         m = self.default_inertia if inputs.inertia is None else np.asarray(inputs.inertia, dtype=float)
-        if not (np.isfinite(m).all() and (m > 0).all()):
+        if not (all_finite(m) and every(m > 0)):
             m = np.where(np.isfinite(m) & (m > 0), m, self.default_inertia)
         if self._x is None:
             self._x = np.zeros((3, len(self.radii)))
@@ -266,7 +267,7 @@ class DisturbanceObserverCompensator(FrictionCompensator):
         pred_v = x[1] + dt * acc
         pred_a = x[2]
         innov = q - pred_q
-        if not np.isfinite(innov).all():
+        if not all_finite(innov):
             innov = np.where(np.isfinite(q), innov, 0.0)
         l0, l1, l2 = self._gains
         x[0] = pred_q + l0 * innov

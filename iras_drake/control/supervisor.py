@@ -43,6 +43,7 @@ import numpy as np
 
 from iras_drake.control.config import SupervisorConfig
 from iras_drake.conventions import JOINT_LOWER, JOINT_UPPER, N_ARM_JOINTS, N_JOINTS
+from iras_drake.fastcheck import all_finite, every, some
 
 FLAG_NAMES = ("fault", "estop", "stop_left", "stop_right", "holding_left", "holding_right",
               "saturated", "overspeed", "in_wall", "limit_fault")
@@ -52,7 +53,7 @@ _MAX_FAULT_REPORTS = 32
 def _healthy(health) -> bool:
     """Monitored values all finite and <= 0.5 (no NaN warning: comparisons only)."""
     h = np.asarray(health, dtype=float)
-    return h.size == 0 or bool(np.isfinite(h).all() and (h <= 0.5).all())
+    return h.size == 0 or (all_finite(h) and every(h <= 0.5))
 
 
 def _ten(t) -> np.ndarray:
@@ -105,6 +106,7 @@ class SupervisorLaw:
         self.fault_speed = cfg.fault_speed_factor * self.max_velocity
         self._fast_v = np.minimum(self.max_velocity, self.fault_speed)
         self._neg_max_effort = -self.max_effort
+        self._ok, self._tmp = np.empty(N_JOINTS, bool), np.empty(N_JOINTS)  # the fast path's scratch
         self.faults: list[str] = []
         self.reset()
 
@@ -236,21 +238,25 @@ class SupervisorLaw:
             return False
         if not (p[0] > 0.5 and p[1] > 0.5 and float(estop) <= 0.5):
             return False
-        if not (np.less_equal(np.abs(v), self._fast_v).all() and np.greater_equal(q, self.soft_lower).all()
-                and np.less_equal(q, self.soft_upper).all()):
+        ok, tmp = self._ok, self._tmp  # scratch, not state
+        np.abs(v, out=tmp)
+        if not (every(np.less_equal(tmp, self._fast_v, out=ok))
+                and every(np.greater_equal(q, self.soft_lower, out=ok))
+                and every(np.less_equal(q, self.soft_upper, out=ok))):
             return False
-        if not (np.isfinite(c).all() and np.isfinite(b).all()):
+        if not (every(np.isfinite(c, out=ok)) and every(np.isfinite(b, out=ok))):
             return False
         flags.fill(0.0)
-        if np.greater_equal(q, self._wall_lo).all() and np.less_equal(q, self._wall_hi).all():
+        if every(np.greater_equal(q, self._wall_lo, out=ok)) and every(
+                np.less_equal(q, self._wall_hi, out=ok)):
             total = c  # no wall near: the command alone
         else:  # inside a soft wall (e.g. the grasp resting closed): add its force, as the full law
             wall = soft_wall(q, v, self.lower, self.upper, self.wall_width, self.wall_k, self.wall_c)
             total = c + wall
-            flags[8] = float(np.not_equal(wall, 0.0).any())
+            flags[8] = float(some(np.not_equal(wall, 0.0, out=ok)))
         np.maximum(total, self._neg_max_effort, out=out)
         np.minimum(out, self.max_effort, out=out)
-        flags[6] = float(np.not_equal(out, total).any())
+        flags[6] = float(some(np.not_equal(out, total, out=ok)))
         return True
 
     def _step(self, command, q, v, presence, estop, bias, inertia) -> np.ndarray:

@@ -351,6 +351,7 @@ class TrialWriter:
         self._table = np.zeros((0, self.width))
         self._bufs: dict[str, np.ndarray] = {}
         self._nbuf = 0
+        self._cp_rows: list[int] = []  # buffered rows appended without a tip pose (filled at flush)
         self._grow(256)
         self._events: list[Event] = []
         self.n_written = 0  # frames safe on disk (flushed)
@@ -415,7 +416,10 @@ class TrialWriter:
         v[0][i] = time
         v[1][i] = measured_js
         v[2][i] = measured_jv
-        v[3][i] = _cp_from_js(np.asarray(measured_js, float)[None])[0] if measured_cp is None else measured_cp
+        if measured_cp is None:  # eq 3.1 for the whole buffer at the flush (``_fill_cp``), not per frame
+            self._cp_rows.append(i)
+        else:
+            v[3][i] = measured_cp
         v[4][i] = 0.0 if measured_cf is None else measured_cf
         v[5][i] = footswitch
         v[6][i] = tool_id
@@ -436,6 +440,14 @@ class TrialWriter:
         iv = self.flush_interval_s
         if t - self._flushed_time >= iv or _time.monotonic() - self._wall >= iv:
             self.flush()
+
+    def _fill_cp(self) -> None:
+        """The tip poses (eq 3.1) of the buffered rows appended without one, in one vectorised call
+        (the same values as per frame: the kinematics are elementwise over the frames)."""
+        if self._cp_rows:
+            rows = np.array(self._cp_rows)
+            self._cp_rows = []
+            self._bufs["measured_cp"][rows] = _cp_from_js(self._bufs["measured_js"][rows])
 
     def _append_optional(self, i: int, **values) -> None:
         b = self._bufs
@@ -521,6 +533,7 @@ class TrialWriter:
     def _rescue(self) -> Path | None:
         """The open handle still reads the unlinked file: copy it and the buffer elsewhere."""
         try:
+            self._fill_cp()
             table = np.concatenate([self._frames[: self.n_written], self._table[: self._nbuf]])
             arrays = _split_columns(table, self.columns)
             out = Path(tempfile.gettempdir()) / f"iras-rescue-{os.getpid()}-{self.path.name}"
@@ -551,6 +564,7 @@ class TrialWriter:
     def flush(self) -> None:
         """Write buffered frames and events and flush the file to disk."""
         self._check_open()
+        self._fill_cp()
         n = self._nbuf
         where = str(self.path)
         arrays = {k: v[:n] for k, v in self._bufs.items()}

@@ -371,10 +371,12 @@ class SessionResult:
 
 
 def run_session(cfg: SessionConfig, stop_after: int | None = None, progress=_progress,
-                meshcat=None) -> SessionResult:
+                meshcat=None, draw_unrecorded: bool = True) -> SessionResult:
     """Run (or resume) a session; ``stop_after`` trials run in this call at most (then it returns,
     as a user stopping the session would; calling again resumes). ``meshcat``: draw the trials
-    there (the guided replay is recorded into ``out/replay.html``)."""
+    there (the guided replay is recorded into ``out/replay.html``). ``draw_unrecorded=False``
+    (nobody watches the live Meshcat): the trials the replay does not record run on a second,
+    otherwise identical Diagram without the drawing systems (the same trial files)."""
     from iras_drake.data.format import load_trial
     from iras_drake.data.trial import TrialMeta
     from iras_drake.diagram import build_diagram
@@ -419,6 +421,7 @@ def run_session(cfg: SessionConfig, stop_after: int | None = None, progress=_pro
             meshcat = local_meshcat()
             progress(f"Meshcat: {meshcat.web_url()}")
         built = build_diagram(scenario, meshcat=meshcat)
+        quiet = None  # the Diagram without drawing, built at the first trial that needs it
         ref_trial = max(experts, key=lambda t: t.n_frames)
         ran = 0
         for i in range(done, len(phases)):
@@ -434,7 +437,14 @@ def run_session(cfg: SessionConfig, stop_after: int | None = None, progress=_pro
             if path.exists():
                 path.unlink()  # an unfinished trial of a stopped session: record it again
             progress(f"trial {i + 1}/{len(phases)}: {phase}")
-            fig = run_trial(built, phase, plan, path, meta, ref_trial, progress, cfg.max_trial_s)
+            runs_on = built
+            if (not draw_unrecorded and phase != "guided" and built.meshcat is not None
+                    and built.device is None):
+                if quiet is None:
+                    quiet = build_diagram(dataclasses.replace(
+                        scenario, visualizer=dataclasses.replace(scenario.visualizer, enabled=False)))
+                runs_on = quiet
+            fig = run_trial(runs_on, phase, plan, path, meta, ref_trial, progress, cfg.max_trial_s)
             state["completed"].append(fig)
             write_json_atomic(state_path, state)
             result.trials.append(fig)

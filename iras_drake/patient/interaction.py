@@ -53,6 +53,7 @@ import numpy as np
 from iras_drake.control.force_control import jt_tip_wrench
 from iras_drake.conventions import ARMS, N_ARM_JOINTS, N_JOINTS
 from iras_drake.data.trial import TOOLS, Event
+from iras_drake.fastcheck import all_finite, some
 from iras_drake.patient.config import PatientConfig
 from iras_drake.patient.contact import contact_force, contact_pressure, hold_force, saturate
 from iras_drake.patient.geometry import Capsule, segment_segment
@@ -165,7 +166,7 @@ class PatientModel:
         duct stays on its line through the landmarks; it shortens to half its length at most.
         """
         d = self.duct0
-        if not displacement.any():
+        if not some(displacement):
             return d
         along = float(displacement @ self._duct_dir)
         along = max(along, -0.5 * self._duct_len)
@@ -177,7 +178,7 @@ class PatientModel:
             return self.duct_now(displacement)
         shape = self._shapes[name]
         if moved is None:
-            moved = bool(displacement.any())
+            moved = some(displacement)
         if moved and self._groups[name] == DUCT_ATTACHED_GROUP:
             return shape.moved(displacement)
         return shape
@@ -468,7 +469,7 @@ def _checked_inputs(x: np.ndarray, tools) -> tuple[np.ndarray, np.ndarray, tuple
     """Joint positions and velocities (10 + 10, project order) and the rounded tool indices;
     ``ValueError`` for a state that is not 20 finite numbers or a tool index that is not finite."""
     x = np.asarray(x, float)
-    if x.shape != (2 * N_JOINTS,) or not np.isfinite(x).all():
+    if x.shape != (2 * N_JOINTS,) or not all_finite(x):
         raise ValueError(f"state = {x.tolist()}: must be 20 finite numbers (q, v in project order)")
     if not all(np.isfinite(float(i)) for i in tools):
         raise ValueError(f"tool_id = {list(tools)}: must be finite tool indices")

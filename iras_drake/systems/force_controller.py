@@ -20,6 +20,7 @@ from pydrake.systems.framework import LeafSystem
 from iras_drake.control.config import ForceControlConfig
 from iras_drake.control.force_control import ForceControlLaw, axis_radii, jt_tip_wrench
 from iras_drake.conventions import N_JOINTS
+from iras_drake.fastcheck import all_finite
 from iras_drake.operator.hand import HANDLE_OFFSET_M
 
 
@@ -61,7 +62,7 @@ class PlantModel:
         key = q.tobytes()
         if key == self._key:
             return
-        if not np.isfinite(q).all():
+        if not all_finite(q):
             q = np.nan_to_num(q)
         self.plant.SetPositions(self.ctx, q[self._to_plant])
         self._key = key
@@ -169,7 +170,7 @@ class ForceController(LeafSystem):
         discrete_state.get_mutable_vector(self._grav).SetFromVector(grav)
         discrete_state.get_mutable_vector(self._fhap).SetFromVector(f_hap)
         discrete_state.get_mutable_vector(self._fcmd).SetFromVector(
-            f_des if np.isfinite(f_des).all() else np.where(np.isfinite(f_des), f_des, 0.0))
+            f_des if all_finite(f_des) else np.where(np.isfinite(f_des), f_des, 0.0))
 
 
 __all__ = ["wrench_to_joint", "PlantModel", "ForceController"]

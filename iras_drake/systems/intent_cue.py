@@ -8,6 +8,7 @@ from pydrake.systems.framework import LeafSystem
 from iras_drake.control.force_control import axis_radii, cartesian_to_joint
 from iras_drake.control.intent_cue import IntentAwareCueLaw
 from iras_drake.conventions import N_JOINTS
+from iras_drake.fastcheck import all_finite
 from iras_drake.trainer.kinematics import tip_position_world
 
 
@@ -48,7 +49,7 @@ class IntentAwareCue(LeafSystem):
 
     def _update(self, context, discrete_state) -> None:
         q = self._state.Eval(context)[:N_JOINTS]
-        if not np.all(np.isfinite(q)):
+        if not all_finite(q):
             return
         law = self._law
         law.set_state(context.get_discrete_state(self._law_state).get_value())

@@ -24,7 +24,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
 from iras_drake.conventions import N_JOINTS
-from iras_drake.data.format import TrialWriter, cp_from_js
+from iras_drake.data.format import TrialWriter
 from iras_drake.data.trial import Event, TrialMeta
 
 
@@ -143,4 +143,4 @@ class Recorder(LeafSystem):
         t = context.get_time() - t0
         if t < -1e-12:
             return
-        w.append(t, q, v, cp_from_js(q[None])[0], wrench, foot, tool, **extra)
+        w.append(t, q, v, None, wrench, foot, tool, **extra)  # the writer fills cp (eq 3.1) per flush

@@ -24,6 +24,7 @@ import numpy as np
 
 from iras_drake.config import ConfigError, check, check_nonneg, check_positive
 from iras_drake.conventions import ARC_RADIUS_M, N_ARM_JOINTS
+from iras_drake.fastcheck import some
 
 
 @dataclass(frozen=True)
@@ -153,7 +154,7 @@ class JointFriction:
         np.multiply(v_joint, v_joint, out=decay)
         np.multiply(decay, self._neg_r2_over_vs2, out=decay)
         np.exp(decay, out=decay)  # Stribeck decay exp(-(v r / v_s)^2)
-        if f_des is None or not f_des.any():
+        if f_des is None or not some(f_des):
             np.multiply(decay, self._neg_a0_r, out=decay)
         else:  # mu_e f + (a2 f^2 + a1 f + a0 - mu_e f) decay, then x (-radius)
             f = self._f

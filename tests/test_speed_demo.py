@@ -1,0 +1,55 @@
+"""What the demo's CPU cuts must leave alone: the trial files. The writer computes the tip poses
+(eq 3.1) once per flush instead of once per frame, and a session whose live Meshcat nobody
+watches runs its unrecorded trials on a Diagram without the drawing systems."""
+
+from __future__ import annotations
+
+import h5py
+import numpy as np
+
+from iras_drake.data.format import TrialWriter, cp_from_js, load_trial
+from iras_drake.data.trial import TrialMeta
+
+
+def test_writer_fills_the_tip_poses_at_each_flush_as_per_frame(tmp_path):
+    rng = np.random.default_rng(3)
+    n = 700  # past the first buffer (256 rows) and across several flushes
+    q = rng.uniform(-0.5, 0.5, (n, 10))
+    q[:, 3::5] = rng.uniform(0.05, 0.2, (n, 2))  # translations, m
+    given = cp_from_js(q[123:124])[0] + 1e-3  # one frame with its own tip pose: kept as given
+    meta = TrialMeta("s", "novice", "free", 1, 100.0)
+    w = TrialWriter(tmp_path / "t.h5", meta, flush_interval_s=0.5)
+    for i in range(n):
+        w.append(i / 100.0, q[i], np.zeros(10), given if i == 123 else None)
+        if i == 400:
+            w.flush()
+    w.close()
+    t = load_trial(tmp_path / "t.h5")
+    want = np.stack([cp_from_js(q[i][None])[0] for i in range(n)])  # the per-frame route
+    want[123] = given
+    assert t.n_frames == n
+    assert np.array_equal(t.measured_cp, want)  # bit for bit
+
+
+def test_unwatched_session_records_the_same_trials_without_drawing_them(tmp_path):
+    from iras_drake.diagram.visualizer import local_meshcat
+    from iras_drake.experiments.session import SessionConfig, run_session
+
+    outs, pages = {}, {}
+    for draw in (True, False):
+        meshcat = local_meshcat()
+        cfg = SessionConfig(out=str(tmp_path / f"draw{int(draw)}"), trainee_skill=0.5, familiarisation=0,
+                            cycles=1, tests=0, evaluate_phases=("practice",), meshcat=True, report=False,
+                            max_trial_s=1.0)
+        res = run_session(cfg, meshcat=meshcat, progress=lambda m: None, draw_unrecorded=draw)
+        assert [c["phase"] for c in res.trials] == ["guided", "practice"]
+        pages[draw] = (tmp_path / f"draw{int(draw)}" / "replay.html").read_text()
+        outs[draw] = [c["file"] for c in res.trials]
+    # the replay animates the guided trial in both; the drawn practice only moved the scene's
+    # pose at the page's opening (its last frame): without it the page opens on the guided end
+    assert pages[True] != pages[False] and len(pages[False]) > 10000
+    for a, b in zip(outs[True], outs[False], strict=True):
+        with h5py.File(a) as fa, h5py.File(b) as fb:
+            fa_frames, fb_frames = fa["frames"][()], fb["frames"][()]
+        assert fa_frames.shape[0] > 40
+        assert np.array_equal(fa_frames, fb_frames, equal_nan=True)
