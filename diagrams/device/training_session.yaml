@@ -4,6 +4,8 @@
 # emulator with this file as its --scenario (the same plant, 500 Hz), then
 #   iras session --scenario diagrams/device/training_session.yaml
 # The key: key_file below, or $IRAS_DEVICE_KEY when it is empty. Trials run at the wall clock.
+# A person at a real trainer instead: hand.mode none, station.device.emulated_hand false and
+# patient.rendering force_control (docs/architecture.md, "A person at a trainer").
 # The training loop (thesis 1.2, 5, 6.1.2): one Diagram with both controllers behind a
 # phase switch (guided replay by computed torque; familiarisation, practice and tests in the
 # passive mode with force control), the online intention estimator choosing the subtask model of
