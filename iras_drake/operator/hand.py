@@ -90,37 +90,42 @@ def hand_forces(cfg: HandConfig, q, v, target_q=None):
     replaced by s). Scalar arithmetic: this runs in a 1 kHz callback, where numpy's per-call
     overhead on 3-vectors would cost ten times more.
     """
-    q = [float(x) for x in q]
-    v = [float(x) for x in v]
-    tq = None if target_q is None else [float(x) for x in target_q]
+    q = q.tolist() if isinstance(q, np.ndarray) else [float(x) for x in q]
+    v = v.tolist() if isinstance(v, np.ndarray) else [float(x) for x in v]
+    if target_q is None:
+        tq = None
+    else:
+        tq = target_q.tolist() if isinstance(target_q, np.ndarray) else [float(x) for x in target_q]
     off, k, d = cfg.handle_offset_m, cfg.stiffness, cfg.damping
     tau = [0.0] * 10
     wrench = [0.0] * 12
-    for a in (0, 5):
+    for a in (0, 5):  # unrolled over x y z: a list comprehension per arm costs about 1 us
         s1, c1, s2, c2 = math.sin(q[a]), math.cos(q[a]), math.sin(q[a + 1]), math.cos(q[a + 1])
-        z = (c1 * s2, -s1, c1 * c2)
-        dz1 = (-s1 * s2, -c1, -s1 * c2)
-        dz2 = (c1 * c2, 0.0, -c1 * s2)
+        z0, z1, z2 = c1 * s2, -s1, c1 * c2  # z^
+        d10, d11, d12 = -s1 * s2, -c1, -s1 * c2  # dz^/dq1
+        d20, d21, d22 = c1 * c2, 0.0, -c1 * s2  # dz^/dq2
         s = q[a + 3] - off
         v1, v2, v4 = v[a], v[a + 1], v[a + 3]
-        f = [-d * (s * (dz1[i] * v1 + dz2[i] * v2) + z[i] * v4) for i in range(3)]
+        f0 = -d * (s * (d10 * v1 + d20 * v2) + z0 * v4)
+        f1 = -d * (s * (d11 * v1 + d21 * v2) + z1 * v4)
+        f2 = -d * (s * (d12 * v1 + d22 * v2) + z2 * v4)
         t_roll = -cfg.roll_damping * v[a + 2]
         t_grasp = -cfg.grasp_damping * v[a + 4]
         if tq is not None:
             ts1, tc1 = math.sin(tq[a]), math.cos(tq[a])
             ts2, tc2 = math.sin(tq[a + 1]), math.cos(tq[a + 1])
             st = tq[a + 3] - off
-            zt = (tc1 * ts2, -ts1, tc1 * tc2)
-            for i in range(3):
-                f[i] += k * (st * zt[i] - s * z[i])
+            f0 += k * (st * (tc1 * ts2) - s * z0)
+            f1 += k * (st * -ts1 - s * z1)
+            f2 += k * (st * (tc1 * tc2) - s * z2)
             t_roll += cfg.roll_stiffness * (tq[a + 2] - q[a + 2])
             t_grasp += cfg.grasp_stiffness * (tq[a + 4] - q[a + 4])
-        tau[a] = s * (dz1[0] * f[0] + dz1[1] * f[1] + dz1[2] * f[2])
-        tau[a + 1] = s * (dz2[0] * f[0] + dz2[2] * f[2])
+        tau[a] = s * (d10 * f0 + d11 * f1 + d12 * f2)
+        tau[a + 1] = s * (d20 * f0 + d22 * f2)
         tau[a + 2] = t_roll
-        tau[a + 3] = z[0] * f[0] + z[1] * f[1] + z[2] * f[2]
+        tau[a + 3] = z0 * f0 + z1 * f1 + z2 * f2
         tau[a + 4] = t_grasp
         w = 6 * (a // 5)
         # world frame: R_WT = diag(1, -1, -1)
-        wrench[w : w + 6] = [f[0], -f[1], -f[2], z[0] * t_roll, -z[1] * t_roll, -z[2] * t_roll]
+        wrench[w : w + 6] = [f0, -f1, -f2, z0 * t_roll, -z1 * t_roll, -z2 * t_roll]
     return np.array(tau), np.array(wrench)

@@ -37,6 +37,7 @@ class SimulatedHand(LeafSystem):
         self.DeclareStateOutputPort("hand_wrench", self._wrench)
         self.DeclareStateOutputPort("presence", self._presence)
         self._ones2, self._zeros2 = np.ones(2), np.zeros(2)
+        self._pull_buf = np.ones(N_JOINTS + 1)  # scratch for the pull state: [target q, 1]
         self._zeros10, self._zeros12 = np.zeros(N_JOINTS), np.zeros(12)
 
     @property
@@ -58,7 +59,8 @@ class SimulatedHand(LeafSystem):
             discrete_state.get_mutable_vector(self._force).SetFromVector(self._zeros10)
             discrete_state.get_mutable_vector(self._wrench).SetFromVector(self._zeros12)
             discrete_state.get_mutable_vector(self._presence).SetFromVector(self._zeros2)
-            pull.SetFromVector(np.append(q, 1.0))
+            self._pull_buf[:N_JOINTS] = q
+            pull.SetFromVector(self._pull_buf)
             return
         if cfg.mode == "passive":
             tau, wrench = hand_forces(cfg, q, v)
@@ -74,4 +76,5 @@ class SimulatedHand(LeafSystem):
         discrete_state.get_mutable_vector(self._force).SetFromVector(tau)
         discrete_state.get_mutable_vector(self._wrench).SetFromVector(wrench)
         discrete_state.get_mutable_vector(self._presence).SetFromVector(self._ones2)
-        pull.SetFromVector(np.append(target, 1.0))
+        self._pull_buf[:N_JOINTS] = target
+        pull.SetFromVector(self._pull_buf)
