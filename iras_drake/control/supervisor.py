@@ -106,7 +106,9 @@ class SupervisorLaw:
         self.fault_speed = cfg.fault_speed_factor * self.max_velocity
         self._fast_v = np.minimum(self.max_velocity, self.fault_speed)
         self._neg_max_effort = -self.max_effort
-        self._ok, self._tmp = np.empty(N_JOINTS, bool), np.empty(N_JOINTS)  # the fast path's scratch
+        # the fast path's scratch (not state)
+        self._ok, self._tmp = np.empty(N_JOINTS, bool), np.empty(N_JOINTS)
+        self._w_lo, self._w_hi, self._wall, self._total = (np.empty(N_JOINTS) for _ in range(4))
         self.faults: list[str] = []
         self.reset()
 
@@ -251,13 +253,31 @@ class SupervisorLaw:
                 np.less_equal(q, self._wall_hi, out=ok)):
             total = c  # no wall near: the command alone
         else:  # inside a soft wall (e.g. the grasp resting closed): add its force, as the full law
-            wall = soft_wall(q, v, self.lower, self.upper, self.wall_width, self.wall_k, self.wall_c)
-            total = c + wall
+            wall = self._wall_into(q, v)
+            total = np.add(c, wall, out=self._total)
             flags[8] = float(some(np.not_equal(wall, 0.0, out=ok)))
         np.maximum(total, self._neg_max_effort, out=out)
         np.minimum(out, self.max_effort, out=out)
         flags[6] = float(some(np.not_equal(out, total, out=ok)))
         return True
+
+    def _wall_into(self, q, v) -> np.ndarray:
+        """:func:`soft_wall` of this law's walls into a scratch vector (returned; valid until the
+        next call): the same operations in the same order, so bit for bit its result."""
+        lo, hi, w, t, b = self._w_lo, self._w_hi, self._wall, self._tmp, self._ok
+        np.subtract(self._wall_lo, q, out=lo)  # (lower + width) - q
+        np.maximum(lo, 0.0, out=lo)
+        np.subtract(q, self._wall_hi, out=hi)  # q - (upper - width)
+        np.maximum(hi, 0.0, out=hi)
+        np.subtract(lo, hi, out=w)
+        np.multiply(self.wall_k, w, out=w)
+        for pen, clamp in ((lo, np.minimum), (hi, np.maximum)):  # damping into each wall only
+            clamp(v, 0.0, out=t)
+            np.logical_not(np.greater(pen, 0.0, out=b), out=b)
+            np.copyto(t, 0.0, where=b)  # np.where(pen > 0, clamp(v, 0), 0.0)
+            np.multiply(self.wall_c, t, out=t)
+            np.subtract(w, t, out=w)
+        return w
 
     def _step(self, command, q, v, presence, estop, bias, inertia) -> np.ndarray:
         fast = self._fast(command, q, v, presence, estop, bias)
