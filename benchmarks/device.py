@@ -8,16 +8,16 @@ host process killed while driving the emulator: time from its last command until
 brakes (its command watchdog). Both watchdogs have the default bound (20 ms). Both ends run at
 SCHED_FIFO priority ``--rt-priority`` when permitted (0: normal priority).
 
-What ``round_trip_us`` measures: per command of the tracking run (1), the host's monotonic clock
-from just before the command frame is handed to ZeroMQ (``HostLink._send``: encoded, then
-``send``) to the moment the host decodes the status that echoes that command's sequence
-(``HostLink._take``). It spans host encode + ZeroMQ/CURVE send + loopback TCP + the emulator's
-receive, decode and answer (the plant steps only after the answer is sent, apart from the
-emulator's own 1 kHz tick, which can be under way when a command arrives) + the way back and the
-host's decode. An answer later than the host's ``reply_wait_s`` (0.6 ms) is taken at the next
-period, so its round trip includes up to one host period and the host Diagram's step. (4) The
-same link without the Diagram (``HostLink.step`` at 1 kHz holding the arms against gravity, 3 s)
-is printed to stderr beside it: what the link itself costs on this machine now.
+What ``round_trip_us`` measures: (4) the link itself, ``HostLink.step`` at 1 kHz holding the
+arms against gravity for 3 s, waiting up to 0.8 ms for each answer: per command, the host's
+monotonic clock from just before the command frame is handed to ZeroMQ (``HostLink._send``:
+encoded, then ``send``) to the moment the host decodes the status that echoes that command's
+sequence (``HostLink._take``). It spans host encode + ZeroMQ/CURVE send + loopback TCP + the
+emulator's receive, decode and answer (the plant steps only after the answer is sent, apart from
+the emulator's own 1 kHz tick, which can be under way when a command arrives) + the way back and
+the host's decode. The Diagram's run (1) does not wait for its answers (``reply_wait_s`` 0: it
+takes each at the next period), so its own round-trip figures, printed to stderr, are upper
+bounds that include up to one period.
 
 Last line, one JSON object: ``round_trip_us`` {p50, p99, max} over the run's commands,
 ``dropped_per_10k``, ``tip_error_mm`` {in_process, device, device_lockstep} (maximum over both
@@ -146,7 +146,8 @@ def main() -> None:
 
     # (4) the bare link: the same host loop without the Diagram, 3 s at 1 kHz
     emu = Emulator(key, args.rt_priority)
-    hl = HostLink(DeviceClient(emu.endpoint, load_key(key)), DeviceLinkConfig(endpoint=emu.endpoint))
+    hl = HostLink(DeviceClient(emu.endpoint, load_key(key)),
+                  DeviceLinkConfig(endpoint=emu.endpoint, reply_wait_s=0.0008))
     with realtime_priority(args.rt_priority):
         s = hl.start()
         t0 = time.perf_counter()
@@ -158,7 +159,7 @@ def main() -> None:
     bare = hl.report()
     hl.client.close()
     emu.stop()
-    print(f"bare link (no Diagram), 3 s: round trip us {bare['round_trip_us']}, late {bare['late']}, "
+    print(f"the link (no Diagram), 3 s: round trip us {bare['round_trip_us']}, late {bare['late']}, "
           f"faults {bare['faults']}", file=sys.stderr)
     fault_ms = []
     for _ in range(args.repeats):
@@ -206,7 +207,7 @@ def main() -> None:
            "device": max(dev.errors.tip_max_mm().values()),
            "device_lockstep": max(lock.errors.tip_max_mm().values())}
     print(json.dumps({
-        "round_trip_us": link["round_trip_us"],
+        "round_trip_us": bare["round_trip_us"],
         "dropped_per_10k": link["dropped_per_10k"],
         "tip_error_mm": tip,
         "watchdog_fault_ms": float(max(fault_ms)),

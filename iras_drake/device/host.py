@@ -1,7 +1,8 @@
 """The host's side of the device protocol (pure Python + numpy): :class:`HostLink`.
 
-Per control period :meth:`HostLink.step` sends one command, waits a little for the status that
-answers it and checks every status that came: a frame that does not decode (another protocol
+Per control period :meth:`HostLink.step` sends one command, waits up to ``reply_wait_s`` for the
+status that answers it (default 0: no wait, the answer is taken at the next period) and checks
+every status that came: a frame that does not decode (another protocol
 version, NaN/inf, a value out of its documented range), a sequence that does not advance by one
 (out of sequence, or a gap: a lost status), a device-reported fault, or no good status within the
 watchdog bound (default 20 ms) latch a named :class:`HostFault`. From then on the host sends only
@@ -71,8 +72,11 @@ def fault_names(bits: int) -> list[str]:
 @dataclass
 class DeviceLinkConfig:
     """Host side of the link. ``status_bound_s``: the watchdog on status (s); ``reply_wait_s``:
-    how long a step waits for its answer (s); ``connect_timeout_s``: how long :meth:`HostLink.start`
-    waits for a first status; ``effort_limit``: per joint, sent with every command (N*m, N);
+    how long a step waits for its answer (s; 0: not at all, the answer is taken at the next period,
+    so the controllers read a state one period older but the host's period is its own work only:
+    at 1 kHz here a wait for a ~0.6 ms round trip left the host behind the wall clock);
+    ``connect_timeout_s``: how long :meth:`HostLink.start` waits for a first status;
+    ``effort_limit``: per joint, sent with every command (N*m, N);
     ``emulated_hand``: the simulated trainee's intent drives the emulator's stand-in hand through
     emulator inputs (``iras device-emulator --emulator-inputs`` only: a device refuses them);
     ``rt_priority``: the host runs a session's trials at this ``SCHED_FIFO`` priority (1-99) when
@@ -81,7 +85,7 @@ class DeviceLinkConfig:
     endpoint: str = "tcp://127.0.0.1:5600"
     key_file: str = ""
     status_bound_s: float = DEFAULT_BOUND_S
-    reply_wait_s: float = 0.0006
+    reply_wait_s: float = 0.0
     connect_timeout_s: float = 2.0
     period_s: float = 0.001
     effort_limit: float = 20.0
@@ -93,8 +97,12 @@ class DeviceLinkConfig:
         from iras_drake.device.transport import check_endpoint
 
         check_endpoint(self.endpoint)
-        for name in ("status_bound_s", "reply_wait_s", "connect_timeout_s", "period_s", "effort_limit"):
+        for name in ("status_bound_s", "connect_timeout_s", "period_s", "effort_limit"):
             check_positive(f"device.{name}", getattr(self, name))
+        if not (isinstance(self.reply_wait_s, int | float) and self.reply_wait_s >= 0):
+            from iras_drake.errors import ConfigError
+
+            raise ConfigError("must be >= 0 (s)", field="device.reply_wait_s", value=self.reply_wait_s)
         if not (isinstance(self.rt_priority, int) and 0 <= self.rt_priority <= 99):
             from iras_drake.errors import ConfigError
 
@@ -235,9 +243,10 @@ class HostLink:
         """One control period: command ``effort`` (10; N*m, N) -- ``HOLD`` once faulted --, wait
         up to ``reply_wait_s`` (a lockstep device: up to ``status_bound_s``) for its answer, take
         every status that came and check the watchdog. Returns the newest good status, or None
-        once faulted. An answer later than the wait counts as ``late`` and is taken at the next
-        period. ``hand``: the stand-in hand's ``(intent (20), tissue_jf (10))``, sent first as an
-        emulator input (only with ``emulated_hand``)."""
+        once faulted. An answer after the wait is taken at the next period; ``late`` counts the
+        commands still unanswered when the next one is sent. ``hand``: the stand-in hand's
+        ``(intent (20), tissue_jf (10))``, sent first as an emulator input (only with
+        ``emulated_hand``)."""
         if not self.started:
             self.start()
         if hand is not None and self.cfg.emulated_hand:
@@ -245,13 +254,14 @@ class HostLink:
             if np.all(np.isfinite(intent)) and np.all(np.isfinite(tissue)):  # else: keep the last
                 self._emulator(EmulatorInput(0, EmulatorOp.HAND, np.clip(intent, _INTENT_LO, _INTENT_HI),
                                              np.clip(tissue, -MAX_EFFORT, MAX_EFFORT)))  # in range
+        self._drain(0.0)  # what came since the last period
+        if self.seq in self._sent_ns:
+            self.stats.late += 1
         if self.ok and not np.all(np.isfinite(effort)):
             self._send(Mode.HOLD)
         else:
             self._send(Mode.EFFORT if self.ok else Mode.HOLD, effort)
         self._drain(self.cfg.status_bound_s if self.lockstep else self.cfg.reply_wait_s)
-        if self.seq in self._sent_ns:
-            self.stats.late += 1
         self.stats.steps += 1
         if self.ok and self.watchdog.late(self.clock()):
             self._latch(HostFault.STATUS_LATE, f"no good status for more than "
@@ -259,9 +269,10 @@ class HostLink:
         return self.last if self.ok else None
 
     def hold(self) -> None:
-        """Command the safe hold once (for shutting down)."""
+        """Command the safe hold once (for shutting down), and wait up to the watchdog bound for
+        its answer (the answers still in flight are taken, not counted as dropped)."""
         self._send(Mode.HOLD)
-        self._drain(self.cfg.reply_wait_s)
+        self._drain(self.cfg.status_bound_s)
 
     def report(self) -> dict:
         """Link figures and faults, JSON-ready (kept with the trial)."""

@@ -33,8 +33,9 @@ class LinkStats:
     """What the host measures on the link during a run (kept with the trial).
 
     ``round_trip_ns``: per answered command, the time from sending it to receiving the status
-    that echoes it; ``send_ns``: the host clock at each command (its spread against the nominal
-    period is the jitter); ``late``: answers that came after the host stopped waiting for them;
+    that echoes it, as the host took it (with ``reply_wait_s`` 0, at the next period: an upper
+    bound); ``send_ns``: the host clock at each command (its spread against the nominal period is
+    the jitter); ``late``: commands still unanswered when the next one was sent;
     ``overruns``: control periods the host started more than one period behind the wall clock.
     """
 

@@ -5,7 +5,8 @@ Input ``actuation`` (10; N*m, N). Outputs, as the simulated station gives them: 
 state to give), ``handle_wrench`` (12; N, N*m), ``presence`` (2), ``footswitch`` (1), ``estop``
 (1), plus ``device_ok`` (1) and ``device_fault`` (1: the :class:`~iras_drake.device.host.HostFault`
 bits). Every ``period_s``, half a period after the controllers' updates, a discrete update
-sends the actuation through :class:`~iras_drake.device.host.HostLink` and stores the answer;
+sends the actuation through :class:`~iras_drake.device.host.HostLink` and stores the newest
+status (the answer when it came within ``reply_wait_s``, else the previous command's);
 outputs are that discrete state (the loop is sampled, as on the discrete plant: no algebraic
 loop).
 
@@ -69,8 +70,9 @@ class DeviceStation(LeafSystem):
                           self.DeclareVectorInputPort("tissue_force", N_JOINTS))
         self.on_fault = None
         self._x = self.DeclareDiscreteState(self._faulted(np.zeros(_N)))
-        # half a period after the controllers: it sends the command they computed at t and its
-        # answer is the measured state they read at t + period (one period less delay than t + 0)
+        # half a period after the controllers: it sends the command they computed at t, and an
+        # answer within the wait is the measured state they read at t + period (one period less
+        # delay than at t + 0; without the wait, at t + 2 periods)
         self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.5 * self._period, self._update)
         self.DeclareInitializationDiscreteUpdateEvent(self._init)
         for name in ("state", "measured_state"):
