@@ -22,10 +22,10 @@ With ``DeviceConfig.lockstep`` (``iras device-emulator --lockstep``) the plant d
 wall clock: it steps exactly one period per accepted ``EFFORT`` command, right after answering it
 with the state that command acts from (so the host's controllers, one period later, read the state
 their previous effort acted from: the one-period delay of the in-process sampled loop), and the
-status carries ``DeviceFlags.LOCKSTEP``. The host then waits
-for each answer; a host that falls behind the wall clock (a loaded machine) slows the emulated
-world with it instead of leaving its efforts acting for longer, as in the lockstep mode of
-simulators used for hardware-in-the-loop tests. The command watchdog still runs on the wall clock.
+status carries ``DeviceFlags.LOCKSTEP``. The host then waits for each answer; a host that falls
+behind the wall clock (a loaded machine) slows the emulated world with it instead of leaving its
+efforts acting for longer, as in the lockstep mode of simulators used for hardware-in-the-loop
+tests. The command watchdog still runs on the wall clock.
 The default (free-running) is what a trainer does: its plant moves on whatever the host does.
 
 ``broken`` makes a deliberately non-conforming device (for the conformance command's own test):

@@ -9,9 +9,10 @@ watchdog bound (default 20 ms) latch a named :class:`HostFault`. From then on th
 ``HOLD`` and returns no status, so nothing downstream takes the device's values as good. A device
 that reports itself not homed is never sent ``EFFORT`` (fault ``not_homed``).
 
-A device whose status carries ``DeviceFlags.LOCKSTEP`` (``iras device-emulator --lockstep``) steps
-once per command and answers after the step: :meth:`HostLink.step` then waits for every answer
-(up to the watchdog bound), so the controllers always read the state their last command made.
+A device whose status carries ``DeviceFlags.LOCKSTEP`` (``iras device-emulator --lockstep``)
+answers each command with the state it acts from, then steps its plant one period with it:
+:meth:`HostLink.step` then waits for every answer (up to the watchdog bound), so no answer is
+taken a period late and the loop is the same whatever the host's pace.
 
 Against ``iras device-emulator --emulator-inputs`` only, :meth:`HostLink.step` also carries the
 stand-in hand's force (``emulated_hand``), and :meth:`HostLink.place` / :meth:`HostLink.panel`
