@@ -53,3 +53,33 @@ def test_unwatched_session_records_the_same_trials_without_drawing_them(tmp_path
             fa_frames, fb_frames = fa["frames"][()], fb["frames"][()]
         assert fa_frames.shape[0] > 40
         assert np.array_equal(fa_frames, fb_frames, equal_nan=True)
+
+
+def test_the_shipped_expert_models_are_a_fresh_fit_of_the_sessions_expert(tmp_path):
+    """The session's evaluation loads them instead of fitting; they must be what the fit gives
+    now (else ship them again: ``evaluation.pipeline.ship_builtin_expert``)."""
+    from iras_drake.evaluation.expert_model import ExpertModel, ExpertModelConfig
+    from iras_drake.evaluation.pipeline import FULL, NO_IDENTITY, feature_set_config
+    from iras_drake.evaluation.shipped import load_shipped
+    from iras_drake.experiments.session import SessionConfig, expert_trials
+    from iras_drake.recognition.hmm import _FIELDS
+    from iras_drake.threads import pinned
+
+    experts = expert_trials(SessionConfig(out=str(tmp_path)))
+    for fs in (FULL, NO_IDENTITY):
+        c = feature_set_config(ExpertModelConfig(), fs)
+        shipped = load_shipped(experts, c, fs)
+        assert shipped is not None, f"no shipped expert model for {fs}: ship_builtin_expert()"
+        with pinned():
+            fresh = ExpertModel.fit(experts, c)
+        assert list(shipped.models) == list(fresh.models)
+        for k, m in fresh.models.items():
+            s = shipped.models[k]
+            assert (s.name, s.n_frames_trained, s.converged, s.n_iter_run, s.cv_table) == (
+                m.name, m.n_frames_trained, m.converged, m.n_iter_run, m.cv_table)
+            assert np.array_equal(s.mean, m.mean) and np.array_equal(s.std, m.std)
+            for f in _FIELDS:
+                assert np.array_equal(getattr(s.params, f), getattr(m.params, f)), (fs, k, f)
+        assert shipped.config == fresh.config
+    # another expert set (one trial fewer) has no shipped model: it is fitted
+    assert load_shipped(experts[:-1], feature_set_config(ExpertModelConfig(), FULL), FULL) is None

@@ -219,20 +219,50 @@ def evaluate(
     feature_sets: tuple[str, ...] = (FULL, NO_IDENTITY),
     progress=_progress,
     seed: int = 0,
+    shipped: bool = False,
 ) -> Evaluation:
     """Train the expert HMMs, score every trainee trial, compute metrics and statistics.
 
     ``groups`` maps each trainee subject to a group label (e.g. ``"A"``/``"B"``); a trainee
     subject without a group, or a trainee trial by the expert's own subject, is an error. Every
-    fit and score runs with one BLAS thread (:func:`iras_drake.threads.pinned`).
+    fit and score runs with one BLAS thread (:func:`iras_drake.threads.pinned`). ``shipped``:
+    use the expert HMMs shipped for exactly these expert trials and settings where there are
+    some (:mod:`iras_drake.evaluation.shipped`; the same model as the fit), fit the others.
     """
     from iras_drake.threads import pinned
 
     with pinned():
-        return _evaluate(expert_trials, trainee_trials, groups, config, feature_sets, progress, seed)
+        return _evaluate(expert_trials, trainee_trials, groups, config, feature_sets, progress, seed, shipped)
 
 
-def _evaluate(expert_trials, trainee_trials, groups, config, feature_sets, progress, seed) -> Evaluation:
+def feature_set_config(config: ExpertModelConfig, feature_set: str) -> ExpertModelConfig:
+    """``config`` with the features of ``feature_set`` (``FULL`` or ``NO_IDENTITY``)."""
+    if feature_set not in (FULL, NO_IDENTITY):
+        raise ValueError(f"feature_sets: {feature_set!r} unknown; known: {[FULL, NO_IDENTITY]}")
+    fcfg = config.features if feature_set == FULL else config.features.without(IDENTITY_BEARING)
+    return ExpertModelConfig(**{**vars(config), "features": fcfg})
+
+
+def ship_builtin_expert(store=None) -> list:
+    """Fit and ship the built-in synthetic expert's HMMs (both feature sets, the default
+    configuration; :mod:`iras_drake.evaluation.shipped`): ``python -c "from
+    iras_drake.evaluation.pipeline import ship_builtin_expert; ship_builtin_expert()"`` after a
+    change to the generator, the features or the fit (about 10 s). Returns the files written."""
+    from iras_drake.data.synthetic import cohort
+    from iras_drake.evaluation.shipped import ship
+    from iras_drake.threads import pinned
+
+    trials = cohort("cholecystectomy_expert")
+    out = []
+    with pinned():
+        for fs in (FULL, NO_IDENTITY):
+            c = feature_set_config(ExpertModelConfig(), fs)
+            out.append(ship(trials, c, fs, ExpertModel.fit(trials, c), store))
+    return out
+
+
+def _evaluate(expert_trials, trainee_trials, groups, config, feature_sets, progress, seed,
+              shipped=False) -> Evaluation:
     """:func:`evaluate`'s body (its BLAS pinned)."""
     import time
 
@@ -256,13 +286,18 @@ def _evaluate(expert_trials, trainee_trials, groups, config, feature_sets, progr
     n_states: dict[str, dict[str, int]] = {}
     cv: dict[str, dict[str, dict[int, float]]] = {}
     for fs in feature_sets:
-        if fs not in (FULL, NO_IDENTITY):
-            raise ValueError(f"feature_sets: {fs!r} unknown; known: {[FULL, NO_IDENTITY]}")
-        fcfg = cfg.features if fs == FULL else cfg.features.without(IDENTITY_BEARING)
-        c = ExpertModelConfig(**{**vars(cfg), "features": fcfg})
+        c = feature_set_config(cfg, fs)
         t0 = time.perf_counter()
-        progress(f"{fs}: training the expert HMMs on {len(expert_trials)} trials of {experts}")
-        model = ExpertModel.fit(expert_trials, c, progress=lambda m, fs=fs: progress(f"{fs}: {m}"))
+        model = None
+        if shipped:
+            from iras_drake.evaluation.shipped import load_shipped
+
+            model = load_shipped(expert_trials, c, fs)
+            if model is not None:
+                progress(f"{fs}: the expert HMMs shipped for these {len(expert_trials)} trials of {experts}")
+        if model is None:
+            progress(f"{fs}: training the expert HMMs on {len(expert_trials)} trials of {experts}")
+            model = ExpertModel.fit(expert_trials, c, progress=lambda m, fs=fs: progress(f"{fs}: {m}"))
         timings[f"fit_{fs}"] = time.perf_counter() - t0
         t0 = time.perf_counter()
         rng = np.random.default_rng(seed)

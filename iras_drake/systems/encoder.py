@@ -22,7 +22,9 @@ class Encoders(LeafSystem):
         super().__init__()
         self._res = np.array(ENCODER_RESOLUTION) if quantisation else None
         self._in = self.DeclareVectorInputPort("state", 2 * N_JOINTS)
-        self.DeclareVectorOutputPort("measured_state", 2 * N_JOINTS, self._calc)
+        # a function of the input alone: not invalidated by a time step (fewer notifications)
+        self.DeclareVectorOutputPort("measured_state", 2 * N_JOINTS, self._calc,
+                                     prerequisites_of_calc={self._in.ticket()})
 
     def _calc(self, context, output: BasicVector) -> None:
         x = self._in.Eval(context)

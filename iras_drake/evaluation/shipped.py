@@ -1,0 +1,64 @@
+"""Expert HMMs fitted once and shipped in ``models/experts/`` (docs/architecture.md "Speed and
+rates"): the short session of ``iras demo`` scores its trainee against the built-in synthetic
+expert, whose HMMs (thesis 6.1.1, both feature sets) are the same in every run; fitting them again
+took about 15 % of the demo's CPU. A shipped file is used only when its name's fingerprint matches
+the expert trials' arrays, the model configuration, the feature set and the numpy and hmmlearn
+versions; anything else is fitted as before. ``tests/test_speed_demo.py`` checks that the shipped
+files equal a fresh fit, so a change to the fit or the generator has to ship them again
+(:func:`iras_drake.evaluation.pipeline.ship_builtin_expert`).
+"""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+
+import numpy as np
+
+from iras_drake.data.format import trial_arrays
+from iras_drake.evaluation.expert_model import SCHEMA, ExpertModel, ExpertModelConfig
+
+
+def store_dir() -> Path:
+    """``models/experts`` of the checkout."""
+    from iras_drake.conventions import models_dir
+
+    return models_dir() / "experts"
+
+
+def fingerprint(trials, config: ExpertModelConfig, feature_set: str) -> str:
+    """SHA-256 (hex) of what an expert model's fit depends on: every trial's arrays and identity,
+    the configuration (its ``repr``), the feature set and the numeric libraries' versions."""
+    import hmmlearn
+
+    h = hashlib.sha256()
+    versions = f"numpy {np.__version__}|hmmlearn {hmmlearn.__version__}"
+    h.update(f"{SCHEMA}|{feature_set}|{config!r}|{versions}".encode())
+    for t in trials:
+        h.update(f"|{t.meta.subject}|{t.meta.trial_number}|{t.meta.rate_hz!r}".encode())
+        for k, v in sorted(trial_arrays(t).items()):
+            a = np.ascontiguousarray(v)
+            h.update(f"|{k}|{a.dtype.str}|{a.shape}".encode())
+            h.update(a.tobytes())
+    return h.hexdigest()
+
+
+def shipped_path(trials, config: ExpertModelConfig, feature_set: str, store: Path | None = None) -> Path:
+    """Where the shipped model of these trials would be (it may not exist)."""
+    return (store or store_dir()) / f"{feature_set}-{fingerprint(trials, config, feature_set)[:24]}.npz"
+
+
+def load_shipped(trials, config: ExpertModelConfig, feature_set: str,
+                 store: Path | None = None) -> ExpertModel | None:
+    """The shipped expert model of exactly these trials and settings, or None."""
+    path = shipped_path(trials, config, feature_set, store)
+    return ExpertModel.load(path) if path.is_file() else None
+
+
+def ship(trials, config: ExpertModelConfig, feature_set: str, model: ExpertModel,
+         store: Path | None = None) -> Path:
+    """Write ``model`` (fitted on ``trials`` with ``config``) as the shipped model of that input."""
+    return model.save(shipped_path(trials, config, feature_set, store))
+
+
+__all__ = ["fingerprint", "load_shipped", "ship", "shipped_path", "store_dir"]
