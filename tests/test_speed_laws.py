@@ -41,3 +41,27 @@ def test_the_count_nonzero_tests_are_all_and_any():
         assert every(x) == bool(x.all())
         b = x > 0.5
         assert some(b) == bool(b.any()) and every(b) == bool(b.all())
+
+
+def test_friction_wired_to_zero_skips_its_force_input_with_the_same_torque():
+    from iras_drake.diagram import build_diagram
+    from iras_drake.scenario import Scenario
+    from iras_drake.systems.stribeck_friction import StribeckFriction
+
+    sc = Scenario(name="friction_zero_wiring")
+    sc.hand.mode = "none"
+    built = build_diagram(sc)
+    wired = built.diagram.GetSubsystemByName("friction")
+    assert wired._fdes_zero  # the 3.4.1 loop renders no haptic force: its f_des is the zero source
+    plain = StribeckFriction(wired.law)
+    rng = np.random.default_rng(4)
+    for _ in range(50):
+        x = np.concatenate([rng.uniform(-0.5, 0.5, 10), rng.normal(0.0, 0.05, 10)])
+        outs = []
+        for system in (wired, plain):
+            c = system.CreateDefaultContext()
+            system.GetInputPort("state").FixValue(c, x)
+            system.GetInputPort("haptic_force_desired").FixValue(c, np.zeros(10))
+            outs.append(system.get_output_port().Eval(c).copy())
+        assert _same_bits(outs[0], outs[1]) and np.count_nonzero(outs[0]) > 0
+        assert _same_bits(outs[0], wired.law.torque(x[10:], np.zeros(10)))

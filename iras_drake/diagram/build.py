@@ -524,8 +524,12 @@ def build_diagram(scenario: Scenario, meshcat=None, operator=None, player: bool 
 
     builder.Connect(wired.actuation if wired.actuation is not None else zero(N_JOINTS), station.actuation)
     if station.haptic_force_desired is not None:
-        builder.Connect(wired.haptic_force_desired if wired.haptic_force_desired is not None
-                        else zero(N_JOINTS), station.haptic_force_desired)
+        if wired.haptic_force_desired is not None:
+            builder.Connect(wired.haptic_force_desired, station.haptic_force_desired)
+        else:
+            builder.Connect(zero(N_JOINTS), station.haptic_force_desired)
+            if hasattr(station.friction, "haptic_force_is_zero"):  # eq 3.17's short form, no read
+                station.friction.haptic_force_is_zero()
     for port in (station.hand_force, station.tissue_force, station.hand_wrench):
         if port is not None and not builder.IsConnectedOrExported(port):
             builder.Connect(zero(port.size()), port)

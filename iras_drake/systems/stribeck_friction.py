@@ -24,6 +24,7 @@ class StribeckFriction(LeafSystem):
         self._law = law
         self._state = self.DeclareVectorInputPort("state", 2 * N_JOINTS)
         self._fdes = self.DeclareVectorInputPort("haptic_force_desired", N_JOINTS)
+        self._fdes_zero = False  # wiring, set before any context: see haptic_force_is_zero
         self.DeclareVectorOutputPort("friction_force", N_JOINTS, self._calc,
                                      prerequisites_of_calc={self.all_input_ports_ticket()})
 
@@ -32,6 +33,13 @@ class StribeckFriction(LeafSystem):
         """The friction law (eq 3.17 parameters and sign bands)."""
         return self._law
 
+    def haptic_force_is_zero(self) -> None:
+        """Note that ``haptic_force_desired`` is wired to a constant zero (call while building the
+        Diagram): the output then skips reading it at every step and takes eq 3.17's short form,
+        which is what a zero input gives anyway (bit for bit)."""
+        self._fdes_zero = True
+
     def _calc(self, context, output: BasicVector) -> None:
-        self._law.torque_into(self._state.Eval(context)[N_JOINTS:], self._fdes.Eval(context),
+        self._law.torque_into(self._state.Eval(context)[N_JOINTS:],
+                              None if self._fdes_zero else self._fdes.Eval(context),
                               output.get_mutable_value())
