@@ -70,8 +70,11 @@ def test_worker_killed_mid_run_loses_no_session(in_process, tmp_path):
             while time.monotonic() < deadline:
                 busy = {w: ks for w, ks in client.processing().items() if ks}
                 if busy:
-                    worker, keys = next(iter(busy.items()))
+                    worker = next(iter(busy))
                     time.sleep(0.3)  # let the session get under way (a session takes seconds)
+                    keys = client.processing().get(worker)  # what it runs now, not 0.3 s ago
+                    if not keys:
+                        continue
                     killed.update(pid=pids[worker], keys=[str(k) for k in keys])
                     os.kill(pids[worker], signal.SIGKILL)
                     return
