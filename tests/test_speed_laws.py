@@ -28,6 +28,13 @@ def test_the_fast_paths_soft_wall_is_soft_wall_bit_for_bit():
         want = soft_wall(q, v, law.lower, law.upper, law.wall_width, law.wall_k, law.wall_c)
         got = law._wall_into(q, v).copy()
         assert _same_bits(got, want)
+        # both are the wall law written out plainly (k p - c v into the wall), bit for bit
+        lo_pen = np.maximum(law.lower + law.wall_width - q, 0.0)
+        hi_pen = np.maximum(q - (law.upper - law.wall_width), 0.0)
+        plain = law.wall_k * (lo_pen - hi_pen)
+        plain = plain - law.wall_c * np.where(lo_pen > 0, np.minimum(v, 0.0), 0.0)
+        plain = plain - law.wall_c * np.where(hi_pen > 0, np.maximum(v, 0.0), 0.0)
+        assert _same_bits(want, plain)
         hits += int(np.count_nonzero(want))
     assert hits > 1000  # the walls did act
 

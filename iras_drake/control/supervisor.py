@@ -67,12 +67,28 @@ def soft_wall(q, v, lower, upper, width, stiffness, damping) -> np.ndarray:
     ``p`` is the penetration past ``limit -/+ width``; damping acts only on motion into the wall.
     """
     q, v = np.asarray(q, float), np.asarray(v, float)
-    lo_pen = np.maximum(lower + width - q, 0.0)
-    hi_pen = np.maximum(q - (upper - width), 0.0)
-    f = stiffness * (lo_pen - hi_pen)
-    f = f - damping * np.where(lo_pen > 0, np.minimum(v, 0.0), 0.0)
-    f = f - damping * np.where(hi_pen > 0, np.maximum(v, 0.0), 0.0)
-    return f
+    scratch = [np.empty(q.shape) for _ in range(4)]
+    return soft_wall_into(q, v, lower + width, upper - width, stiffness, damping, *scratch,
+                          np.empty(q.shape, bool))
+
+
+def soft_wall_into(q, v, wall_lo, wall_hi, stiffness, damping, out, lo, hi, t, b) -> np.ndarray:
+    """:func:`soft_wall` with the walls' inner edges ``wall_lo = lower + width`` and ``wall_hi =
+    upper - width``, written into ``out`` (returned) with scratch vectors ``lo``, ``hi``, ``t``
+    (float) and ``b`` (bool), all of ``q``'s shape: no allocation (the supervisor's fast path)."""
+    np.subtract(wall_lo, q, out=lo)  # penetration past lower + width
+    np.maximum(lo, 0.0, out=lo)
+    np.subtract(q, wall_hi, out=hi)  # penetration past upper - width
+    np.maximum(hi, 0.0, out=hi)
+    np.subtract(lo, hi, out=out)
+    np.multiply(stiffness, out, out=out)
+    for pen, clamp in ((lo, np.minimum), (hi, np.maximum)):  # damping on motion into each wall only
+        clamp(v, 0.0, out=t)
+        np.logical_not(np.greater(pen, 0.0, out=b), out=b)
+        np.copyto(t, 0.0, where=b)
+        np.multiply(damping, t, out=t)
+        np.subtract(out, t, out=out)
+    return out
 
 
 class SupervisorLaw:
@@ -263,21 +279,9 @@ class SupervisorLaw:
 
     def _wall_into(self, q, v) -> np.ndarray:
         """:func:`soft_wall` of this law's walls into a scratch vector (returned; valid until the
-        next call): the same operations in the same order, so bit for bit its result."""
-        lo, hi, w, t, b = self._w_lo, self._w_hi, self._wall, self._tmp, self._ok
-        np.subtract(self._wall_lo, q, out=lo)  # (lower + width) - q
-        np.maximum(lo, 0.0, out=lo)
-        np.subtract(q, self._wall_hi, out=hi)  # q - (upper - width)
-        np.maximum(hi, 0.0, out=hi)
-        np.subtract(lo, hi, out=w)
-        np.multiply(self.wall_k, w, out=w)
-        for pen, clamp in ((lo, np.minimum), (hi, np.maximum)):  # damping into each wall only
-            clamp(v, 0.0, out=t)
-            np.logical_not(np.greater(pen, 0.0, out=b), out=b)
-            np.copyto(t, 0.0, where=b)  # np.where(pen > 0, clamp(v, 0), 0.0)
-            np.multiply(self.wall_c, t, out=t)
-            np.subtract(w, t, out=w)
-        return w
+        next call)."""
+        return soft_wall_into(q, v, self._wall_lo, self._wall_hi, self.wall_k, self.wall_c, self._wall,
+                              self._w_lo, self._w_hi, self._tmp, self._ok)
 
     def _step(self, command, q, v, presence, estop, bias, inertia) -> np.ndarray:
         fast = self._fast(command, q, v, presence, estop, bias)

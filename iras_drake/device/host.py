@@ -262,7 +262,9 @@ class HostLink:
             self._send(Mode.HOLD)
         else:
             self._send(Mode.EFFORT if self.ok else Mode.HOLD, effort)
-        self._drain(self.cfg.status_bound_s if self.lockstep else self.cfg.reply_wait_s)
+        wait = self.cfg.status_bound_s if self.lockstep else self.cfg.reply_wait_s
+        if wait > 0:  # (no wait: the answer cannot be back yet; the next step takes it)
+            self._drain(wait)
         self.stats.steps += 1
         if self.ok and self.watchdog.late(self.clock()):
             self._latch(HostFault.STATUS_LATE, f"no good status for more than "
