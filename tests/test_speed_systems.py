@@ -269,3 +269,28 @@ def test_the_trial_player_s_compiled_path_is_drake_s_piecewise_polynomial_bit_fo
             player._calc_intent(ctx, out)
             want = np.r_[plan.intent.value(s)[:, 0], vel.value(s)[:, 0]]
             assert np.array_equal(out.get_value().view(np.int64), want.view(np.int64)), s
+
+
+def test_the_trial_player_s_signals_are_drake_s_held_values_bit_for_bit():
+    """The signals (labels, tools, footswitch) of a plan, held from each frame on and read by
+    the compiled call a block of segments at a time, equal Drake's ``value`` of the held
+    trajectory at every frame, between frames and beyond both ends, unknown labels included."""
+    from pydrake.systems.framework import BasicVector
+
+    from iras_drake.systems.trial_player import SIGNALS, TrialPlan, TrialPlayer
+
+    rng = np.random.default_rng(22)
+    n = 700  # more than five blocks
+    t = np.cumsum(rng.uniform(0.005, 0.05, n))
+    q = np.zeros((n, N_JOINTS))
+    plan = TrialPlan.of(t, q, tools=rng.integers(0, 5, (n, 2)), footswitch=rng.integers(0, 2, n),
+                        subtask=rng.integers(-1, 4, n), primitive=rng.integers(-1, 9, (n, 2)))
+    player = TrialPlayer(plan)
+    ctx = player.CreateDefaultContext()
+    out = BasicVector(len(SIGNALS))
+    times = np.r_[t, np.sort(rng.uniform(t[0] - 1.0, t[-1] + 2.0, 3000)), rng.uniform(t[0] - 1.0, t[-1] + 2.0, 100)]
+    for s in times:
+        ctx.SetTime(float(s))
+        player._calc_signals(ctx, out)
+        want = plan.signals.value(s)[:, 0]
+        assert np.array_equal(out.get_value().view(np.int64), want.view(np.int64)), s

@@ -27,20 +27,19 @@ class IntentAwareCue(LeafSystem):
         self._radii = axis_radii() if radii is None else np.asarray(radii, float)
         self._state = self.DeclareVectorInputPort("measured_state", 2 * N_JOINTS)
         self._post = self.DeclareVectorInputPort("subtask_posterior", law.n_subtasks)
-        self._x = self.DeclareDiscreteState(N_JOINTS + 6 + 1 + 2)
+        # one discrete group per output, read by Drake without a Python call (the force chain
+        # reads haptic_force_desired every plant step)
+        self._f_axis = self.DeclareDiscreteState(N_JOINTS)
+        self._cue = self.DeclareDiscreteState(6)
+        self._active = self.DeclareDiscreteState(1)
+        self._dev = self.DeclareDiscreteState(2)
         law.reset()
         self._law_state = self.DeclareDiscreteState(law.get_state())
         self.DeclarePeriodicDiscreteUpdateEvent(law.config.period_s, 0.0, self._update)
-        dep = {self.xd_ticket()}
-
-        def out(lo, hi):
-            return lambda c, o: o.SetFromVector(c.get_discrete_state(self._x).get_value()[lo:hi])
-
-        n = N_JOINTS
-        self.DeclareVectorOutputPort("haptic_force_desired", n, out(0, n), prerequisites_of_calc=dep)
-        self.DeclareVectorOutputPort("cue_force", 6, out(n, n + 6), prerequisites_of_calc=dep)
-        self.DeclareVectorOutputPort("active_subtask", 1, out(n + 6, n + 7), prerequisites_of_calc=dep)
-        self.DeclareVectorOutputPort("deviation", 2, out(n + 7, n + 9), prerequisites_of_calc=dep)
+        self.DeclareStateOutputPort("haptic_force_desired", self._f_axis)
+        self.DeclareStateOutputPort("cue_force", self._cue)
+        self.DeclareStateOutputPort("active_subtask", self._active)
+        self.DeclareStateOutputPort("deviation", self._dev)
 
     @property
     def law(self) -> IntentAwareCueLaw:
@@ -54,7 +53,8 @@ class IntentAwareCue(LeafSystem):
         law = self._law
         law.set_state(context.get_discrete_state(self._law_state).get_value())
         f = law.step(context.get_time(), tip_position_world(q), self._post.Eval(context))
-        f_axis = cartesian_to_joint(q, f) / self._radii
-        discrete_state.get_mutable_vector(self._x).SetFromVector(
-            np.concatenate([f_axis, f.ravel(), [law.active], law.deviation]))
+        discrete_state.get_mutable_vector(self._f_axis).SetFromVector(cartesian_to_joint(q, f) / self._radii)
+        discrete_state.get_mutable_vector(self._cue).SetFromVector(f.ravel())
+        discrete_state.get_mutable_vector(self._active).SetAtIndex(0, law.active)
+        discrete_state.get_mutable_vector(self._dev).SetFromVector(law.deviation)
         discrete_state.get_mutable_vector(self._law_state).SetFromVector(law.get_state())

@@ -107,26 +107,34 @@ class TrialPlayer(LeafSystem):
         c = context.get_abstract_parameter(int(self._plan)).get_value()
         t = context.get_time()
         # the path and its derivative as Drake evaluates them, in one compiled call
-        piecewise_value_into(*c.intent_arrays(t), t, output.get_mutable_value())
+        piecewise_value_into(*c.intent.arrays(t), t, output.get_mutable_value())
 
     def _calc_signals(self, context, output) -> None:
         c = context.get_abstract_parameter(int(self._plan)).get_value()
-        output.SetFromVector(c.plan.signals.value(context.get_time())[:, 0])
+        t = context.get_time()
+        piecewise_value_into(*c.signals.arrays(t), t, output.get_mutable_value())
 
 
-def as_arrays(*paths: PiecewisePolynomial, segments: range | None = None
-              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def as_arrays(*paths: PiecewisePolynomial, segments: range | None = None,
+              breaks: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Column-vector piecewise polynomials on the same breaks as ``(breaks, coefficients,
     degree)`` for :func:`~iras_drake.trainer.trajectory.piecewise_value_into`, their rows
     stacked in order: breaks (S + 1,), coefficients (S, R, K) in ascending powers, degree (S, R);
-    ``segments``: only these (consecutive) segments (default: all)."""
-    breaks = np.asarray(paths[0].get_segment_times(), float)
-    for p in paths[1:]:
-        if not np.array_equal(np.asarray(p.get_segment_times(), float), breaks):
-            raise ValueError("as_arrays: the paths' breaks differ")
+    ``segments``: only these (consecutive) segments (default: all); ``breaks``: the paths' breaks
+    when the caller has them already (they are then not read out of Drake, nor compared)."""
+    if breaks is None:
+        breaks = np.asarray(paths[0].get_segment_times(), float)
+        for p in paths[1:]:
+            if not np.array_equal(np.asarray(p.get_segment_times(), float), breaks):
+                raise ValueError("as_arrays: the paths' breaks differ")
     segments = range(paths[0].get_number_of_segments()) if segments is None else segments
-    rows = [[p.getPolynomialMatrix(i)[r, 0].GetCoefficients() for p in paths for r in range(p.rows())]
-            for i in segments]
+    rows = []
+    for i in segments:  # one polynomial matrix per path and segment (each read costs a Drake call)
+        seg = []
+        for p in paths:
+            m = p.getPolynomialMatrix(i)
+            seg.extend(m[r, 0].GetCoefficients() for r in range(m.shape[0]))
+        rows.append(seg)
     k = max(len(c) for seg in rows for c in seg)
     coefficients = np.zeros((len(rows), len(rows[0]), k))
     degree = np.zeros((len(rows), len(rows[0])), dtype=np.int64)
@@ -137,32 +145,42 @@ def as_arrays(*paths: PiecewisePolynomial, segments: range | None = None
     return breaks[segments.start:segments.stop + 1], coefficients, degree
 
 
-class _Compiled:
-    """A plan with its velocity path precomputed, and both as arrays for the per-step output, a
-    block of :data:`BLOCK` segments at a time (what the context holds; the arrays are a pure
-    cache of the plan: a trial's plan has thousands of segments, about 0.15 ms each to read out of
-    Drake, and a trial cut short needs a few of them)."""
+class _Blocks:
+    """:func:`as_arrays` of piecewise polynomials on one set of breaks, read out of Drake a block of
+    :data:`BLOCK` segments at a time, as the time reaches them (a trial's plan has thousands of
+    segments, each read a Drake call per path, and a trial cut short needs a few of them)."""
 
     BLOCK = 128
 
-    def __init__(self, plan: TrialPlan) -> None:
-        self.plan = plan
-        self.velocity = plan.intent.derivative(1)
-        self._breaks = np.asarray(plan.intent.get_segment_times(), float)
-        self._n = plan.intent.get_number_of_segments()
+    def __init__(self, *paths: PiecewisePolynomial) -> None:
+        self._paths = paths
+        self._breaks = np.asarray(paths[0].get_segment_times(), float)
+        self._n = paths[0].get_number_of_segments()
         self._lo = self._hi = 0.0  # the cached block covers [lo, hi), +-inf at the ends
         self._arrays: tuple | None = None
 
-    def intent_arrays(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``as_arrays`` of path and velocity for the block of segments that holds time ``t`` (s)."""
+    def arrays(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``as_arrays`` of the paths for the block of segments that holds time ``t`` (s)."""
         if self._arrays is None or not (self._lo <= t < self._hi):
             i = min(max(int(np.searchsorted(self._breaks, t, side="right")) - 1, 0), self._n - 1)
             start = (i // self.BLOCK) * self.BLOCK
             stop = min(start + self.BLOCK, self._n)
-            self._arrays = as_arrays(self.plan.intent, self.velocity, segments=range(start, stop))
+            self._arrays = as_arrays(*self._paths, segments=range(start, stop), breaks=self._breaks)
             self._lo = -np.inf if start == 0 else float(self._breaks[start])
             self._hi = np.inf if stop == self._n else float(self._breaks[stop])
         return self._arrays
+
+
+class _Compiled:
+    """A plan with its velocity path precomputed, and the arrays of its intent (path and velocity)
+    and of its signals for the per-step outputs (what the context holds; the arrays are a pure
+    cache of the plan, read as the trial reaches them: :class:`_Blocks`)."""
+
+    def __init__(self, plan: TrialPlan) -> None:
+        self.plan = plan
+        self.velocity = plan.intent.derivative(1)
+        self.intent = _Blocks(plan.intent, self.velocity)
+        self.signals = _Blocks(plan.signals)
 
     def __copy__(self):  # contexts are cloned; the plan itself is immutable
         return self
