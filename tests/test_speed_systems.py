@@ -288,7 +288,8 @@ def test_the_trial_player_s_signals_are_drake_s_held_values_bit_for_bit():
     player = TrialPlayer(plan)
     ctx = player.CreateDefaultContext()
     out = BasicVector(len(SIGNALS))
-    times = np.r_[t, np.sort(rng.uniform(t[0] - 1.0, t[-1] + 2.0, 3000)), rng.uniform(t[0] - 1.0, t[-1] + 2.0, 100)]
+    lo, hi = t[0] - 1.0, t[-1] + 2.0
+    times = np.r_[t, np.sort(rng.uniform(lo, hi, 3000)), rng.uniform(lo, hi, 100)]  # in order, then jumping
     for s in times:
         ctx.SetTime(float(s))
         player._calc_signals(ctx, out)
