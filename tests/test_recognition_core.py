@@ -117,3 +117,20 @@ def test_bank_refuses_mismatched_dimension():
     bank = HmmBank([HmmParams.from_hmmlearn(_known_gaussian_hmm())])
     with pytest.raises(ValueError, match="dimension 5 does not match the model's 4"):
         bank.log_emission(np.zeros((10, 5)))
+
+
+def test_the_online_estimator_s_one_frame_features_equal_the_batch_features():
+    """The per-frame position features (one compiled call after numpy's sines and cosines) equal
+    :func:`position_features_from_joints` of that frame, value for value, over random poses, at
+    zero angles and across the joints' whole range."""
+    from iras_drake.recognition.features import position_features_from_joints, position_features_one
+
+    rng = np.random.default_rng(7)
+    organ = np.array([0.01, -0.02, -0.15])
+    q = rng.uniform(-1.5, 1.5, (4000, 10))
+    q[:, [3, 8]] = rng.uniform(0.02, 0.3, (4000, 2))
+    q[::50, rng.integers(0, 10)] = 0.0
+    q[1::50] = 0.0
+    for frame in q:
+        want = position_features_from_joints(frame[None], organ)[0]
+        assert np.array_equal(position_features_one(frame, organ), want), frame

@@ -21,7 +21,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from iras_drake.trainer.kinematics import quaternion_axes
+from iras_drake.conventions import N_JOINTS
+from iras_drake.jit import kernel
+from iras_drake.trainer.kinematics import TROCARS_WORLD, quaternion_axes
 
 #: Names of the ``p`` features of one arm, in order.
 POSITION_FEATURES: tuple[str, ...] = (
@@ -69,6 +71,48 @@ def position_features_from_joints(q10: np.ndarray, organ_point: np.ndarray) -> n
     t = tip_pose_world(q10)  # (N, 2, 4, 4)
     grasp = q10[:, [4, 9]]
     return position_features(t[..., :3, 3], t[..., :3, 0], t[..., :3, 2], grasp, organ_point)
+
+
+#: Joint indices (project order) of the three angles each arm's orientation needs.
+_ANGLES = np.array([0, 1, 2, 5, 6, 7])
+
+
+def position_features_one(q10: np.ndarray, organ_point: np.ndarray, out: np.ndarray | None = None
+                          ) -> np.ndarray:
+    """:func:`position_features_from_joints` of one frame ``q10`` (10,): ``(2, 10)``, into ``out``
+    if given. The online estimator's per-frame form: numpy's sines and cosines of the six angles
+    (the batch form's own), then eq 3.1 and the world frame of every trocar in one compiled call
+    with the batch form's operations in its order (equal to it, ``tests/test_recognition_core.py``)."""
+    q = np.asarray(q10, dtype=float).reshape(N_JOINTS)
+    a = q[_ANGLES]
+    out = np.empty((2, N_P)) if out is None else out
+    _position_features_kernel(q, np.sin(a), np.cos(a), TROCARS_WORLD, np.asarray(organ_point, float), out)
+    return out
+
+
+@kernel
+def _position_features_kernel(q, s, c, trocars, organ, out) -> None:
+    """Per arm: tip ``E`` and orientation ``R`` of eq 3.1 (as :func:`~iras_drake.trainer.kinematics.
+    rotation` and ``tip_position`` compute them), in the world frame ``R_WT = diag(1, -1, -1)``
+    (its products with 1, -1 and 0 are exact), relative to ``organ``; then ``z^``, ``x^``, grasp."""
+    for arm in range(2):
+        j = 5 * arm
+        s1, s2, s3 = s[3 * arm], s[3 * arm + 1], s[3 * arm + 2]
+        c1, c2, c3 = c[3 * arm], c[3 * arm + 1], c[3 * arm + 2]
+        q4 = q[j + 3]
+        e0 = q4 * c1 * s2
+        e1 = -q4 * s1
+        e2 = q4 * c1 * c2
+        out[arm, 0] = (e0 + trocars[arm, 0]) - organ[0]
+        out[arm, 1] = (-e1 + trocars[arm, 1]) - organ[1]
+        out[arm, 2] = (-e2 + trocars[arm, 2]) - organ[2]
+        out[arm, 3] = c1 * s2
+        out[arm, 4] = s1  # -R_TE[1, 2] = -(-s1)
+        out[arm, 5] = -(c1 * c2)
+        out[arm, 6] = s1 * s2 * s3 + c2 * c3
+        out[arm, 7] = -(c1 * s3)
+        out[arm, 8] = -(s1 * c2 * s3 - s2 * c3)
+        out[arm, 9] = q[j + 4]
 
 
 def spatial_features(p: np.ndarray, rate_hz: float) -> np.ndarray:

@@ -182,7 +182,7 @@ class OnlineEstimator:
         if not np.all(np.isfinite(q10)):
             self.fault = True
             return
-        self.step_pose(F.position_features_from_joints(q10[None], self.organ_point)[0])
+        self.step_pose(F.position_features_one(q10, self.organ_point))  # the batch form's numbers, one frame
 
     def step_pose(self, p: np.ndarray) -> None:
         """One frame from the position features ``(2, 10)`` of both arms (eq 5.4's p)."""

@@ -131,6 +131,11 @@ def trocar_position(arm: str) -> np.ndarray:
     return np.asarray(TROCAR_POSITIONS[arm], dtype=float)
 
 
+#: Trocar positions of the arms in the world frame (2, 3; m), in ``ARMS`` order (read only).
+TROCARS_WORLD = np.array([TROCAR_POSITIONS[arm] for arm in ARMS], float)
+TROCARS_WORLD.setflags(write=False)
+
+
 def tip_position_world(q10) -> np.ndarray:
     """Tip positions of both arms in the world frame, m: ``q10[..., 10] -> [..., 2, 3]``."""
     q10 = np.asarray(q10, dtype=float)
