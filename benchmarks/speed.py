@@ -22,7 +22,9 @@ this run beside their baselines:
   20 kHz, the computed-torque model terms and the supervisor at 1 kHz).
 * ``rtf_full_loop``: the training loop (``diagrams/training_session.yaml``, shipped models) in
   the practice phase at its session rate.
-* ``demo_cpu_s``: ``iras demo --no-serve`` as a subprocess, user + system CPU seconds.
+* ``demo_cpu_s``: ``iras demo --no-serve`` as a subprocess, user + system CPU seconds (the
+  compiled kernels loaded from their cache; the same with an empty cache, as a fresh checkout's
+  first run compiles them, is printed to stderr).
 * ``meanshift_vs_sklearn_same_seeds`` / ``_bin_seeding`` and ``meanshift_modes``; ``gmr_means_vs_
   gmr_predict``: see ``benchmarks/learning.py`` (same functions, same data).
 * ``estimator_vs_numpy_rescoring`` / ``estimator_vs_hmmlearn``: see ``benchmarks/recognition.py``,
@@ -107,12 +109,17 @@ def rtf_training_loop(trial_s: float) -> float:
     return float(run_trial(built, "practice", plan, path, meta, None, lambda m: None, trial_s)["rtf"])
 
 
-def demo_cpu_seconds() -> float | None:
-    """CPU seconds (user + system, the process and its children) of ``iras demo --no-serve``."""
+def demo_cpu_seconds(cold_kernels: bool = False) -> float | None:
+    """CPU seconds (user + system, the process and its children) of ``iras demo --no-serve``;
+    ``cold_kernels``: with an empty kernel cache (``NUMBA_CACHE_DIR``), as on a fresh checkout,
+    whose first run compiles every compiled kernel once."""
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     out = tempfile.mkdtemp(prefix="iras-speed-demo-")
+    env = dict(os.environ)
+    if cold_kernels:
+        env["NUMBA_CACHE_DIR"] = tempfile.mkdtemp(prefix="iras-speed-kernels-")
     proc = subprocess.run([sys.executable, "-m", "iras_drake.cli", "demo", "--no-serve", "--out", out],
-                          stdin=subprocess.DEVNULL, capture_output=True, text=True)
+                          stdin=subprocess.DEVNULL, capture_output=True, text=True, env=env)
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     if proc.returncode != 0:
         print(proc.stderr[-3000:], file=sys.stderr)
@@ -225,6 +232,8 @@ def main() -> None:
     if not args.no_demo:
         _log("iras demo --no-serve")
         demo = demo_cpu_seconds()
+        _log(f"iras demo --no-serve: {demo} CPU s; again with an empty kernel cache (a fresh checkout)")
+        _log(f"iras demo --no-serve with an empty kernel cache: {demo_cpu_seconds(cold_kernels=True)} CPU s")
     cohort = None
     if not args.no_cohort:
         _log("cohorts on Dask")
