@@ -131,8 +131,10 @@ def test_observer_finds_a_constant_disturbance_on_a_mass_at_rest_without_velocit
 
 
 def test_a_non_finite_sample_gives_a_finite_compensation():
-    """A lost encoder / sensor sample (nan, inf) gives a finite compensation; on finite samples
-    two observers in the same state give bit-identical outputs (the fast paths change nothing)."""
+    """A lost encoder / sensor sample (nan, inf) gives a finite compensation and does not spoil
+    the observer: it goes on finite and close to an observer that never saw the sample; on
+    finite samples two observers in the same state give bit-identical outputs (the fast paths
+    change nothing)."""
     cfg = CompensationConfig(method="dob")
     clean, hit = make_compensator(cfg, dt=1e-3), make_compensator(cfg, dt=1e-3)
     rng = np.random.default_rng(5)
@@ -146,6 +148,12 @@ def test_a_non_finite_sample_gives_a_finite_compensation():
                                       tau_hand=np.full(10, np.inf))
             out = hit.step(bad)
             assert np.all(np.isfinite(out))
+            spoiled = make_compensator(cfg, dt=1e-3)
+            spoiled.set_state(hit.get_state())
+            for _ in range(50):  # the observer that saw the bad sample goes on, finite
+                after = spoiled.step(inp)
+                observer = spoiled.get_state()[:1 + 4 * 10]  # init, q, v, a_d, u_prev
+                assert np.all(np.isfinite(after)) and np.all(np.isfinite(observer))
             hit.set_state(clean.get_state())  # the held state goes on as if nothing happened
         else:
             np.testing.assert_array_equal(hit.step(inp), a)

@@ -128,7 +128,7 @@ def test_each_compensators_step_into_is_its_step_bit_for_bit(name, monkeypatch):
         if k % 211 == 7:
             inp["tau_hand"] = None
         if k % 20 == 10:
-            x = np.zeros(n)  # restarted (an infinite force sample spoils the observer until then)
+            x = np.zeros(n)  # restarted now and then
         spoiled += not all(np.isfinite(a).all() for a in inp.values() if a is not None)
         plain.set_state(x)
         want_f = plain.step(CompensatorInputs(**inp))

@@ -131,8 +131,10 @@ class FrictionCompensator:
 
 
 def _finite(x: np.ndarray) -> np.ndarray:
-    """``np.nan_to_num(x)`` (nan -> 0, inf -> the largest float), without its cost when all finite."""
-    return x if all_finite(x) else np.nan_to_num(x)
+    """``x`` with its non-finite values at 0 (a lost sample is left out, as if it had read 0: the
+    largest float that ``np.nan_to_num`` puts for inf would drive a filter or the observer to
+    overflow and stay NaN), without a copy when all are finite."""
+    return x if all_finite(x) else np.where(np.isfinite(x), x, 0.0)
 
 
 # --- the fast paths' compiled kernels (iras_drake/jit.py): each is the numpy form's operations
