@@ -295,3 +295,24 @@ def test_the_trial_player_s_signals_are_drake_s_held_values_bit_for_bit():
         player._calc_signals(ctx, out)
         want = plan.signals.value(s)[:, 0]
         assert np.array_equal(out.get_value().view(np.int64), want.view(np.int64)), s
+
+
+def test_a_trial_plan_of_the_wrong_shape_is_refused_before_it_is_played():
+    """The compiled outputs read ten path rows and six signal rows: a plan with other rows is a
+    ConfigError naming the field, when it is set, not memory read past its arrays."""
+    import pytest
+    from pydrake.trajectories import PiecewisePolynomial
+
+    from iras_drake.errors import ConfigError
+    from iras_drake.systems.trial_player import TrialPlan, TrialPlayer
+
+    good = TrialPlan.still(np.zeros(N_JOINTS))
+    player = TrialPlayer(good)
+    ctx = player.CreateDefaultContext()
+    short = PiecewisePolynomial.FirstOrderHold([0.0, 1.0], np.zeros((4, 2)))
+    with pytest.raises(ConfigError, match="TrialPlan.intent"):
+        player.set_plan(ctx, TrialPlan(short, good.signals))
+    with pytest.raises(ConfigError, match="TrialPlan.signals"):
+        player.set_plan(ctx, TrialPlan(good.intent, short))
+    with pytest.raises(ConfigError, match="TrialPlan.intent"):
+        TrialPlayer(TrialPlan(short, good.signals))

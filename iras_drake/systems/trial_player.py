@@ -20,6 +20,7 @@ from pydrake.systems.framework import BasicVector
 from pydrake.trajectories import PiecewisePolynomial
 
 from iras_drake.conventions import N_JOINTS
+from iras_drake.errors import ConfigError
 from iras_drake.systems.base import LeafSystem
 from iras_drake.trainer.trajectory import piecewise_value_into
 
@@ -177,6 +178,11 @@ class _Compiled:
     cache of the plan, read as the trial reaches them: :class:`_Blocks`)."""
 
     def __init__(self, plan: TrialPlan) -> None:
+        # the compiled outputs read exactly these rows (a plan built by TrialPlan.of has them)
+        for name, path, rows in (("intent", plan.intent, N_JOINTS), ("signals", plan.signals, len(SIGNALS))):
+            if path.rows() != rows or path.cols() != 1:
+                raise ConfigError(f"a trial plan's {name} must be a column of {rows} rows",
+                                  field=f"TrialPlan.{name}", value=f"{path.rows()} x {path.cols()}")
         self.plan = plan
         self.velocity = plan.intent.derivative(1)
         self.intent = _Blocks(plan.intent, self.velocity)
