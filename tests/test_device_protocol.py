@@ -56,6 +56,50 @@ def test_messages_round_trip_with_every_field():
     np.testing.assert_array_equal(dc.servo_jf, c.servo_jf)
 
 
+def test_the_decoders_common_case_takes_and_refuses_exactly_what_the_checked_form_does():
+    """The one-unpack decoding of a good frame gives the field-by-field form's message, field
+    for field and type for type; a frame with bytes changed at random is refused by both with
+    the same error, or taken by both alike (nothing is taken that the checked form refuses)."""
+    import dataclasses
+
+    from iras_drake.device import messages as m
+
+    def same(a, b):
+        for f in dataclasses.fields(a):
+            x, y = getattr(a, f.name), getattr(b, f.name)
+            if isinstance(x, np.ndarray):
+                assert np.array_equal(x.view(np.int64), y.view(np.int64)), f.name
+            else:
+                assert x == y and type(x) is type(y), f.name
+
+    def outcome(decode, frame):
+        try:
+            return decode(frame)
+        except DeviceError as exc:
+            return str(exc)
+
+    rng = np.random.default_rng(11)
+    mid = 0.5 * (JOINT_LOWER + JOINT_UPPER)
+    for i in range(600):
+        s = _status(int(rng.integers(1, 2**40)), int(rng.integers(0, 2**40)), mid + rng.normal(0, 0.05, 10),
+                    presence=(bool(i & 1), bool(i & 2)), footswitch=bool(i & 4), estop=bool(i & 8),
+                    operating_state=OperatingState(i % 4), mode_applied=Mode(i % 3), fault=Fault(i % 64),
+                    flags=DeviceFlags(i % 2), homing=Homing(i % 3))
+        c = Command(int(rng.integers(1, 2**40)), int(rng.integers(-2**40, 2**40)), Mode(i % 3),
+                    rng.uniform(-100, 100, 10), rng.uniform(0, 100, 10))
+        for frame, fast, checked in ((encode_status(s), decode_status, m._decode_status_checked),
+                                     (encode_command(c), decode_command, m._decode_command_checked)):
+            same(fast(frame), checked(frame))
+            bad = bytearray(frame)
+            for k in rng.integers(0, len(bad), int(rng.integers(1, 4))):
+                bad[k] = int(rng.integers(0, 256))
+            a, b = outcome(fast, bytes(bad)), outcome(checked, bytes(bad))
+            if isinstance(b, str):
+                assert a == b
+            else:
+                same(a, b)
+
+
 @pytest.mark.parametrize("frame, field", [
     (encode_status(_status(version=2)), "status.version"),
     (encode_status(_status(q=np.r_[np.nan, np.full(9, 0.1)])), "status.measured_js.position[0]"),

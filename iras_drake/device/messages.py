@@ -31,6 +31,7 @@ import numpy as np
 
 from iras_drake.conventions import JOINT_LOWER, JOINT_UPPER, N_JOINTS
 from iras_drake.errors import DeviceError
+from iras_drake.jit import kernel
 
 PROTOCOL_VERSION = 1
 MAGIC = b"IRDV"
@@ -266,8 +267,49 @@ def _check_block(x: np.ndarray, lo: np.ndarray, hi: np.ndarray, fields) -> None:
         start += n
 
 
+#: The frames' fixed parts in one struct each (the decoders' common case: one unpack).
+_S_FIRST = struct.Struct("<4sHBB" + _S_HEAD.format[1:])
+_C_FIRST = struct.Struct("<4sHBB" + _C_HEAD.format[1:])
+_S_OFF, _C_OFF = _S_FIRST.size, _C_FIRST.size
+_S_TAIL_OFF = _S_OFF + 8 * _N_FLOAT
+#: Enum members by value (constructing an enum from its value costs a microsecond or more).
+_HOMING, _STATES, _MODES = tuple(Homing), tuple(OperatingState), tuple(Mode)
+_FAULTS = tuple(Fault(i) for i in range(64))
+_FLAGS = tuple(DeviceFlags(i) for i in range(2))
+
+
+@kernel
+def _within(x, lo, hi) -> bool:
+    """Every ``lo[i] <= x[i] <= hi[i]`` (False for NaN), as :func:`_check_block` tests it."""
+    for i in range(x.shape[0]):
+        if not (x[i] >= lo[i] and x[i] <= hi[i]):
+            return False
+    return True
+
+
 def decode_status(frame: bytes) -> Status:
-    """A status from one frame; raises :class:`DeviceError` for anything not to be trusted."""
+    """A status from one frame; raises :class:`DeviceError` for anything not to be trusted.
+
+    The common case, a good frame, in one unpack, one compiled range check and cached enum
+    members (the host decodes one status per control period); anything else takes the checked
+    form, which names what is wrong."""
+    if len(frame) == STATUS_SIZE:
+        magic, version, kind, _, seq, echo, echo_ns, dev_ns = _S_FIRST.unpack_from(frame)
+        if magic == MAGIC and version == PROTOCOL_VERSION and kind == KIND_STATUS:
+            arr = np.frombuffer(frame, "<f8", _N_FLOAT, _S_OFF).astype(float)
+            pres, foot, estop, homing, state, mode, flags, fault = _S_TAIL.unpack_from(frame, _S_TAIL_OFF)
+            if (_within(arr, _S_LO, _S_HI) and pres <= 3 and foot <= 1 and estop <= 1 and homing <= 2
+                    and state <= 3 and mode <= 2 and flags <= 1 and fault <= 63):  # as the checked form
+                n = N_JOINTS
+                return Status(seq, echo, echo_ns, dev_ns, arr[:n], arr[n:2 * n], arr[2 * n:3 * n],
+                              arr[3 * n:4 * n], arr[4 * n:], (bool(pres & 1), bool(pres & 2)), bool(foot),
+                              bool(estop), _HOMING[homing], _STATES[state], _MODES[mode], _FAULTS[fault],
+                              version, _FLAGS[flags])
+    return _decode_status_checked(frame)
+
+
+def _decode_status_checked(frame: bytes) -> Status:
+    """:func:`decode_status` field by field, raising for the first field not to be trusted."""
     version = _header(frame, KIND_STATUS, STATUS_SIZE, "status")
     head = _S_HEAD.unpack_from(frame, _HEADER.size)
     off = _HEADER.size + _S_HEAD.size
@@ -287,7 +329,20 @@ def decode_status(frame: bytes) -> Status:
 
 
 def decode_command(frame: bytes) -> Command:
-    """A command from one frame; raises :class:`DeviceError` for anything not to be applied."""
+    """A command from one frame; raises :class:`DeviceError` for anything not to be applied.
+
+    The common case as :func:`decode_status`'s; anything else takes the checked form."""
+    if len(frame) == COMMAND_SIZE:
+        magic, version, kind, _, seq, host_ns, mode = _C_FIRST.unpack_from(frame)
+        if magic == MAGIC and version == PROTOCOL_VERSION and kind == KIND_COMMAND and mode <= 2:
+            arr = np.frombuffer(frame, "<f8", 2 * N_JOINTS, _C_OFF).astype(float)
+            if _within(arr, _C_LO, _C_HI):
+                return Command(seq, host_ns, _MODES[mode], arr[:N_JOINTS], arr[N_JOINTS:], version)
+    return _decode_command_checked(frame)
+
+
+def _decode_command_checked(frame: bytes) -> Command:
+    """:func:`decode_command` field by field, raising for the first field not to be applied."""
     version = _header(frame, KIND_COMMAND, COMMAND_SIZE, "command")
     seq, host_ns, mode = _C_HEAD.unpack_from(frame, _HEADER.size)
     if mode > 2:
