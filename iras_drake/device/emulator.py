@@ -65,6 +65,9 @@ from iras_drake.device.messages import (
 from iras_drake.device.stats import DEFAULT_BOUND_S, Watchdog
 from iras_drake.errors import DeviceError
 
+#: The fault bits that put the device in FAULT (every latched fault but the e-stop's own).
+_LATCHING = int(~Fault.ESTOP)
+
 BROKEN = ("no_watchdog", "wrong_version", "ignore_limits")
 
 
@@ -140,7 +143,7 @@ class DeviceCore:
     def state(self) -> OperatingState:
         if not self.cfg.homed:
             return OperatingState.DISABLED
-        if self.fault & ~Fault.ESTOP:
+        if int(self.fault) & _LATCHING:
             return OperatingState.FAULT
         return OperatingState.ENABLED if self.mode == Mode.EFFORT else OperatingState.HOLD
 
