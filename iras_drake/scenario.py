@@ -273,6 +273,12 @@ class Scenario:
         return self.mode.kind
 
     @property
+    def person_at_handles(self) -> bool:
+        """A device with no emulated stand-in hand: a person's hands move it, and its pedal is
+        theirs (the one place this is decided; the built Diagram's parts carry it)."""
+        return self.station.kind == "device" and not self.station.device.emulated_hand
+
+    @property
     def trajectory(self) -> TrajectoryConfig:
         """The mode's reference trajectory (modes that have one)."""
         if not hasattr(self.mode, "trajectory"):

@@ -94,11 +94,8 @@ class Parts:
     visualizer: VisualizerHandles | None = None
     laparoscope: object | None = None  # LaparoscopePart (iras_drake.diagram.laparoscope), if any
     haptic_input: object | None = None  # the passive modes' f_des input port (N per axis)
-
-    @property
-    def person_at_handles(self) -> bool:
-        """A device with no simulated hand: a person's hands move it, and its pedal is theirs."""
-        return self.station.device is not None and self.hand.intended_state is None
+    #: a person's hands move the device and its pedal is theirs (:attr:`Scenario.person_at_handles`)
+    person_at_handles: bool = False
 
 
 @dataclass
@@ -494,7 +491,7 @@ def build_diagram(scenario: Scenario, meshcat=None, operator=None, player: bool 
                            station.device.GetInputPort("intended_state") if emulated else None)
     else:
         hand = add_hand(builder, sc.hand, station)
-    p = Parts(station, hand)
+    p = Parts(station, hand, person_at_handles=sc.person_at_handles)
     if meshcat is None and sc.visualizer.enabled:
         meshcat = local_meshcat()
     if sc.patient is not None:

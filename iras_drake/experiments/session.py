@@ -487,7 +487,7 @@ def run_session(cfg: SessionConfig, stop_after: int | None = None, progress=_pro
     tests = [t for ph in cfg.evaluate_phases for t in recorded.get(ph, [])]
     progress(f"evaluating {len(tests)} {'/'.join(cfg.evaluate_phases)} trial(s) against the expert's HMMs")
     ev = evaluate(experts, tests, {cfg.trainee: "trainee"}, progress=lambda m: progress(m), shipped=True)
-    person = scenario.station.kind == "device" and not scenario.station.device.emulated_hand
+    person = scenario.person_at_handles
     notes = ["The trainee is the person at the trainer's handles." if person
              else "The trainee is simulated: a synthetic surgeon of the stated skill."]
     from iras_drake.view.replay import trial_videos
