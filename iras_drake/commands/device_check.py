@@ -5,7 +5,8 @@ from __future__ import annotations
 import argparse
 import json
 import time
-from pathlib import Path
+
+from iras_drake.commands import add_link_arguments
 
 NAME = "device-check"
 HELP = "check that a device speaks the device protocol: every message and fault"
@@ -22,8 +23,7 @@ DESCRIPTION = (
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--endpoint", required=True, help="tcp://127.0.0.1:PORT or ipc://PATH")
-    p.add_argument("--key-file", type=Path, default=None, help="the device key (z85, chmod 600)")
+    add_link_arguments(p)
     p.add_argument("--bound-ms", type=float, default=20.0,
                    help="the device's command watchdog bound to check, ms (default: %(default)s)")
     p.add_argument("--timeout-ms", type=float, default=500.0,

@@ -7,6 +7,8 @@ import json
 import signal
 from pathlib import Path
 
+from iras_drake.commands import add_link_arguments
+
 NAME = "device-emulator"
 HELP = "run the trainer's plant, friction and sensors as a device speaking the device protocol"
 DESCRIPTION = (
@@ -28,8 +30,7 @@ DESCRIPTION = (
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--endpoint", required=True, help="tcp://127.0.0.1:PORT or ipc://PATH")
-    p.add_argument("--key-file", type=Path, default=None, help="the device key (z85, chmod 600)")
+    add_link_arguments(p)
     p.add_argument("--new-key", type=Path, default=None, help="write a new device key here and use it")
     p.add_argument("--scenario", type=Path, default=None,
                    help="scenario YAML for plant, sensors and start pose (default: built-in settings)")

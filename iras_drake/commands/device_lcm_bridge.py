@@ -5,7 +5,8 @@ from __future__ import annotations
 import argparse
 import json
 import signal
-from pathlib import Path
+
+from iras_drake.commands import add_link_arguments
 
 NAME = "device-lcm-bridge"
 HELP = "relay the device protocol between ZeroMQ (the host, with the key) and an LCM device"
@@ -20,8 +21,7 @@ DESCRIPTION = (
 def add_arguments(p: argparse.ArgumentParser) -> None:
     from iras_drake.device.lcm_bridge import COMMAND_CHANNEL, STATUS_CHANNEL
 
-    p.add_argument("--endpoint", required=True, help="tcp://127.0.0.1:PORT or ipc://PATH")
-    p.add_argument("--key-file", type=Path, default=None, help="the device key (z85, chmod 600)")
+    add_link_arguments(p)
     p.add_argument("--lcm-url", default="", help="Drake LCM URL (default: LCM's default)")
     p.add_argument("--command-channel", default=COMMAND_CHANNEL, help="default: %(default)s")
     p.add_argument("--status-channel", default=STATUS_CHANNEL, help="default: %(default)s")

@@ -6,6 +6,8 @@ import argparse
 import json
 from pathlib import Path
 
+from iras_drake.commands import add_link_arguments
+
 NAME = "device-run"
 HELP = "replay a scenario's reference on a device at the wall clock; tracking errors and link figures"
 DESCRIPTION = (
@@ -20,8 +22,7 @@ DESCRIPTION = (
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--endpoint", required=True, help="tcp://127.0.0.1:PORT or ipc://PATH")
-    p.add_argument("--key-file", type=Path, default=None, help="the device key (z85, chmod 600)")
+    add_link_arguments(p)
     p.add_argument("--scenario", type=Path, default=None, help="complete-guidance scenario YAML")
     p.add_argument("--duration", type=float, default=5.0, help="seconds (default: %(default)s)")
     p.add_argument("--bound-ms", type=float, default=20.0,
