@@ -377,3 +377,25 @@ def test_energised_hook_touching_the_liver_bleeds(model):
     hot = run(model, [(state(PARK_L, p), False), (state(PARK_L, p), True), (state(PARK_L, p), True)])
     ev = [e for e in hot[-1].events if e.kind == "bleeding"]
     assert len(ev) == 1 and ev[0].time == pytest.approx(0.01) and ev[0].info["tissue"] == "liver"
+
+
+def test_the_compiled_bounding_test_picks_the_organs_the_numpy_form_picks():
+    """The patient's compiled test against every organ's bounding sphere (grown by the held
+    organ's pull) picks exactly the organs, in order, that numpy's vectorised form picks, at
+    random tips near and far and right at the reach."""
+    from iras_drake.patient.interaction import _near_into
+
+    rng = np.random.default_rng(13)
+    centres = rng.normal(0.0, 0.05, (7, 3))
+    radii = rng.uniform(0.005, 0.05, 7)
+    out = np.empty(7, np.int64)
+    for i in range(20000):
+        p = rng.normal(0.0, 0.08, 3)
+        slack = 0.0 if i % 3 else float(rng.uniform(0.0, 0.02))
+        reach = 0.006
+        gap = np.sqrt(((centres - p) ** 2).sum(axis=1)) - radii - slack
+        if i % 100 == 0:  # a tip exactly at the reach of organ 0
+            reach = float(gap[0])
+        want = (gap <= reach).nonzero()[0]
+        n = _near_into(p, centres, radii, slack, reach, out)
+        assert out[:n].tolist() == want.tolist(), i

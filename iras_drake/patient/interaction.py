@@ -54,6 +54,7 @@ from iras_drake.control.force_control import jt_tip_wrench
 from iras_drake.conventions import ARMS, N_ARM_JOINTS, N_JOINTS
 from iras_drake.data.trial import TOOLS, Event
 from iras_drake.fastcheck import all_finite, some
+from iras_drake.jit import kernel
 from iras_drake.patient.config import PatientConfig
 from iras_drake.patient.contact import contact_force, contact_pressure, hold_force, saturate
 from iras_drake.patient.geometry import Capsule, segment_segment
@@ -153,6 +154,7 @@ class PatientModel:
         bounds = [scene.organs[n].shape.bound() for n in self._names]
         self._bound_c = np.array([b[0] for b in bounds], float).reshape(-1, 3)
         self._bound_r = np.array([b[1] for b in bounds], float)
+        self._near = np.empty(len(bounds), np.int64)  # scratch of _near_into (not state)
         self._tools = [tool_by_id(i) for i in range(len(TOOLS))]
         self._reach = max(t.tip_radius_m for t in LIBRARY.values()) + 1e-3
 
@@ -188,9 +190,9 @@ class PatientModel:
         out = []
         slack = _norm3(disp)  # a displaced organ's bound moved at most this far
         moved = slack > 0.0
-        # One vectorised test against every organ's bounding sphere skips the far ones.
-        gap = np.sqrt(((self._bound_c - p) ** 2).sum(axis=1)) - self._bound_r - slack
-        for k in (gap <= self._reach).nonzero()[0]:
+        # One compiled test against every organ's bounding sphere skips the far ones.
+        near = self._near
+        for k in near[:_near_into(p, self._bound_c, self._bound_r, slack, self._reach, near)]:
             name = self._names[k]
             if name == skip_organ or (skip_group and self._groups[name] == skip_group):
                 continue
@@ -441,6 +443,20 @@ class PatientModel:
         return _norm3(duct.b - duct.a) / length0 - 1.0
 
 
+@kernel
+def _near_into(p, centres, radii, slack, reach, out) -> int:
+    """The organs whose bounding sphere (``centres`` (K, 3), ``radii`` (K,), m) grown by
+    ``slack`` lies within ``reach`` of the tip ``p``: their indices into ``out``, in order; returns
+    how many. The distance summed as numpy's ``((c - p) ** 2).sum(axis=1)`` sums it, bit for bit."""
+    n = 0
+    for k in range(centres.shape[0]):
+        d0, d1, d2 = centres[k, 0] - p[0], centres[k, 1] - p[1], centres[k, 2] - p[2]
+        if math.sqrt(d0 * d0 + d1 * d1 + d2 * d2) - radii[k] - slack <= reach:
+            out[n] = k
+            n += 1
+    return n
+
+
 def _tips_world(q: np.ndarray, v: np.ndarray, trocars: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]]:
     """Tip positions (2, 3; m, world) and velocities (per arm (3,), m/s) from ``q``, ``v`` (10).
 
@@ -471,7 +487,7 @@ def _checked_inputs(x: np.ndarray, tools) -> tuple[np.ndarray, np.ndarray, tuple
     x = np.asarray(x, float)
     if x.shape != (2 * N_JOINTS,) or not all_finite(x):
         raise ValueError(f"state = {x.tolist()}: must be 20 finite numbers (q, v in project order)")
-    if not all(np.isfinite(float(i)) for i in tools):
+    if not all(math.isfinite(float(i)) for i in tools):
         raise ValueError(f"tool_id = {list(tools)}: must be finite tool indices")
     return x[:N_JOINTS], x[N_JOINTS:], tuple(int(round(float(i))) for i in tools)
 
