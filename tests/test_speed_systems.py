@@ -166,7 +166,8 @@ def test_supervisor_fast_path_on_the_state_vector_equals_the_full_law():
         bias = rng.normal(0.0, 0.1, 10)
         presence = np.array([1.0, 0.0]) if k % 50 == 10 else np.array([1.0, 1.0])
         estop = 1.0 if k % 97 == 40 else 0.0
-        health = None if k % 11 else np.array([1.0 if k % 22 == 0 else 0.0])
+        monitors = ([1.0], [0.0], [np.nan], [np.inf], [-np.inf], [0.5], [0.0, 0.2], [0.0, 0.7], [-1.0])
+        health = None if k % 11 else np.array(monitors[(k // 11) % len(monitors)])
         if k % 13 == 5:
             (cmd if k % 2 else q)[2] = np.nan
         if x is None:
