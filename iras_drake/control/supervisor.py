@@ -279,7 +279,7 @@ class SupervisorLaw:
                 or x[43] != 0.0 or x[44] != 0.0 or bias is None:
             return False
         if health is not None:  # one monitored value (the estimator's fault flag) in scalars
-            if health.shape == (1,):
+            if isinstance(health, np.ndarray) and health.shape == (1,):
                 h = float(health[0])
                 if not (math.isfinite(h) and h <= 0.5):
                     return False

@@ -192,7 +192,7 @@ class PatientModel:
         moved = slack > 0.0
         # One compiled test against every organ's bounding sphere skips the far ones.
         near = self._near
-        for k in near[:_near_into(p, self._bound_c, self._bound_r, slack, self._reach, near)]:
+        for k in near[:_near_into(p, self._bound_c, self._bound_r, slack, self._reach, near)].tolist():
             name = self._names[k]
             if name == skip_organ or (skip_group and self._groups[name] == skip_group):
                 continue
