@@ -257,9 +257,9 @@ def test_an_unhomed_device_is_not_driven(key_file):
 
 
 def test_the_warm_up_compiles_every_kernel_the_loops_call_before_the_wall_clock_counts(tmp_path):
-    """After :func:`warm_kernels`, a practice trial, a 3.4.1 run and the link's message decoding
-    compile or load no kernel (no new signature of any): the first call of each, which stalls a
-    1 kHz loop for 0.3 s, has happened before a device run starts."""
+    """After :func:`warm_kernels`, a practice trial and a 3.4.1 run compile or load no kernel
+    (no new signature of any): the first call of each, which stalls a 1 kHz loop for 0.3 s, has
+    happened before a device run starts."""
     from iras_drake.config import load_yaml
     from iras_drake.data.trial import TrialMeta
     from iras_drake.diagram import build_diagram
@@ -280,12 +280,6 @@ def test_the_warm_up_compiles_every_kernel_the_loops_call_before_the_wall_clock_
     sc = Scenario()
     sc.hand.mode = "none"
     run_guidance(build_diagram(sc), 0.3)
-    from iras_drake.conventions import JOINT_LOWER, JOINT_UPPER
-    from iras_drake.device import messages as m
-
-    mid = 0.5 * (np.asarray(JOINT_LOWER) + np.asarray(JOINT_UPPER))
-    m.decode_status(m.encode_status(m.Status(1, 1, 0, 0, mid, np.zeros(10), mid, np.zeros(10), np.zeros(12))))
-    m.decode_command(m.encode_command(m.Command(2, 0, m.Mode.EFFORT, np.ones(10))))
     after = {id(k): len(k.signatures) for k in KERNELS}
     new = [k.py_func.__qualname__ for k in KERNELS if after[id(k)] != before[id(k)]]
     assert not new, f"compiled after the warm-up: {new}"

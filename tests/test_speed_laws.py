@@ -6,14 +6,38 @@ controller, the friction of eq 3.17 and the sensors' rounding, signed zeros, NaN
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
-from iras_drake.control.supervisor import SupervisorLaw, soft_wall
+from iras_drake.control.supervisor import SupervisorLaw, _wall_at, soft_wall
 from iras_drake.conventions import JOINT_LOWER, JOINT_UPPER
 from iras_drake.fastcheck import all_finite, every, some
 
 
 def _same_bits(a, b) -> bool:
     return np.array_equal(np.asarray(a).view(np.int64), np.asarray(b).view(np.int64))  # signed zeros too
+
+
+@njit
+def _walls_into(q, v, lim, out):
+    for i in range(q.shape[0]):
+        out[i] = _wall_at(i, q, v, lim)
+
+
+def _walls(q, v, lim) -> np.ndarray:
+    """The supervisor fast path's soft walls (:func:`_wall_at`) of every joint."""
+    out = np.empty(q.shape[0])
+    _walls_into(q, v, lim, out)
+    return out
+
+
+def _pid_plain(err, integral, a_d, kpd, ki) -> np.ndarray:
+    """u of eq 3.9 as the controller's numpy form computed it: ``(e Kpd)[:n] + (e Kpd)[n:]``, plus
+    the reference, plus the integral term, each an in-place ufunc."""
+    n = integral.shape[0]
+    scratch = np.multiply(err, kpd)
+    out = np.add(scratch[:n], scratch[n:])
+    np.add(out, a_d, out=out)
+    return np.add(out, np.multiply(integral, ki), out=out)
 
 
 def test_the_fast_paths_soft_wall_is_soft_wall_bit_for_bit():
@@ -27,7 +51,7 @@ def test_the_fast_paths_soft_wall_is_soft_wall_bit_for_bit():
         q = edge + rng.normal(0.0, 2.0, 10) * law.wall_width
         v = rng.normal(0.0, 0.5, 10) * rng.choice([0.0, 1.0], 10)
         want = soft_wall(q, v, law.lower, law.upper, law.wall_width, law.wall_k, law.wall_c)
-        got = law._wall_into(q, v).copy()
+        got = _walls(q, v, law._limits)
         assert _same_bits(got, want)
         # both are the wall law written out plainly (k p - c v into the wall), bit for bit
         lo_pen = np.maximum(law.lower + law.wall_width - q, 0.0)
@@ -88,12 +112,13 @@ def _vec(rng, n, special=0.1, scale=1.0):
 
 def test_the_compiled_pid_and_model_terms_are_the_numpy_forms_bit_for_bit():
     """The computed-torque controller's two kernels against the numpy forms they replace: the
-    error, the clamped integral, u of :func:`pid_acceleration_into` and its finiteness test
-    (``math.isfinite(np.add.reduce(u))``), the plant-order copies; then D u + C v + g + b v
+    error, the clamped integral, u (:func:`_pid_plain`, the controller's former numpy form) and
+    its finiteness test (``math.isfinite(np.add.reduce(u))``), the plant-order copies; then
+    D u + C v + g + b v
     permuted, minus friction, clamped, and the gravity hold."""
     import math
 
-    from iras_drake.control.computed_torque import model_terms_kernel, pid_acceleration_into, pid_step_kernel
+    from iras_drake.control.computed_torque import model_terms_kernel, pid_step_kernel
 
     rng = np.random.default_rng(11)
     n = 10
@@ -112,7 +137,7 @@ def test_the_compiled_pid_and_model_terms_are_the_numpy_forms_bit_for_bit():
         with np.errstate(all="ignore"):
             e = xd - xm
             i2 = np.maximum(np.minimum(e[:n] * 1e-3 + prev, 0.01), -0.01)
-            u2 = pid_acceleration_into(e, i2, ad, kpd, ki, np.empty(n), np.empty(2 * n))
+            u2 = _pid_plain(e, i2, ad, kpd, ki)
             ok2 = math.isfinite(np.add.reduce(u2))
         assert ok == ok2 and _same_bits(err, e) and _same_bits(integral, i2) and _same_bits(u, u2)
         held += not ok

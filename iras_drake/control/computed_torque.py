@@ -90,26 +90,13 @@ def pid_acceleration(q, v, q_d, v_d, a_d, integral, kp, kd, ki) -> np.ndarray:
     return a_d + kd * (v_d - v) + kp * (q_d - q) + ki * integral
 
 
-def pid_acceleration_into(err: np.ndarray, integral: np.ndarray, a_d: np.ndarray, kpd: np.ndarray,
-                          ki: np.ndarray, out: np.ndarray, scratch: np.ndarray) -> np.ndarray:
-    """:func:`pid_acceleration` for a per-step callback, written into ``out`` (n,) with no
-    allocation: ``err`` = x_d - x (2n: position then velocity error), ``kpd`` = [Kp, Kd] (2n),
-    ``scratch`` (2n) is overwritten. Returns ``out``."""
-    n = out.shape[0]
-    np.multiply(err, kpd, out=scratch)
-    np.add(scratch[:n], scratch[n:], out=out)
-    np.add(out, a_d, out=out)
-    np.multiply(integral, ki, out=scratch[:n])
-    np.add(out, scratch[:n], out=out)
-    return out
-
-
 @kernel
 def pid_step_kernel(xd, xm, ad, integral_prev, kpd, ki, dt, limit, to_plant_x, err, integral, u,
                     xp, up) -> bool:
     """The computed-torque controller's sample up to the model terms, compiled: the error
     ``err = xd - xm`` (2n), the integral ``clip(err[:n] dt + integral_prev, +-limit)`` (n, rad*s
-    / m*s), u = :func:`pid_acceleration_into` (n), and the measured state and u permuted to the
+    / m*s), u = :func:`pid_acceleration` (n; ``(e_q Kp + e_v Kd) + a_d + integral Ki``), and the
+    measured state and u permuted to the
     plant's order (``xp = xm[to_plant_x]``, ``up = u[to_plant_x[:n]]``); each operation as the
     numpy form does it, bit for bit. False (``u`` not finite: hold) when the sum of u, taken in
     numpy's pairwise order, is not finite, as ``math.isfinite(np.add.reduce(u))``."""

@@ -94,13 +94,6 @@ def _wall_at(i, q, v, lim) -> float:
 
 
 @kernel
-def _wall_kernel(q, v, lim, out) -> None:
-    """:func:`_wall_at` of every joint into ``out``."""
-    for i in range(q.shape[0]):
-        out[i] = _wall_at(i, q, v, lim)
-
-
-@kernel
 def _clear_kernel(c, q, v, b, p, estop, lim, out, flags) -> bool:
     """:meth:`SupervisorLaw._clear_into` compiled (:mod:`iras_drake.jit`): the all-clear tests,
     then the command plus :func:`soft_wall` (its operations in its order, when a joint is inside
@@ -308,13 +301,6 @@ class SupervisorLaw:
         if c.shape != n or q.shape != n or v.shape != n or b.shape != n or p.shape != (2,):
             return False
         return _clear_kernel(c, q, v, b, p, float(estop), self._limits, out, flags)
-
-    def _wall_into(self, q, v) -> np.ndarray:
-        """:func:`soft_wall` of this law's walls as the fast path computes it (:func:`_wall_at`),
-        into a new vector."""
-        out = np.empty(N_JOINTS)
-        _wall_kernel(np.asarray(q, float), np.asarray(v, float), self._limits, out)
-        return out
 
     def _step(self, command, q, v, presence, estop, bias, inertia) -> np.ndarray:
         fast = self._fast(command, q, v, presence, estop, bias)

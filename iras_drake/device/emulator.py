@@ -47,7 +47,6 @@ from iras_drake.conventions import N_JOINTS
 from iras_drake.device.messages import (
     KIND_EMULATOR,
     PROTOCOL_VERSION,
-    Command,
     DeviceFlags,
     EmulatorOp,
     Fault,
@@ -57,7 +56,6 @@ from iras_drake.device.messages import (
     Status,
     decode_command,
     decode_emulator_input,
-    encode_command,
     encode_status,
     peek_kind,
     peek_version,
@@ -125,7 +123,6 @@ class DeviceCore:
         self.counts = {"commands": 0, "effort_commands": 0, "refused": 0, "brakes": 0, "statuses": 0,
                        "ticks": 0, "tick_us_total": 0.0, "late_ticks": 0, "emulator_inputs": 0}
         self.plant.brake(0.0)
-        decode_command(encode_command(Command(1, 0)))  # its compiled check loaded before any link runs
 
     def now_s(self) -> float:
         return (self.clock() - self.t0) * 1e-9

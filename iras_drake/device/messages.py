@@ -31,7 +31,6 @@ import numpy as np
 
 from iras_drake.conventions import JOINT_LOWER, JOINT_UPPER, N_JOINTS
 from iras_drake.errors import DeviceError
-from iras_drake.jit import kernel
 
 PROTOCOL_VERSION = 1
 MAGIC = b"IRDV"
@@ -278,21 +277,17 @@ _FAULTS = tuple(Fault(i) for i in range(64))
 _FLAGS = tuple(DeviceFlags(i) for i in range(2))
 
 
-@kernel
-def _within(x, lo, hi) -> bool:
+def _within(x: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> bool:
     """Every ``lo[i] <= x[i] <= hi[i]`` (False for NaN), as :func:`_check_block` tests it."""
-    for i in range(x.shape[0]):
-        if not (x[i] >= lo[i] and x[i] <= hi[i]):
-            return False
-    return True
+    return bool(((x >= lo) & (x <= hi)).all())
 
 
 def decode_status(frame: bytes) -> Status:
     """A status from one frame; raises :class:`DeviceError` for anything not to be trusted.
 
-    The common case, a good frame, in one unpack, one compiled range check and cached enum
-    members (the host decodes one status per control period); anything else takes the checked
-    form, which names what is wrong."""
+    The common case, a good frame, in one unpack, one range check and cached enum members (the
+    host decodes one status per control period); anything else takes the checked form, which
+    names what is wrong."""
     if len(frame) == STATUS_SIZE:
         magic, version, kind, _, seq, echo, echo_ns, dev_ns = _S_FIRST.unpack_from(frame)
         if magic == MAGIC and version == PROTOCOL_VERSION and kind == KIND_STATUS:

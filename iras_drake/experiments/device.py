@@ -143,7 +143,7 @@ def warm_kernels() -> None:
     """Compile or load every compiled per-step kernel of the project's loops (``iras_drake/jit.py``)
     in this process, before a run that must keep the wall clock: the 3.4.1 Diagram and the
     training Diagram's practice phase, each simulated for 20 ms, call every kernel with the types
-    the loops pass, and a decoded command the message decoders' one. A kernel's first call
+    the loops pass. A kernel's first call
     compiles it in a fresh checkout (0.3-1 s) or loads it (about 0.3 s for the first,
     milliseconds for the next), which inside a 1 kHz loop against a device stalls it past the
     link's watchdogs. Once per process (a few seconds)."""
@@ -164,9 +164,6 @@ def warm_kernels() -> None:
         sim = Simulator(built.diagram, ctx)
         sim.Initialize()
         sim.AdvanceTo(0.02)
-    from iras_drake.device.messages import Command, decode_command, encode_command
-
-    decode_command(encode_command(Command(1, 0)))  # the message decoders' compiled range check
     _WARMED.append(True)
 
 

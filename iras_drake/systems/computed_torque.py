@@ -37,7 +37,7 @@ def make_model_plant(urdf, inertia_scale: float = 1.0):
 
 class ComputedTorqueController(LeafSystem):
     """Eq 3.9: ``tau = D(q) u + C(q, v) v + g(q) + damping + f_dis``, u = reference + PID
-    (:func:`iras_drake.control.computed_torque.pid_acceleration_into`); ``D u + C v`` is
+    (:func:`iras_drake.control.computed_torque.pid_step_kernel`); ``D u + C v`` is
     Drake's C++ inverse dynamics on the controller's own model (``CalcInverseDynamics`` without
     applied forces), ``g`` its gravity forces (also the hold's output) and the damping the
     joints' ``b v``; a model with force elements besides gravity passes them to the inverse
