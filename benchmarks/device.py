@@ -11,17 +11,19 @@ free-running emulator of (1) and (4) polls for commands between its ticks (``ira
 --busy-wait``) at normal priority instead (on this 2-core machine it then competes with the host's
 Diagram for the second core).
 
-What ``round_trip_us`` measures: (4) the link itself, ``HostLink.step`` at 1 kHz holding the
-arms against gravity for 3 s, waiting up to 0.8 ms for each answer: per command, the host's
-monotonic clock from just before the command frame is handed to ZeroMQ (``HostLink._send``:
-encoded, then ``send``) to the moment the host decodes the status that echoes that command's
-sequence (``HostLink._take``). It spans host encode + ZeroMQ/CURVE send + loopback TCP + the
-emulator's receive, decode and answer (the plant steps right after the answer is sent; the
-emulator's own tick steps it only when no command came for a period, so it does not fall on a
-command) + the way back and the host's decode. (4b), printed to stderr: the same link against an
-emulator that polls between its ticks (``--busy-wait``, at normal priority). The Diagram's run
-(1) does not wait for its answers (``reply_wait_s`` 0: it takes each at the next period), so its
-own round-trip figures, printed to stderr, are upper bounds that include up to one period.
+What ``round_trip_us`` measures: (4) the link itself, ``HostLink.step`` at 1 kHz holding the arms
+against gravity for 3 s, waiting up to 0.8 ms for each answer: per command, the host's monotonic
+clock from just before the command frame is handed to ZeroMQ (``HostLink._send``: encoded, then
+``send``) to the moment the host decodes the status that echoes that command's sequence
+(``HostLink._take``), the host running as a session's device trial does (real-time priority with
+its wake-up latency request, no garbage-collector pauses). It spans host encode + ZeroMQ/CURVE send
++ loopback TCP + the emulator's receive, decode and answer (the plant steps right after the answer
+is sent; the emulator's own tick steps it only when no command came for a period, so it does not
+fall on a command) + the way back and the host's decode. (4b), printed to stderr: the same link
+against an emulator that polls between its ticks (``--busy-wait``, at normal priority). The
+Diagram's run (1) does not wait for its answers (``reply_wait_s`` 0: it takes each at the next
+period), so its own round-trip figures, printed to stderr, are upper bounds that include up to one
+period.
 
 Last line, one JSON object: ``round_trip_us`` {p50, p99, max} over the run's commands,
 ``dropped_per_10k``, ``tip_error_mm`` {in_process, device, device_lockstep} (maximum over both
@@ -100,10 +102,11 @@ class Emulator:
 
 
 def bare_link(hl, model, prio: int) -> dict:
-    """3 s of ``hl.step`` at 1 kHz holding the arms against gravity; the link's report."""
-    from iras_drake.device.realtime import realtime_priority
+    """3 s of ``hl.step`` at 1 kHz holding the arms against gravity; the link's report. The host
+    runs as a session's device trial does: at ``prio``, no garbage-collector pauses."""
+    from iras_drake.device.realtime import no_gc_pauses, realtime_priority
 
-    with realtime_priority(prio):
+    with realtime_priority(prio), no_gc_pauses():
         s = hl.start()
         t0 = time.perf_counter()
         for i in range(1, 3001):

@@ -317,7 +317,11 @@ def test_the_emulator_s_physics_follows_the_host_s_commands_and_ticks_only_when_
     period to the next tick), so a tick's physics never falls on the next command: far fewer ticks
     than commands, the plant's time still at the wall clock. Silent host: the ticks run at the
     device's rate again and the watchdog brakes. Both with the emulator sleeping between ticks and
-    busy-waiting (``--busy-wait``)."""
+    busy-waiting (``--busy-wait``). Python's garbage collector is off while the device applies
+    efforts (its pauses would delay answers) and on again once it holds."""
+    import gc
+
+    assert gc.isenabled()
     sc = Scenario()
     key = new_key()
     core = DeviceCore(EmulatedTrainer(sc.plant, sc.sensors, Q0, 1000.0), DeviceConfig(bound_s=0.05))
@@ -341,6 +345,7 @@ def test_the_emulator_s_physics_follows_the_host_s_commands_and_ticks_only_when_
         wall = time.perf_counter() - t0
         ticks = core.counts["ticks"]
         plant_t = core.plant.ctx.get_time()
+        collector_while_driven = gc.isenabled()
         assert answered >= n - 2
         # a tick per period without a command: about wall - n; without the lock, one every period
         assert ticks < wall * 1e3 - 0.5 * n, (ticks, wall, n)
@@ -348,8 +353,10 @@ def test_the_emulator_s_physics_follows_the_host_s_commands_and_ticks_only_when_
         time.sleep(0.3)  # the host falls silent
         assert core.counts["ticks"] - ticks > 100
         assert core.fault & Fault.COMMAND_LATE and core.mode == Mode.HOLD
+        assert not collector_while_driven and gc.isenabled()
     finally:
         stop.set()
         th.join(5)
         client.close()
         server.close()
+    assert gc.isenabled()

@@ -60,7 +60,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--estop-after", type=float, default=None, metavar="S",
                    help="the e-stop is pressed S s after the first effort command")
     p.add_argument("--rt-priority", type=int, default=0,
-                   help="run at SCHED_FIFO priority 1-99 when permitted (default: 0, normal priority)")
+                   help="run at SCHED_FIFO priority 1-99 when permitted, holding a 0 us CPU wake-up "
+                        "latency request meanwhile (default: 0, normal priority)")
     p.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
 
 

@@ -28,7 +28,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--bound-ms", type=float, default=20.0,
                    help="status watchdog bound, ms (default: %(default)s)")
     p.add_argument("--rt-priority", type=int, default=0,
-                   help="SCHED_FIFO priority when permitted (default 0: off)")
+                   help="SCHED_FIFO priority when permitted, with a 0 us CPU wake-up latency "
+                        "request (default 0: off)")
     p.add_argument("--record", type=Path, default=None, help="write the run as a trial file (HDF5)")
     p.add_argument("--meshcat", action="store_true",
                    help="draw the device's measured pose in Meshcat (view only, localhost; URL on stderr)")

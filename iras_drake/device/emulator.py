@@ -35,6 +35,7 @@ The default (free-running) is what a trainer does: its plant moves on whatever t
 
 from __future__ import annotations
 
+import gc
 import json
 import os
 import sys
@@ -243,7 +244,8 @@ class DeviceCore:
 
     def after_reply(self) -> None:
         """Step the plant up to now with the effort that acted before the last command (lockstep:
-        one period with the last command's effort)."""
+        one period with the last command's effort), then read its sensors for the next answer
+        (while nobody waits: the plant does not move until then)."""
         if self.pending:
             self.pending = False
             if self.cfg.lockstep:
@@ -251,6 +253,7 @@ class DeviceCore:
                 self.plant.advance(self.sim_s, self.effort, self._hand)
             else:
                 self.plant.advance(self.now_s(), self._prev_effort, self._prev_hand)
+            self.plant.read()
 
     def tick(self) -> None:
         """The periodic part: scheduled switches, command watchdog, then physics up to the wall clock."""
@@ -260,6 +263,7 @@ class DeviceCore:
             self._brake(Fault.COMMAND_LATE, f"no command for more than {self.cfg.bound_s * 1e3:.0f} ms")
         if self.mode == Mode.EFFORT and not self.cfg.lockstep:
             self.plant.advance(self.now_s(), self.effort, self._hand)
+            self.plant.read()  # for the next answer, now that nobody waits
 
     def status(self) -> bytes:
         self.seq += 1
@@ -295,8 +299,26 @@ def serve(server, core: DeviceCore, stop=lambda: False, duration_s: float | None
     instead of sleeping in ``select``, as a device's firmware loop polls: the process never sleeps,
     so a command is not kept waiting for the scheduler to wake it (on this 2-core virtual machine
     that wake-up is most of a loopback round trip: an echo's p99 fell from 670-930 us to 350-370 us).
-    It keeps one core busy, giving way to any other runnable thread."""
+    It keeps one core busy, giving way to any other runnable thread.
+
+    Python's cyclic garbage collector does not run while the device applies efforts (its pauses,
+    0.1-3 ms here, would each delay an answer): what exists when serving starts is frozen, and
+    the collector runs only while the device holds (braked, nobody waits on its physics)."""
     period_ns = int(1e9 / core.cfg.rate_hz)
+    gc_was = gc.isenabled()
+    gc.freeze()
+    try:
+        _serve(server, core, stop, duration_s, busy_wait, period_ns, gc_was)
+    finally:
+        if gc_was:
+            gc.enable()
+        gc.unfreeze()
+
+
+def _serve(server, core: DeviceCore, stop, duration_s: float | None, busy_wait: bool, period_ns: int,
+           collect: bool) -> None:
+    """:func:`serve`'s loop; ``collect``: the collector may run while the device holds."""
+    driven = False
     nxt = core.clock() + period_ns
     end = None if duration_s is None else core.clock() + int(duration_s * 1e9)
     while not stop() and (end is None or core.clock() < end):
@@ -309,6 +331,8 @@ def serve(server, core: DeviceCore, stop=lambda: False, duration_s: float | None
             msg = server.recv(max(0.0, (nxt - core.clock()) * 1e-9))
         if msg is not None:
             answer = core.handle(msg[1])
+            if collect and (core.mode == Mode.EFFORT) != driven:
+                driven = _collector_off(not driven)
             if answer is not None:
                 server.reply(msg[0], answer)
                 core.after_reply()
@@ -320,11 +344,22 @@ def serve(server, core: DeviceCore, stop=lambda: False, duration_s: float | None
         if now >= nxt:
             core.counts["late_ticks"] += int(now > nxt + period_ns)
             core.tick()
+            if collect and (core.mode == Mode.EFFORT) != driven:  # the watchdog braked
+                driven = _collector_off(not driven)
             core.counts["ticks"] += 1
             core.counts["tick_us_total"] += (core.clock() - now) * 1e-3
             nxt += period_ns
             if core.clock() > nxt + 10 * period_ns:  # far behind (a stall): do not replay the past
                 nxt = core.clock() + period_ns
+
+
+def _collector_off(off: bool) -> bool:
+    """Switch Python's cyclic garbage collector off (True) or on; returns ``off``."""
+    if off:
+        gc.disable()
+    else:
+        gc.enable()
+    return off
 
 
 def json_events(stream=None):

@@ -7,12 +7,28 @@ it wakes; it sleeps the rest of each period, and Linux' real-time throttling
 (``/proc/sys/kernel/sched_rt_runtime_us``) keeps 5 % of each core for everything else. Off by
 default; needs ``CAP_SYS_NICE`` (or root); when refused, the loop runs at normal priority and
 :func:`realtime_priority` says so.
+
+A priority does not make the wake-up itself fast: an idle core sleeps in its idle state, and
+leaving it takes time (on a virtual machine, a halt to the hypervisor and back: on the 2-core
+machine of the benchmarks, most of a loopback round trip). So while the priority is held the
+process also holds a CPU wake-up latency request of 0 us (Linux PM QoS, ``/dev/cpu_dma_latency``,
+as real-time tools such as ``cyclictest`` do): idle cores poll instead of halting, at the cost of
+their power, until the block ends. It needs root; without it only the priority is held.
+
+Python's cyclic garbage collector is the other stall: on the emulator's process a young
+generation's collection took 0.1-0.6 ms and an older one's up to 2.8 ms, each delaying the answer
+to the command that fell on it (a full one of the training Diagram's objects takes tens of ms,
+beyond the 20 ms watchdogs). :func:`no_gc_pauses` keeps it out of a loop.
 """
 
 from __future__ import annotations
 
 import contextlib
+import gc
 import os
+import struct
+
+CPU_LATENCY_DEVICE = "/dev/cpu_dma_latency"
 
 
 def _threads() -> list[int]:
@@ -41,9 +57,31 @@ def realtime_priority(priority: int = 0):
         yield False
         return
     try:
-        yield True
+        with cpu_wake_latency(0):
+            yield True
     finally:
         _restore(old)
+
+
+@contextlib.contextmanager
+def cpu_wake_latency(max_us: int = 0):
+    """Hold a PM QoS request that no core takes longer than ``max_us`` (us) to wake, inside the
+    block (``/dev/cpu_dma_latency``; the kernel honours the lowest request held). Yields True when
+    held, False when the device is absent or not writable (the block runs all the same)."""
+    try:
+        fd = os.open(CPU_LATENCY_DEVICE, os.O_WRONLY)
+    except OSError:
+        yield False
+        return
+    try:
+        try:
+            os.write(fd, struct.pack("i", max(0, int(max_us))))
+        except OSError:
+            yield False
+            return
+        yield True
+    finally:
+        os.close(fd)
 
 
 def _restore(old: dict) -> None:
@@ -52,3 +90,19 @@ def _restore(old: dict) -> None:
             os.sched_setscheduler(tid, policy, param)
         except OSError:  # the thread has ended
             pass
+
+
+@contextlib.contextmanager
+def no_gc_pauses():
+    """No cyclic garbage collection inside the block. What exists on entry is frozen (never
+    scanned again: a loop's own objects are made before it); the collector runs again after the
+    block. The loops allocate no reference cycles, so nothing accumulates meanwhile."""
+    was = gc.isenabled()
+    gc.freeze()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was:
+            gc.enable()
+        gc.unfreeze()

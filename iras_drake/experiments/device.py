@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import contextlib
 import copy
-import gc
 import time
 from dataclasses import dataclass
 
@@ -69,7 +68,7 @@ def run_realtime(built: BuiltDiagram, duration_s: float, realtime: float = 1.0, 
     commanded to hold at the end."""
     import dataclasses
 
-    from iras_drake.device.realtime import realtime_priority
+    from iras_drake.device.realtime import no_gc_pauses, realtime_priority
 
     rec = built.recorder
     device = built.parts.station.device
@@ -82,7 +81,7 @@ def run_realtime(built: BuiltDiagram, duration_s: float, realtime: float = 1.0, 
         if device is not None:
             device.on_fault = lambda t_s: _stop_at_fault(rec, meta, device.link.report(), t_s)
     try:
-        with realtime_priority(rt_priority) as rt:
+        with realtime_priority(rt_priority) as rt, no_gc_pauses():
             run = _run(built, duration_s, realtime, on_time)
     except BaseException:
         if record_to is not None and rec.writer is not None:
@@ -199,22 +198,6 @@ def _run(built: BuiltDiagram, duration_s: float, realtime: float, on_time) -> Re
                        device.link.report() if device is not None else {}, wall, ctx)
 
 
-@contextlib.contextmanager
-def _no_gc_pauses():
-    """No cyclic garbage collection inside the block: a full collection of the training Diagram's
-    objects stalls the loop for tens of ms, beyond the link's 20 ms watchdogs. What exists is
-    frozen (never scanned); a collection runs after the block."""
-    was = gc.isenabled()
-    gc.freeze()
-    gc.disable()
-    try:
-        yield
-    finally:
-        if was:
-            gc.enable()
-        gc.unfreeze()
-
-
 class DeviceTrial:
     """One recorded trial of ``built`` (a device station) starting at ``q0`` (10; rad, m; None:
     wherever the device is, a person's own trial).
@@ -260,17 +243,15 @@ class DeviceTrial:
     def attach(self, sim, ctx) -> None:
         """Pace ``sim`` to the wall clock and end it at a link fault; call after ``Initialize``
         (it checks the start pose, raising :class:`~iras_drake.errors.DeviceError`)."""
-        import contextlib
-
         from pydrake.systems.framework import EventStatus
 
-        from iras_drake.device.realtime import realtime_priority
+        from iras_drake.device.realtime import no_gc_pauses, realtime_priority
 
         sim.set_target_realtime_rate(1.0)
         link, diagram = self.device.link, self.built.diagram
         self._rt = contextlib.ExitStack()
         self.rt = self._rt.enter_context(realtime_priority(link.cfg.rt_priority))
-        self._rt.enter_context(_no_gc_pauses())
+        self._rt.enter_context(no_gc_pauses())
         sim.set_monitor(lambda c: EventStatus.Succeeded() if link.ok
                         else EventStatus.ReachedTermination(diagram, "device link fault"))
         if self.q0 is not None:
