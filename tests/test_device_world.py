@@ -75,6 +75,29 @@ class Host:
         return self.core.handle(encode_emulator_input(EmulatorInput(1, op, **kw)))
 
 
+def test_the_emulator_s_loop_makes_no_cyclic_garbage(trainer):
+    """The emulator turns the garbage collector off while it applies efforts (``serve``): that
+    holds only if answering, stepping and ticking leave no reference cycles behind."""
+    import gc
+
+    core, clock = _core(trainer)
+    host = Host(core, clock)
+    host.cmd(Mode.CLEAR)
+    host.cmd(Mode.EFFORT)
+    gc.collect()
+    was = gc.isenabled()
+    gc.disable()
+    try:
+        for _ in range(300):
+            host.cmd(Mode.EFFORT)
+            core.tick()
+        assert core.mode == Mode.EFFORT and not core.fault
+        assert gc.collect() == 0
+    finally:
+        if was:
+            gc.enable()
+
+
 def test_emulator_inputs_round_trip_and_refuse_bad_values():
     m = EmulatorInput(3, EmulatorOp.HAND, np.r_[Q0, np.full(N_JOINTS, 0.1)], np.arange(10.0),
                       presence=(True, False), footswitch=True)
