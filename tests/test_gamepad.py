@@ -57,7 +57,8 @@ class Chromium:
                 break
             time.sleep(0.1)
         port, path = port_file.read_text().split()
-        self.ws = connect(f"ws://127.0.0.1:{port}{path}", max_size=None, open_timeout=60)
+        # entered as its context (closed in close()): websockets 17 warns on a connection used without
+        self.ws = connect(f"ws://127.0.0.1:{port}{path}", max_size=None, open_timeout=60).__enter__()
         self._id = 0
 
     def call(self, method: str, params: dict | None = None, session: str | None = None) -> dict:
