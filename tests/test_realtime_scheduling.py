@@ -12,6 +12,10 @@ import pytest
 from iras_drake.device import realtime
 from iras_drake.device.realtime import cpu_wake_latency, realtime_priority
 
+# the wake-up latency target is the machine's: beside the other tests that hold it (the device
+# runs at a real-time priority), never at the same time as them
+pytestmark = pytest.mark.xdist_group("device_wallclock")
+
 
 def _latency_target_us() -> int | None:
     """The kernel's current CPU wake-up latency target (us), None when it cannot be read."""
