@@ -53,7 +53,11 @@ _MAX_FAULT_REPORTS = 32
 
 
 def _healthy(health) -> bool:
-    """Monitored values all finite and <= 0.5 (no NaN warning: comparisons only)."""
+    """Monitored values all finite and <= 0.5 (no NaN warning: comparisons only). One value in a
+    numpy array (the estimator's fault flag, every period) is tested as a scalar."""
+    if isinstance(health, np.ndarray) and health.shape == (1,):
+        h = float(health[0])
+        return math.isfinite(h) and h <= 0.5
     h = np.asarray(health, dtype=float)
     return h.size == 0 or (all_finite(h) and every(h <= 0.5))
 
@@ -271,13 +275,8 @@ class SupervisorLaw:
         if not (x[0] > 0.5) or x[31] > 0.5 or x[32] > 0.5 or x[45] > 0.5 or x[46] > 0.5 \
                 or x[43] != 0.0 or x[44] != 0.0 or bias is None:
             return False
-        if health is not None:  # one monitored value (the estimator's fault flag) in scalars
-            if isinstance(health, np.ndarray) and health.shape == (1,):
-                h = float(health[0])
-                if not (math.isfinite(h) and h <= 0.5):
-                    return False
-            elif not _healthy(health):
-                return False
+        if health is not None and not _healthy(health):
+            return False
         if not self._clear_into(command, q, v, bias, presence, estop, out, flags):
             return False
         n = N_JOINTS

@@ -60,7 +60,7 @@ from iras_drake.patient.contact import contact_force, contact_pressure, hold_for
 from iras_drake.patient.geometry import Capsule, segment_segment
 from iras_drake.patient.scene import DUCT, Scene
 from iras_drake.patient.tools import LIBRARY, Tool, tool_by_id, tool_by_name
-from iras_drake.trainer.kinematics import trocar_position
+from iras_drake.trainer.kinematics import TROCARS_WORLD
 
 #: Every event kind the patient emits, in a fixed order (the ``event_counts`` output).
 EVENT_KINDS = ("tool_change", "grasp", "release", "cautery", "cautery_outside", "clip", "clip_missed",
@@ -147,8 +147,6 @@ class PatientModel:
         self._clip_sites = {n: lm.point(n) for n in CLIP_SITES if n in lm.points} or {"duct": duct.a}
         self._cut_site = lm.points.get("cut_site")
         self._groups = {name: o.group for name, o in scene.organs.items()}
-        self._trocars = [trocar_position(arm) for arm in ARMS]
-        self._trocar_array = np.stack(self._trocars)
         self._names = list(scene.organs)
         self._shapes = {n: o.shape for n, o in scene.organs.items()}
         bounds = [scene.organs[n].shape.bound() for n in self._names]
@@ -232,7 +230,7 @@ class PatientModel:
         """The state after the sample at time ``t`` (s) with joint state ``x`` (20) and inputs."""
         q, v, tools = _checked_inputs(x, tools)
         tool_objs = [self._tools[i] if 0 <= i < len(self._tools) else tool_by_id(i) for i in tools]
-        tips, vtips = _tips_world(q, v, self._trocar_array)
+        tips, vtips = _tips_world(q, v, TROCARS_WORLD)
         acc = _Sample(s, t)
         self._tool_changes(acc, tips, tools)
         disp = self._displacement(tips, acc.holds)  # by whichever arm holds the gallbladder
@@ -388,7 +386,7 @@ class PatientModel:
         between them when it passes within ``duct_capture_m`` of that segment.
         """
         duct = self.duct_now(disp)
-        shaft = p - self._trocars[i]
+        shaft = p - TROCARS_WORLD[i]
         heel = p - tool.jaw_length_m * shaft / max(_norm3(shaft), 1e-9)
         gap, _, s_duct = segment_segment(heel, p, duct.a, duct.b)
         on_duct = gap - duct.radius < self.config.duct_capture_m
