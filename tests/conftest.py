@@ -60,3 +60,17 @@ def _no_socket_listens_beyond_loopback(request):
         _REPORTED.update(new)
         pytest.fail(f"{request.node.nodeid} left sockets listening beyond loopback: {sorted(new)}",
                     pytrace=False)
+
+
+# --- the wall-clock tests: marked, so the README's test command runs them alone -----------------
+
+
+def pytest_collection_modifyitems(config, items) -> None:
+    """Every test of the ``device_wallclock`` xdist group (paced to the wall clock, with bounds in
+    ms) is also marked ``wallclock``: the README's test command runs them after the parallel
+    tests, serially and beside nothing else, as a loaded second core stalls a 1 kHz link."""
+    for item in items:
+        group = item.get_closest_marker("xdist_group")
+        if group is not None and (group.args[:1] == ("device_wallclock",)
+                                  or group.kwargs.get("name") == "device_wallclock"):
+            item.add_marker(pytest.mark.wallclock)
