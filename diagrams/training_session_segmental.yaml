@@ -21,6 +21,9 @@ force_control:
   period_s: 0.002
 supervisor:
   period_s: 0.002
+  # the stop's hold (a PD of natural frequency 1/hold_time_constant_s) settles at 500 Hz from 8.2 ms
+  # (the plant steps once on an effort first, and one period more for margin: check_hold)
+  hold_time_constant_s: 0.01
   # the grasp rests closed at 0 rad: a narrow wall there, so the trainee's closed grip is not pushed open
   wall_width: [0.08, 0.08, 0.2, 0.01, 0.005]
 haptic_cue:

@@ -7,6 +7,7 @@ trajectory. Unknown keys and wrong types are refused with the field and value na
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
@@ -277,6 +278,17 @@ class Scenario:
         """A device with no emulated stand-in hand: a person's hands move it, and its pedal is
         theirs (the one place this is decided; the built Diagram's parts carry it)."""
         return self.station.kind == "device" and not self.station.device.emulated_hand
+
+    def hold_delay(self) -> tuple[int, str]:
+        """Supervisor periods from the state the supervisor reads to its effort acting, and what
+        sets them: in process one (the plant steps once on the previous effort first); at a
+        device the link's ``loop_delay_periods``, in the supervisor's periods (rounded up)."""
+        if self.station.kind != "device":
+            return 1, "in process: the plant steps once before an effort acts"
+        link = self.station.device
+        delay = math.ceil(link.loop_delay_periods * link.period_s / self.supervisor.period_s - 1e-9)
+        return delay, (f"station.device.loop_delay_periods = {link.loop_delay_periods} of "
+                       f"{link.period_s * 1e3:g} ms")
 
     @property
     def trajectory(self) -> TrajectoryConfig:

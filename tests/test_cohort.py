@@ -105,3 +105,35 @@ def test_a_cohort_session_equals_iras_session_for_that_trainee(in_process, tmp_p
                                     report=False), progress=lambda m: None)
     got = {f: load_trial(c["file"]) for f, c in zip(spec["files"], res.trials, strict=True)}
     _assert_same(got, {f: ref_trials[f] for f in spec["files"]})
+
+
+def test_the_cluster_listens_on_free_loopback_ports_not_dask_s_fixed_8787():
+    """Another cluster or a user's dashboard on 127.0.0.1:8787: the cohort's scheduler takes a free
+    loopback port for its HTTP routes, with or without the dashboard, and warns of nothing."""
+    import socket
+    import warnings
+
+    from iras_drake.experiments.cohort import local_cluster
+
+    taken = socket.socket()
+    try:
+        try:
+            taken.bind(("127.0.0.1", 8787))
+        except OSError:
+            pass  # already held by someone else: the same situation
+        else:
+            taken.listen()
+        for dashboard in (False, True):
+            with warnings.catch_warnings():
+                warnings.simplefilter("error", UserWarning)  # Dask's "Port 8787 is already in use"
+                cluster = local_cluster(1, dashboard=dashboard)
+            try:
+                http = cluster.scheduler.http_server
+                assert http.address == "127.0.0.1" and http.port != 8787
+                assert cluster.scheduler.address.startswith("tcp://127.0.0.1:")
+                if dashboard:
+                    assert cluster.dashboard_link.startswith(f"http://127.0.0.1:{http.port}/")
+            finally:
+                cluster.close()
+    finally:
+        taken.close()

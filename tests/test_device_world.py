@@ -254,6 +254,45 @@ def test_the_host_diagram_holds_when_the_hands_leave_and_stops_at_the_e_stop(tmp
     # 0.4 s apart on the device's clock (the host's sim time may lag the wall clock, not drift much)
     assert 0.25 < t_estop - t_stop < 0.55, (t_stop, t_estop, run.link["behind_ms"])
     assert {e["event"] for e in emu.events} >= {"presence_off", "brake"}
+    # ... and the arms held still: the hold settles with the link's delay (a hold tuned for the
+    # in-process loop rang up to 3-7 rad/s here, and past the protocol's 20 rad/s in some runs)
+    ts = built.loggers["state"].FindLog(run.context).sample_times()
+    v = built.loggers["state"].FindLog(run.context).data()[N_JOINTS:]
+    held = (ts > t_stop + 0.1) & (ts < t_estop)
+    assert held.sum() >= 10 and np.abs(v[:, held]).max() < 0.01, np.abs(v[:, held]).max(axis=1)
+
+
+def test_a_hold_too_fast_for_the_link_s_delay_is_refused_before_connecting(tmp_path):
+    """The in-process 5 ms hold against a device (the link's 4 periods of delay): refused, naming
+    the field and the value, before the Diagram is built; ``device_scenario`` slows it to one
+    that settles; the 500 Hz training file's own hold settles in process."""
+    import copy
+
+    from iras_drake.config import ConfigError, load_yaml
+    from iras_drake.control.supervisor import hold_spectral_radius
+    from iras_drake.device.host import DeviceLinkConfig
+    from iras_drake.diagram import build_diagram
+    from iras_drake.experiments.device import device_scenario
+    from iras_drake.scenario import load_scenario, scenarios_dir
+
+    key = tmp_path / "device.key"
+    write_key(key)
+    sc = load_scenario(scenarios_dir() / "complete_guidance.yaml")
+    raw = copy.deepcopy(sc)
+    raw.station.kind = "device"
+    raw.station.device = DeviceLinkConfig(endpoint="tcp://127.0.0.1:9", key_file=str(key))
+    raw.hand.mode = "none"
+    with pytest.raises(ConfigError, match=r"supervisor\.hold_time_constant_s = 0\.005.*at least") as err:
+        build_diagram(raw)
+    assert "loop_delay_periods = 4" in str(err.value)
+    fixed = device_scenario(sc, "tcp://127.0.0.1:9", str(key))
+    tc = fixed.supervisor.hold_time_constant_s
+    assert tc > 0.005 and hold_spectral_radius(tc, 0.001, 4 + 1) < 1.0
+    assert hold_spectral_radius(0.005, 0.001, 4) >= 1.0
+    assert fixed.hold_delay()[0] == 4 and sc.supervisor.hold_time_constant_s == 0.005  # (a copy)
+    training = load_yaml(Scenario, scenarios_dir() / "training_session.yaml")
+    sup = training.supervisor
+    assert hold_spectral_radius(sup.hold_time_constant_s, sup.period_s, 2) < 1.0
 
 
 @pytest.mark.xdist_group("device_wallclock")

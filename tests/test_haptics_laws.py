@@ -26,8 +26,15 @@ from iras_drake.control.friction_compensation import (
     observer_gains,
 )
 from iras_drake.control.haptic_cue import HapticCueLaw, ReferencePath, cue_force
-from iras_drake.control.supervisor import FLAG_NAMES, SupervisorLaw
+from iras_drake.control.supervisor import (
+    FLAG_NAMES,
+    SupervisorLaw,
+    check_hold,
+    hold_spectral_radius,
+    stable_hold_time_constant,
+)
 from iras_drake.conventions import ARC_RADIUS_M, JOINT_LOWER, JOINT_UPPER
+from iras_drake.device.host import DeviceLinkConfig
 from iras_drake.trainer.friction import PITCH_THESIS
 from iras_drake.trainer.kinematics import arm_jacobian_world, tip_position_world
 
@@ -42,6 +49,8 @@ from iras_drake.trainer.kinematics import arm_jacobian_world, tip_position_world
     (HapticCueConfig, {"phi_n_per_m": float("nan")}, "haptic_cue.phi_n_per_m"),
     (SupervisorConfig, {"max_effort": [1, 2, 3]}, "supervisor.max_effort"),
     (SupervisorConfig, {"hold_time_constant_s": 0.0}, "supervisor.hold_time_constant_s"),
+    (DeviceLinkConfig, {"loop_delay_periods": 0}, "device.loop_delay_periods"),
+    (DeviceLinkConfig, {"loop_delay_periods": 51}, "device.loop_delay_periods"),
     (CompensationConfig, {"method": "magic"}, "method"),
     (CompensationConfig, {"observer_bandwidth_hz": 1e6}, "compensation.observer_bandwidth_hz"),
     (FrictionIdConfig, {"repetitions": 0}, "friction_id.repetitions"),
@@ -297,6 +306,68 @@ def test_active_presence_loss_brakes_a_moving_mass_to_rest_and_holds():
     assert rest_t is not None and rest_t <= 0.05
     assert np.all(np.abs(v) < 1e-3)
     assert law.flags[FLAG_NAMES.index("holding_left")] == 1.0
+
+
+def _late_speed_of_a_delayed_hold(tc: float, period: float, delay: int) -> float:
+    """The law's stop on masses it reads ``delay`` periods late (its effort acting over the next
+    period): the largest joint speed in the last 0.2 s of 2 s after the hands leave."""
+    from collections import deque
+
+    cfg = SupervisorConfig(hold_time_constant_s=tc, period_s=period)
+    m = np.full(10, 0.045)
+    law = SupervisorLaw(cfg, mode="active", default_inertia=m)
+    q, v = MID.copy(), np.full(10, 0.005)
+    seen = deque([(q.copy(), v.copy())] * delay)
+    n = int(round(2.0 / period))
+    late = 0.0
+    for k in range(n):
+        seen.append((q.copy(), v.copy()))
+        q_read, v_read = seen.popleft()
+        tau = law.step(np.zeros(10), q_read, v_read, presence=(0.0, 0.0), bias=np.zeros(10), inertia=m)
+        v = v + period * tau / m
+        q = q + period * v
+        if k >= n - int(round(0.2 / period)):
+            late = max(late, float(np.abs(v).max()))
+    return late
+
+
+@pytest.mark.parametrize("tc,period,delay", [
+    (0.005, 0.001, 1), (0.005, 0.001, 2), (0.005, 0.001, 3), (0.005, 0.002, 2), (0.01, 0.002, 2),
+    (0.0087, 0.001, 4), (0.005, 0.001, 5), (0.02, 0.002, 5),
+])
+def test_the_hold_s_spectral_radius_tells_whether_the_stop_settles_at_a_delay(tc, period, delay):
+    """The supervisor's own stop on masses read late: it settles where the radius is below 1 and
+    rings up where it is above (5 ms at 1 kHz: settles read 2 periods late, not 3)."""
+    r = hold_spectral_radius(tc, period, delay)
+    late = _late_speed_of_a_delayed_hold(tc, period, delay)
+    assert abs(r - 1.0) > 0.02  # (the cases are clear of the edge)
+    if r < 1.0:
+        assert late < 1e-5, (r, late)
+    else:
+        assert late > 0.005, (r, late)  # faster than it was when the hands left
+
+
+def test_the_brake_before_the_hold_settles_wherever_the_hold_does():
+    """The stop's braking, ``-v / time_constant_s`` read ``d`` periods late, on a grid of periods
+    per time constant and delays: wherever the hold's radius is below 1, so is the brake's."""
+    for d in range(0, 10):
+        for x in np.linspace(0.01, 1.0, 100):  # period / time constant
+            a = np.eye(d + 1, k=-1)
+            a[0, 0], a[0, d] = 1.0, a[0, d] - x  # v_k+1 = v_k - x v_k-d
+            brake = np.abs(np.linalg.eigvals(a)).max()
+            if hold_spectral_radius(1.0, x, d) < 1.0:
+                assert brake < 1.0, (d, x)
+
+
+def test_the_stable_hold_time_constant_is_the_fastest_that_settles_one_period_later():
+    for period, delay in ((0.001, 1), (0.002, 1), (0.001, 4), (0.002, 4)):
+        tc = stable_hold_time_constant(period, delay)
+        assert hold_spectral_radius(tc, period, delay + 1) < 1.0
+        assert hold_spectral_radius(tc - 0.1 * period, period, delay + 1) >= 1.0 - 1e-9
+        check_hold(SupervisorConfig(hold_time_constant_s=tc, period_s=period), delay, "test")
+        faster = SupervisorConfig(hold_time_constant_s=tc - 0.1 * period, period_s=period)
+        with pytest.raises(ConfigError, match="supervisor.hold_time_constant_s"):
+            check_hold(faster, delay, "test")
 
 
 def test_supervisor_config_is_a_plain_dataclass():

@@ -32,6 +32,9 @@ force_control:
   period_s: 0.002
 supervisor:
   period_s: 0.002
+  # the stop's hold settles with the link's delay (station.device.loop_delay_periods) from 17.4 ms:
+  # the in-process 10 ms would ring up (check_hold)
+  hold_time_constant_s: 0.02
   # the grasp rests closed at 0 rad: a narrow wall there, so the trainee's closed grip is not pushed open
   wall_width: [0.08, 0.08, 0.2, 0.01, 0.005]
 haptic_cue:

@@ -134,6 +134,57 @@ def _clear_kernel(c, q, v, b, p, estop, lim, out, flags) -> bool:
     return True
 
 
+def hold_spectral_radius(time_constant_s: float, period_s: float, delay_periods: int) -> float:
+    """Spectral radius of the stop's hold (item 2: the PD ``w^2 (q_hold - q) - 2 w v``, ``w = 1 /
+    time_constant_s``, per unit of the inertia it is scaled by) closing the loop on one joint
+    sampled every ``period_s`` (s) when the state it reads is ``delay_periods`` periods old at
+    the moment its effort starts to act (the station integrating ``v += T u``, ``q += T v``):
+    below 1 the hold settles, at or above 1 it rings or diverges. The braking before it
+    (``-v / time_constant_s``: half the damping, no spring) settles wherever the hold does
+    (checked on a grid of periods and delays).
+
+    In process the supervisor's effort acts one plant period after the sample it reads (1); over
+    a device link the status's age and the device's own tick add to that
+    (``DeviceLinkConfig.loop_delay_periods``)."""
+    w, t, d = 1.0 / float(time_constant_s), float(period_s), int(delay_periods)
+    n = 2 * (d + 1)  # [q_k, v_k, q_k-1, v_k-1, ..., q_k-d, v_k-d]
+    a = np.zeros((n, n))
+    a[1, 1] = 1.0
+    a[1, 2 * d] -= t * w * w  # v_k+1 = v_k + T u(q_k-d, v_k-d)
+    a[1, 2 * d + 1] -= t * 2.0 * w
+    a[0, 0] = 1.0
+    a[0] += t * a[1]  # q_k+1 = q_k + T v_k+1
+    for j in range(1, d + 1):
+        a[2 * j, 2 * j - 2] = a[2 * j + 1, 2 * j - 1] = 1.0
+    return float(np.max(np.abs(np.linalg.eigvals(a))))
+
+
+def stable_hold_time_constant(period_s: float, delay_periods: int) -> float:
+    """The smallest ``hold_time_constant_s`` (s, a multiple of a tenth of ``period_s``) whose hold
+    settles (:func:`hold_spectral_radius` < 1) with one period of delay more than
+    ``delay_periods``: the margin :func:`check_hold` asks for."""
+    step = 0.1 * float(period_s)
+    k = 10
+    while hold_spectral_radius(k * step, period_s, delay_periods + 1) >= 1.0 - 1e-9:
+        k += 1
+    return round(k * step, 12)
+
+
+def check_hold(config: SupervisorConfig, delay_periods: int, where: str) -> None:
+    """ConfigError (``supervisor.hold_time_constant_s``) unless the stop's hold settles with
+    ``delay_periods`` + 1 supervisor periods of delay (``where``: what sets the delay)."""
+    from iras_drake.errors import ConfigError
+
+    tc, t = config.hold_time_constant_s, config.period_s
+    r = hold_spectral_radius(tc, t, delay_periods + 1)
+    if r >= 1.0 - 1e-9:
+        raise ConfigError(
+            f"the arms' hold (a PD of natural frequency 1/{tc:g} s, every {t * 1e3:g} ms) does not settle "
+            f"{delay_periods + 1} periods late ({where}, and one for margin; spectral radius {r:.3f}): "
+            f"at least {stable_hold_time_constant(t, delay_periods):.4g} s",
+            field="supervisor.hold_time_constant_s", value=tc)
+
+
 class SupervisorLaw:
     """The supervisor of the module docstring; ``mode`` ``active`` or ``passive``."""
 
@@ -406,4 +457,5 @@ class SupervisorLaw:
         return clipped
 
 
-__all__ = ["FLAG_NAMES", "soft_wall", "SupervisorLaw"]
+__all__ = ["FLAG_NAMES", "soft_wall", "hold_spectral_radius", "stable_hold_time_constant", "check_hold",
+           "SupervisorLaw"]

@@ -81,7 +81,13 @@ class DeviceLinkConfig:
     ``emulated_hand``: the simulated trainee's intent drives the emulator's stand-in hand through
     emulator inputs (``iras device-emulator --emulator-inputs`` only: a device refuses them);
     ``rt_priority``: the host runs a session's trials at this ``SCHED_FIFO`` priority (1-99) when
-    permitted, 0: normal priority (:mod:`iras_drake.device.realtime`)."""
+    permitted, 0: normal priority (:mod:`iras_drake.device.realtime`); ``loop_delay_periods``:
+    the periods from a status's sample to the effort computed from it acting on the device, that
+    the host's loops must stay stable with (the supervisor's hold is checked against it,
+    :func:`~iras_drake.control.supervisor.check_hold`): against the emulator here the status is
+    about a period old when taken, the effort acts at the device's next tick and the status it
+    answers with was sampled up to a tick before, 2-3 in all, plus one for an answer that misses
+    its period."""
 
     endpoint: str = "tcp://127.0.0.1:5600"
     key_file: str = ""
@@ -92,6 +98,7 @@ class DeviceLinkConfig:
     effort_limit: float = 20.0
     emulated_hand: bool = False
     rt_priority: int = 0
+    loop_delay_periods: int = 4
 
     def __post_init__(self) -> None:
         from iras_drake.config import check_positive
@@ -108,6 +115,11 @@ class DeviceLinkConfig:
             from iras_drake.errors import ConfigError
 
             raise ConfigError("must be an integer 0-99", field="device.rt_priority", value=self.rt_priority)
+        if not (isinstance(self.loop_delay_periods, int) and 1 <= self.loop_delay_periods <= 50):
+            from iras_drake.errors import ConfigError
+
+            raise ConfigError("must be an integer 1-50 (control periods)", field="device.loop_delay_periods",
+                              value=self.loop_delay_periods)
 
 
 class HostLink:

@@ -30,6 +30,7 @@ from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, Pa
 
 from iras_drake.budget import check_budget
 from iras_drake.control.force_control import axis_radii
+from iras_drake.control.supervisor import check_hold
 from iras_drake.conventions import N_JOINTS
 from iras_drake.diagram.control import (
     ControllerHandles,
@@ -470,6 +471,7 @@ def build_diagram(scenario: Scenario, meshcat=None, operator=None, player: bool 
         raise ConfigError("the multi-rate inner PD loop is composed for complete guidance only",
                           field="controller.inner_pd", value=f"true (mode {sc.kind!r})")
     check_budget(sc)  # steps and memory of the run, before anything is built
+    check_hold(sc.supervisor, *sc.hold_delay())  # the arms' hold settles at the loop's delay
     builder = DiagramBuilder()
     plant_cfg = sc.plant
     if isinstance(sc.mode, Acquisition) and sc.mode.hold == "gravity_off":

@@ -316,13 +316,16 @@ def local_cluster(workers: int, dashboard: bool = False):
     """The cohort's LocalCluster: ``workers`` processes of one thread each on loopback (Dask's
     nanny starts them with one BLAS/OpenMP thread), the dashboard off unless asked for; the
     workers' statistical profiler (a thread sampling the session's stack every 10 ms) runs only
-    with the dashboard, which shows it."""
+    with the dashboard, which shows it. The scheduler's HTTP server (its health and metrics
+    routes, which run without the dashboard too) takes a free loopback port, not Dask's fixed
+    8787, which a second cluster or a user's own dashboard may hold."""
     import dask
     from distributed import LocalCluster
 
     with dask.config.set({"distributed.worker.profile.enabled": bool(dashboard)}):
         return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
                             dashboard_address="127.0.0.1:0" if dashboard else None,
+                            scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
                             worker_dashboard_address=None, silence_logs=40)
 
 

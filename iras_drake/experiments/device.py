@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.systems.analysis import Simulator
 
+from iras_drake.control.supervisor import stable_hold_time_constant
 from iras_drake.conventions import N_JOINTS
 from iras_drake.device.host import DeviceLinkConfig
 from iras_drake.diagram import BuiltDiagram
@@ -30,11 +31,17 @@ from iras_drake.trainer.tracking import TrackingErrors, tracking_errors
 def device_scenario(base: Scenario, endpoint: str, key_file: str, **link) -> Scenario:
     """``base`` driving the device at ``endpoint``: the station a device, the hand none (the hands
     at a device are real), the link period the controller's (``link``: more
-    :class:`~iras_drake.device.host.DeviceLinkConfig` fields)."""
+    :class:`~iras_drake.device.host.DeviceLinkConfig` fields), and the supervisor's hold slowed,
+    if it must be, to the fastest that settles with the link's delay
+    (:func:`~iras_drake.control.supervisor.stable_hold_time_constant`: in process the 5 ms hold
+    settles; over the link it rang up until a joint left the protocol's speed range)."""
     sc = copy.deepcopy(base)
     sc.station.kind = "device"
     sc.station.device = DeviceLinkConfig(endpoint=endpoint, key_file=str(key_file),
                                          period_s=link.pop("period_s", 1.0 / sc.controller.rate_hz), **link)
+    sup = sc.supervisor
+    sup.hold_time_constant_s = max(sup.hold_time_constant_s,
+                                   stable_hold_time_constant(sup.period_s, sc.hold_delay()[0]))
     sc.hand.mode = "none"
     sc.visualizer.enabled = False
     return sc
