@@ -75,27 +75,38 @@ class Host:
         return self.core.handle(encode_emulator_input(EmulatorInput(1, op, **kw)))
 
 
-def test_the_emulator_s_loop_makes_no_cyclic_garbage(trainer):
-    """The emulator turns the garbage collector off while it applies efforts (``serve``): that
-    holds only if answering, stepping and ticking leave no reference cycles behind."""
-    import gc
-
-    core, clock = _core(trainer)
-    host = Host(core, clock)
-    host.cmd(Mode.CLEAR)
+_NO_CYCLES = """
+import gc, sys
+sys.path.insert(0, sys.argv[1])
+from test_device_world import Host, Mode, Q0, Scenario, EmulatedTrainer, _core
+sc = Scenario()
+core, clock = _core(EmulatedTrainer(sc.plant, sc.sensors, Q0, 1000.0, hand=sc.hand))
+host = Host(core, clock)
+host.cmd(Mode.CLEAR)
+host.cmd(Mode.EFFORT)
+gc.collect()
+gc.disable()
+for _ in range(300):
     host.cmd(Mode.EFFORT)
-    gc.collect()
-    was = gc.isenabled()
-    gc.disable()
-    try:
-        for _ in range(300):
-            host.cmd(Mode.EFFORT)
-            core.tick()
-        assert core.mode == Mode.EFFORT and not core.fault
-        assert gc.collect() == 0
-    finally:
-        if was:
-            gc.enable()
+    core.tick()
+assert core.mode == Mode.EFFORT and not core.fault
+print(gc.collect())
+"""
+
+
+def test_the_emulator_s_loop_makes_no_cyclic_garbage():
+    """The emulator turns the garbage collector off while it applies efforts (``serve``): that
+    holds only if answering, stepping and ticking leave no reference cycles behind. In a fresh
+    interpreter, as the emulator's own process is: in a test process another test's threads (a
+    Dask scheduler's event loop) may leave cycles of their own meanwhile."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    out = subprocess.run([sys.executable, "-c", _NO_CYCLES, str(Path(__file__).parent)], capture_output=True,
+                         text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.split()[-1] == "0", out.stdout
 
 
 def test_emulator_inputs_round_trip_and_refuse_bad_values():
