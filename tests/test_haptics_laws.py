@@ -360,10 +360,11 @@ def test_the_brake_before_the_hold_settles_wherever_the_hold_does():
 
 
 def test_the_stable_hold_time_constant_is_the_fastest_that_settles_one_period_later():
-    for period, delay in ((0.001, 1), (0.002, 1), (0.001, 4), (0.002, 4)):
+    for period, delay in ((0.001, 1), (0.002, 1), (0.001, 4), (0.002, 4), (0.001, 40)):
         tc = stable_hold_time_constant(period, delay)
         assert hold_spectral_radius(tc, period, delay + 1) < 1.0
         assert hold_spectral_radius(tc - 0.1 * period, period, delay + 1) >= 1.0 - 1e-9
+        assert all(hold_spectral_radius(tc * f, period, delay + 1) < 1.0 for f in (1.3, 2.0, 5.0, 30.0))
         check_hold(SupervisorConfig(hold_time_constant_s=tc, period_s=period), delay, "test")
         faster = SupervisorConfig(hold_time_constant_s=tc - 0.1 * period, period_s=period)
         with pytest.raises(ConfigError, match="supervisor.hold_time_constant_s"):

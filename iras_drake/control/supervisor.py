@@ -160,14 +160,22 @@ def hold_spectral_radius(time_constant_s: float, period_s: float, delay_periods:
 
 
 def stable_hold_time_constant(period_s: float, delay_periods: int) -> float:
-    """The smallest ``hold_time_constant_s`` (s, a multiple of a tenth of ``period_s``) whose hold
-    settles (:func:`hold_spectral_radius` < 1) with one period of delay more than
-    ``delay_periods``: the margin :func:`check_hold` asks for."""
+    """The smallest ``hold_time_constant_s`` (s, a multiple of a tenth of ``period_s``, at least
+    ``period_s``) whose hold settles (:func:`hold_spectral_radius` < 1) with one period of delay
+    more than ``delay_periods``: the margin :func:`check_hold` asks for. The holds that settle are
+    the ones slower than a threshold, which a doubling then a bisection find."""
     step = 0.1 * float(period_s)
-    k = 10
-    while hold_spectral_radius(k * step, period_s, delay_periods + 1) >= 1.0 - 1e-9:
-        k += 1
-    return round(k * step, 12)
+
+    def settles(k: int) -> bool:
+        return hold_spectral_radius(k * step, period_s, delay_periods + 1) < 1.0 - 1e-9
+
+    lo, hi = 9, 10  # hi settles, lo does not (or lies below period_s)
+    while not settles(hi):
+        lo, hi = hi, 2 * hi
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        lo, hi = (lo, mid) if settles(mid) else (mid, hi)
+    return round(hi * step, 12)
 
 
 def check_hold(config: SupervisorConfig, delay_periods: int, where: str) -> None:
