@@ -12,7 +12,9 @@ Kernels keep numpy's semantics where the readable law relies on them: :func:`npm
 values, signed zeros included, the second); transcendental functions whose numpy and libm
 results differ in the last bit on this machine (``np.exp`` is numpy's own SIMD code) stay
 numpy calls outside the kernels, so every kernel is bit for bit the numpy law it replaces
-(``tests/test_speed_laws.py``).
+(``tests/test_speed_laws.py``). The one kernel that replaces Drake's arithmetic rather than a
+numpy law, the trainer's gravity and mass-matrix diagonal (``trainer/dynamics.py``), equals
+Drake's numbers within rounding instead.
 """
 
 from __future__ import annotations

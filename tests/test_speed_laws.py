@@ -1,7 +1,9 @@
 """The per-step laws rewritten for speed give bit for bit what their plain forms give: the
 supervisor's soft walls as its compiled fast path computes them, the whole-array tests through
 ``count_nonzero``, and the compiled kernels (``iras_drake/jit.py``) of the computed-torque
-controller, the friction of eq 3.17 and the sensors' rounding, signed zeros, NaN and inf included."""
+controller, the friction of eq 3.17 and the sensors' rounding, signed zeros, NaN and inf included;
+and the one kernel that stands for Drake's arithmetic, the trainer's gravity and mass-matrix
+diagonal, within rounding of Drake's."""
 
 from __future__ import annotations
 
@@ -253,3 +255,94 @@ def test_the_compiled_hand_law_is_its_float_form_bit_for_bit():
             for target in (None, t):
                 got, want = hand_forces(cfg, q, v, target), _hand_forces_plain(cfg, q, v, target)
                 assert _same_values(got[0], want[0]) and _same_values(got[1], want[1]), trial
+
+
+def _drake_terms(plant, perm, q):
+    """Drake's gravity hold and mass-matrix diagonal at ``q`` (project order)."""
+    ctx = plant.CreateDefaultContext()
+    idx, to_plant = np.argmax(perm, axis=1), np.argmax(perm, axis=0)
+    plant.SetPositions(ctx, q[to_plant])
+    return -plant.CalcGravityGeneralizedForces(ctx)[idx], plant.CalcMassMatrix(ctx).diagonal()[idx]
+
+
+def _tilted_urdf(tmp_path):
+    """The shipped URDF with every joint moved and turned off its link's origin, an off-axis
+    joint axis, off-diagonal inertias and a body welded to the instrument: a chain that exercises
+    every term of the compiled pass."""
+    import re
+
+    from iras_drake.conventions import default_urdf
+
+    text = default_urdf().read_text()
+    k = iter(range(100))
+
+    def joint_origin(m):
+        i = next(k)
+        return (f'<origin xyz="{0.01 * (i % 3)} {-0.02 + 0.01 * (i % 5)} {0.015 * (i % 2)}" '
+                f'rpy="{0.1 * i} {-0.2 + 0.05 * i} {0.3}"/><axis xyz="{1 + i % 2} 0.3 {0.5 * (i % 3)}"/>')
+
+    text = re.sub(r'<origin xyz="0 0 0"/><axis xyz="[^"]*"/>', joint_origin, text)
+    text = text.replace('ixy="0" ixz="0"', 'ixy="2e-6" ixz="-3e-6"')
+    text = text.replace('<origin xyz="0 0 0"/><mass', '<origin xyz="0.01 -0.02 0.03" rpy="0.2 0.1 0"/><mass')
+    weld = ('<link name="left_camera"><inertial><origin xyz="0.01 0 -0.02"/><mass value="0.05"/>'
+            '<inertia ixx="1e-5" ixy="0" ixz="0" iyy="2e-5" iyz="0" izz="3e-5"/></inertial></link>'
+            '<joint name="left_camera_mount" type="fixed"><parent link="left_instrument"/>'
+            '<child link="left_camera"/><origin xyz="0.02 0.01 -0.3" rpy="0.5 0 0.2"/></joint></robot>')
+    path = tmp_path / "tilted.urdf"
+    path.write_text(text.replace("</robot>", weld))
+    return path
+
+
+def test_the_compiled_gravity_and_inertia_are_drakes_within_rounding(tmp_path):
+    """The force chain's model terms from one compiled pass (:mod:`iras_drake.trainer.dynamics`)
+    equal Drake's ``CalcGravityGeneralizedForces`` and ``CalcMassMatrix`` diagonal within 1e-12
+    (relative) over random poses: on the shipped trainer, on one whose joints are moved and
+    turned off their links' origins (off-axis axes, off-diagonal inertias, a welded body) and
+    without gravity; the :class:`PlantModel` the haptic systems share serves the same numbers,
+    a non-finite joint read as 0 (as before)."""
+    from pydrake.multibody.plant import MultibodyPlant
+
+    from iras_drake.systems.force_controller import PlantModel
+    from iras_drake.systems.trainer_plant import chain_model, joint_permutation, load_trainer_model
+
+    rng = np.random.default_rng(5)
+    for urdf, gravity in ((None, True), (_tilted_urdf(tmp_path), True), (None, False)):
+        plant = MultibodyPlant(0.001)
+        load_trainer_model(plant, urdf)
+        if not gravity:
+            plant.mutable_gravity_field().set_gravity_vector([0.0, 0.0, 0.0])
+        plant.Finalize()
+        perm = joint_permutation(plant)
+        chain = chain_model(plant, perm)
+        assert chain is not None and chain.n_joints == 10
+        model = PlantModel(plant, perm)
+        for _ in range(300):
+            q = rng.uniform(-3.0, 3.0, 10)
+            q[3::5] = rng.uniform(-0.05, 0.3, 2)
+            g0, m0 = _drake_terms(plant, perm, q)
+            g1, m1 = chain.terms(q)
+            scale = max(np.abs(g0).max(), 1e-3)
+            assert np.abs(g1 - g0).max() <= 1e-12 * scale
+            assert np.all(np.abs(m1 - m0) <= 1e-12 * np.abs(m0)) and np.all(m0 > 0)
+            assert np.array_equal(model.gravity_hold(q), g1) and np.array_equal(model.inertia(q), m1)
+            if not gravity:
+                assert np.all(g1 == 0.0)
+        bad = q.copy()
+        bad[2], bad[7] = np.nan, np.inf
+        clean = np.nan_to_num(bad)
+        assert np.array_equal(model.gravity_hold(bad), chain.terms(clean)[0])
+        assert np.allclose(model.mass_matrix(bad), model.mass_matrix(clean), rtol=0, atol=0)
+
+
+def test_a_plant_that_is_not_chains_of_one_joint_bodies_keeps_drakes_route():
+    """A body on a joint the compiled pass does not know (a free body's floating joint) gives no
+    chain model, so :class:`PlantModel` reads Drake's calls."""
+    from pydrake.multibody.plant import MultibodyPlant
+    from pydrake.multibody.tree import SpatialInertia
+
+    from iras_drake.systems.trainer_plant import chain_model
+
+    plant = MultibodyPlant(0.0)
+    plant.AddRigidBody("free", SpatialInertia.SolidSphereWithMass(1.0, 0.1))
+    plant.Finalize()
+    assert chain_model(plant, np.eye(plant.num_velocities())) is None

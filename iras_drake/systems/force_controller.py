@@ -8,8 +8,9 @@ axis, N) and ``haptic_force_rendered`` (10: the desired force it renders, non-fi
 replaced by 0 -- this, not the raw request, loads the plant's friction of eq 3.17).
 Sampled every ``period_s`` and held (the outputs are discrete state).
 
-:class:`PlantModel` keeps its own plant context for gravity, the mass-matrix diagonal and the
-sensor-wrench-to-joint mapping; it is shared by the haptic systems.
+:class:`PlantModel` computes gravity, the mass-matrix diagonal and the sensor-wrench-to-joint
+mapping of the trainer (compiled where the plant allows, else on its own plant context); it is
+shared by the haptic systems.
 """
 
 from __future__ import annotations
@@ -25,6 +26,8 @@ from iras_drake.fastcheck import all_finite
 from iras_drake.jit import kernel
 from iras_drake.operator.hand import HANDLE_OFFSET_M
 from iras_drake.systems.base import LeafSystem
+from iras_drake.systems.trainer_plant import chain_model
+from iras_drake.trainer.dynamics import chain_terms_into
 
 
 def wrench_to_joint(q10, wrench12, handle_offset_m: float = HANDLE_OFFSET_M) -> np.ndarray:
@@ -77,10 +80,18 @@ _SIGN_Y, _SIGN_Z = _SIGN[1], _SIGN[2]
 
 
 class PlantModel:
-    """Gravity, inertia and the handle-wrench mapping of the trainer in project order, from its own
-    context of ``plant``. One instance is shared by the systems of a Diagram that read the same
-    measured state (force controller, friction compensator, supervisors), so each quantity is
-    computed once per sample: the results are cached per ``q`` (and wrench), a pure cache."""
+    """Gravity, inertia and the handle-wrench mapping of the trainer in project order, from
+    ``plant``'s default parameters. One instance is shared by the systems of a Diagram that read
+    the same measured state (force controller, friction compensator, supervisors), so each
+    quantity is computed once per sample: the results are cached per ``q`` (and wrench), a pure
+    cache.
+
+    The gravity hold and the mass-matrix diagonal, read at every sample of the force chain, come
+    from one compiled pass over the plant's chains of bodies
+    (:func:`iras_drake.trainer.dynamics.chain_terms_into`: Drake's numbers within rounding, about
+    a tenth of the cost of a plant context's ``SetPositions`` and two calls); a plant whose bodies
+    are not such chains, and the full mass matrix, use Drake's own calls on a context of
+    ``plant``."""
 
     def __init__(self, plant, permutation) -> None:
         self.plant = plant
@@ -88,7 +99,12 @@ class PlantModel:
         self._idx = np.argmax(self.perm, axis=1)  # project joint i = plant velocity idx[i]
         self._to_plant = np.argmax(self.perm, axis=0)
         self.ctx = plant.CreateDefaultContext()
+        chain = chain_model(plant, self.perm)
+        #: the compiled route's arguments (None: Drake's calls serve)
+        self._chain = None if chain is None else (*chain.packed(), chain.gravity)
         self._key = None
+        self._q = None  # the finite q of ``_key`` (non-finite entries at 0)
+        self._ctx_at_q = False  # whether ``ctx`` holds ``_q``
         self._grav = None
         self._mass = None
         self._diag = None
@@ -100,20 +116,29 @@ class PlantModel:
         key = q.tobytes()
         if key == self._key:
             return
-        if not all_finite(q):
-            q = np.nan_to_num(q)
-        self.plant.SetPositions(self.ctx, q[self._to_plant])
         self._key = key
-        self._grav = None
+        self._q = q.copy() if all_finite(q) else np.nan_to_num(q)
+        self._ctx_at_q = False
         self._mass = None
-        self._diag = None
+        if self._chain is None:
+            self._grav = self._diag = None
+            return
+        self._grav, self._diag = np.empty(N_JOINTS), np.empty(N_JOINTS)
+        chain_terms_into(self._q, *self._chain, self._grav, self._diag)
+
+    def _context(self):
+        """``ctx`` at the current ``q`` (positions set once per ``q``, only when read)."""
+        if not self._ctx_at_q:
+            self.plant.SetPositions(self.ctx, self._q[self._to_plant])
+            self._ctx_at_q = True
+        return self.ctx
 
     def gravity_hold_view(self, q) -> np.ndarray:
         """Generalized force that cancels gravity at ``q`` (10, N*m / N): the cached array itself
         (read only; valid until the next ``q``)."""
         self._set(q)
         if self._grav is None:
-            self._grav = -(self.plant.CalcGravityGeneralizedForces(self.ctx)[self._idx])
+            self._grav = -(self.plant.CalcGravityGeneralizedForces(self._context())[self._idx])
         return self._grav
 
     def gravity_hold(self, q) -> np.ndarray:
@@ -121,10 +146,10 @@ class PlantModel:
         return self.gravity_hold_view(q).copy()
 
     def mass_matrix(self, q) -> np.ndarray:
-        """Mass matrix in project order (10 x 10); cached per ``q``."""
+        """Mass matrix in project order (10 x 10, Drake's); cached per ``q``."""
         self._set(q)
         if self._mass is None:
-            m = self.plant.CalcMassMatrix(self.ctx)
+            m = self.plant.CalcMassMatrix(self._context())
             self._mass = m[np.ix_(self._idx, self._idx)]
         return self._mass.copy()
 
@@ -132,8 +157,7 @@ class PlantModel:
         """Mass-matrix diagonal (10,), kg*m^2 / kg: the cached array itself (read only)."""
         self._set(q)
         if self._diag is None:
-            m = self._mass if self._mass is not None else self.plant.CalcMassMatrix(self.ctx)
-            self._diag = m.diagonal()[self._idx] if self._mass is None else m.diagonal().copy()
+            self._diag = self.plant.CalcMassMatrix(self._context()).diagonal()[self._idx]
         return self._diag
 
     def inertia(self, q) -> np.ndarray:

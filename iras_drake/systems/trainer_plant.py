@@ -23,13 +23,14 @@ from pydrake.multibody.plant import (
     DiscreteContactApproximation,
     MultibodyPlant,
 )
-from pydrake.multibody.tree import JointIndex
+from pydrake.multibody.tree import BodyIndex, JointIndex
 from pydrake.systems.framework import DiagramBuilder, InputPort, OutputPort
 from pydrake.systems.primitives import Adder, MatrixGain
 
 from iras_drake.config import ConfigError
 from iras_drake.conventions import JOINT_NAMES, N_JOINTS, default_urdf, models_dir
 from iras_drake.trainer.config import PlantConfig
+from iras_drake.trainer.dynamics import PRISMATIC, REVOLUTE, WELD, ChainModel, subtree
 from iras_drake.trainer.friction import JointFriction, stable_band
 
 
@@ -70,6 +71,66 @@ def joint_permutation(plant: MultibodyPlant) -> np.ndarray:
     for r, n in enumerate(JOINT_NAMES):
         p[r, names[n]] = 1.0
     return p
+
+
+def chain_model(plant: MultibodyPlant, permutation) -> ChainModel | None:
+    """The finalised ``plant``'s bodies as a :class:`~iras_drake.trainer.dynamics.ChainModel`
+    (default parameters, joints in project order by ``permutation``), or None if some body's
+    inboard joint is not a weld, revolute or prismatic joint (Drake's route then serves)."""
+    to_project = np.argmax(np.asarray(permutation), axis=0)  # plant velocity index -> project
+    world = plant.world_body().index()
+    inboard = {}
+    for i in range(plant.num_joints()):
+        j = plant.get_joint(JointIndex(i))
+        inboard[j.child_body().index()] = j
+    bodies = [b for b in (plant.get_body(BodyIndex(i)) for i in range(plant.num_bodies()))
+              if b.index() != world]
+    if any(b.index() not in inboard for b in bodies):
+        return None
+    order: list = []
+    placed = {world}
+    while len(order) < len(bodies):  # parents before children
+        ready = [b for b in bodies
+                 if b.index() not in placed and inboard[b.index()].parent_body().index() in placed]
+        if not ready:
+            return None
+        order.extend(ready)
+        placed.update(b.index() for b in ready)
+    row = {b.index(): k for k, b in enumerate(order)}
+    n = len(order)
+    arr = {k: np.zeros(s) for k, s in (("r_pf", (n, 3, 3)), ("p_pf", (n, 3)), ("r_mb", (n, 3, 3)),
+                                       ("p_mb", (n, 3)), ("axis", (n, 3)), ("mass", n), ("com", (n, 3)),
+                                       ("inertia", (n, 3, 3)))}
+    parent, kind, joint = np.full(n, -1, np.int64), np.zeros(n, np.int64), np.full(n, -1, np.int64)
+    for k, b in enumerate(order):
+        j = inboard[b.index()]
+        name = j.type_name()
+        if name == "weld":
+            kind[k] = WELD
+        elif name in ("revolute", "prismatic") and j.num_velocities() == 1:
+            kind[k] = REVOLUTE if name == "revolute" else PRISMATIC
+            a = np.asarray(j.revolute_axis() if name == "revolute" else j.translation_axis(), float)
+            arr["axis"][k] = a / np.linalg.norm(a)
+            joint[k] = to_project[j.velocity_start()]
+        else:
+            return None
+        p = j.parent_body().index()
+        parent[k] = -1 if p == world else row[p]
+        x_pf = j.frame_on_parent().GetFixedPoseInBodyFrame()
+        x_mb = j.frame_on_child().GetFixedPoseInBodyFrame().inverse()
+        arr["r_pf"][k], arr["p_pf"][k] = x_pf.rotation().matrix(), x_pf.translation()
+        arr["r_mb"][k], arr["p_mb"][k] = x_mb.rotation().matrix(), x_mb.translation()
+        m_bo = b.default_spatial_inertia()  # about the body's origin, in the body
+        mass, c = m_bo.get_mass(), np.asarray(m_bo.get_com(), float)
+        arr["mass"][k], arr["com"][k] = mass, c
+        # to the centre of mass: I_cm = I_Bo - m (|c|^2 E - c c^T)
+        arr["inertia"][k] = (m_bo.CalcRotationalInertia().CopyToFullMatrix3()
+                             - mass * (c @ c * np.eye(3) - np.outer(c, c)))
+    if sorted(joint[kind != WELD].tolist()) != list(range(plant.num_velocities())):
+        return None
+    return ChainModel(parent=parent, kind=kind, joint=joint, moves=subtree(parent),
+                      gravity=np.asarray(plant.gravity_field().gravity_vector(), float),
+                      n_joints=plant.num_velocities(), **arr)
 
 
 def friction_bands(plant: MultibodyPlant, friction: JointFriction, dt: float, f_des_max: float,
