@@ -346,3 +346,32 @@ def test_a_plant_that_is_not_chains_of_one_joint_bodies_keeps_drakes_route():
     plant.AddRigidBody("free", SpatialInertia.SolidSphereWithMass(1.0, 0.1))
     plant.Finalize()
     assert chain_model(plant, np.eye(plant.num_velocities())) is None
+
+
+def test_the_compiled_path_matching_is_the_numpy_form_bit_for_bit():
+    """The cue's matching (:func:`nearest_on_segments_fast`, one compiled pass) against its
+    readable numpy form over random paths, windows and tips: the same point, fractional index
+    and so the same bits, with repeated points (zero-length segments), tips on a vertex, signed
+    zeros and NaN tips (``np.argmin``'s rule) included."""
+    from iras_drake.control.haptic_cue import nearest_on_segments, nearest_on_segments_fast
+
+    rng = np.random.default_rng(17)
+    nan_seen = 0
+    for trial in range(3000):
+        n = int(rng.integers(1, 40))
+        pts = np.cumsum(rng.normal(0, 0.01, (n, 3)), axis=0)
+        if trial % 5 == 0 and n > 3:
+            pts[2] = pts[1]  # a zero-length segment
+        lo = int(rng.integers(0, n))
+        hi = int(rng.integers(lo, n))
+        p = pts[int(rng.integers(0, n))].copy() if trial % 7 == 0 else rng.normal(0, 0.05, 3)
+        if trial % 11 == 0:
+            p = np.array([-0.0, 0.0, -0.0])
+            pts[lo] = [0.0, -0.0, 0.0]
+        if trial % 13 == 0:
+            p[int(rng.integers(0, 3))] = np.nan
+        c0, i0 = nearest_on_segments(pts, p, lo, hi)
+        c1, i1 = nearest_on_segments_fast(pts, p, lo, hi)
+        nan_seen += bool(np.isnan(i0))
+        assert _same_bits(c0, c1) and _same_bits(np.float64(i0), np.float64(i1)), (trial, c0, c1, i0, i1)
+    assert nan_seen > 50

@@ -1,4 +1,4 @@
-"""Haptic cue guidance (thesis 3.2.5, eq 3.13), pure numpy.
+"""Haptic cue guidance (thesis 3.2.5, eq 3.13), numpy and one compiled kernel (the matching).
 
 When the trainee's instrument tip ``t_n`` strays from the expert's reference path by more than a
 threshold, a force ``f_d = phi (t_m - t_n)`` (eq 3.13) pulls it back. The force is applied at the
@@ -29,6 +29,8 @@ import numpy as np
 
 from iras_drake.config import ConfigError
 from iras_drake.control.config import HapticCueConfig
+from iras_drake.fastcheck import all_finite
+from iras_drake.jit import kernel
 
 
 class ReferencePath:
@@ -59,20 +61,58 @@ class ReferencePath:
 def nearest_on_segments(points: np.ndarray, p: np.ndarray, lo: int, hi: int) -> tuple[np.ndarray, float]:
     """Nearest point to ``p`` (3,) on the polyline ``points[lo:hi+1]`` (M, 3); returns (point, index).
 
-    The index is fractional (segment j plus the projection parameter).
+    The index is fractional (segment j plus the projection parameter). The readable form of
+    :func:`nearest_on_segments_fast` (what the cue law calls; the same bits): the dot products
+    summed x, y, z in that order.
     """
     a = points[lo:hi]
     b = points[lo + 1:hi + 1]
     if a.shape[0] == 0:
         return points[lo].copy(), float(lo)
     ab = b - a
-    den = np.einsum("ij,ij->i", ab, ab)
-    s = np.where(den > 0, np.einsum("ij,ij->i", p - a, ab) / np.where(den > 0, den, 1.0), 0.0)
-    s = np.clip(s, 0.0, 1.0)
+    ap = p - a
+    den = ab[:, 0] * ab[:, 0] + ab[:, 1] * ab[:, 1] + ab[:, 2] * ab[:, 2]
+    num = ap[:, 0] * ab[:, 0] + ap[:, 1] * ab[:, 1] + ap[:, 2] * ab[:, 2]
+    s = np.where(den > 0, num / np.where(den > 0, den, 1.0), 0.0)
+    s = np.where(s < 0.0, 0.0, np.where(s > 1.0, 1.0, s))  # clamped to [0, 1]; NaN and -0.0 kept
     c = a + s[:, None] * ab
-    d = np.einsum("ij,ij->i", c - p, c - p)
+    cp = c - p
+    d = cp[:, 0] * cp[:, 0] + cp[:, 1] * cp[:, 1] + cp[:, 2] * cp[:, 2]
     k = int(np.argmin(d))
     return c[k], lo + k + float(s[k])
+
+
+def nearest_on_segments_fast(points: np.ndarray, p: np.ndarray, lo: int, hi: int) -> tuple[np.ndarray, float]:
+    """:func:`nearest_on_segments` in one compiled pass over the segments (bit for bit;
+    ``tests/test_speed_laws.py``): the cue matches its reference this way at every sample."""
+    if hi <= lo:
+        return points[lo].copy(), float(lo)
+    c = np.empty(3)
+    k, s = _nearest_into(points, p, lo, hi, c)
+    return c, lo + k + s
+
+
+@kernel
+def _nearest_into(points, p, lo, hi, c) -> tuple[int, float]:
+    """The segment ``k`` (from ``lo``) and parameter ``s`` of the nearest point of
+    ``points[lo:hi+1]`` to ``p``, the point into ``c``: :func:`nearest_on_segments`'s operations
+    per segment, and ``np.argmin``'s rule (the first NaN, else the first of equals)."""
+    best, kb, sb = 0.0, -1, 0.0
+    for k in range(hi - lo):
+        j = lo + k
+        a0, a1, a2 = points[j, 0], points[j, 1], points[j, 2]
+        ab0, ab1, ab2 = points[j + 1, 0] - a0, points[j + 1, 1] - a1, points[j + 1, 2] - a2
+        ap0, ap1, ap2 = p[0] - a0, p[1] - a1, p[2] - a2
+        den = ab0 * ab0 + ab1 * ab1 + ab2 * ab2
+        s = (ap0 * ab0 + ap1 * ab1 + ap2 * ab2) / den if den > 0 else 0.0
+        s = 0.0 if s < 0.0 else (1.0 if s > 1.0 else s)  # NaN and -0.0 kept
+        c0, c1, c2 = a0 + s * ab0, a1 + s * ab1, a2 + s * ab2
+        e0, e1, e2 = c0 - p[0], c1 - p[1], c2 - p[2]
+        d = e0 * e0 + e1 * e1 + e2 * e2
+        if kb < 0 or (best == best and (d < best or d != d)):
+            best, kb, sb = d, k, s
+            c[0], c[1], c[2] = c0, c1, c2
+    return kb, sb
 
 
 def cue_force(d, phi: float, threshold: float, profile: str = "thesis") -> np.ndarray:
@@ -148,8 +188,8 @@ class HapticCueLaw:
             else:
                 lo = int(np.floor(self._idx[a]))
                 t_hi = path.times[min(lo, n - 1)] + cfg.window_s
-                hi = int(np.clip(np.searchsorted(path.times, t_hi, side="right"), lo + 1, n - 1))
-            out[a], idx = nearest_on_segments(path.arm_points[a], tips[a], lo, hi)
+                hi = min(max(int(np.searchsorted(path.times, t_hi, side="right")), lo + 1), n - 1)
+            out[a], idx = nearest_on_segments_fast(path.arm_points[a], tips[a], lo, hi)
             if cfg.reference_point == "progress" and idx < self._idx[a]:
                 idx = self._idx[a]  # never backwards: stay at the last matched point
                 j = min(int(np.floor(idx)), n - 2)
@@ -163,7 +203,7 @@ class HapticCueLaw:
         cfg = self.config
         tips = np.asarray(tips, dtype=float).reshape(2, 3)
         target = np.zeros((2, 3))
-        if np.all(np.isfinite(tips)):
+        if all_finite(tips):
             ref = self.reference_point(t, tips)
             self.last_reference = ref
             for a in range(2):
@@ -201,5 +241,5 @@ def load_reference(path) -> ReferencePath:
         return ReferencePath(a[:, 0], a[:, 1:].reshape(-1, 2, 3))
 
 
-__all__ = ["ReferencePath", "nearest_on_segments", "cue_force", "bound_norm", "HapticCueLaw",
-           "load_reference"]
+__all__ = ["ReferencePath", "nearest_on_segments", "nearest_on_segments_fast", "cue_force", "bound_norm",
+           "HapticCueLaw", "load_reference"]

@@ -21,6 +21,7 @@ import numpy as np
 from iras_drake.config import check
 from iras_drake.control.config import HapticCueConfig
 from iras_drake.control.haptic_cue import HapticCueLaw, ReferencePath, bound_norm
+from iras_drake.fastcheck import all_finite
 
 
 class IntentAwareCueLaw:
@@ -73,14 +74,14 @@ class IntentAwareCueLaw:
         post = np.asarray(posterior, dtype=float).ravel()
         target = np.zeros((2, 3))
         self.active = -1
-        if post.size == self.n_subtasks and np.all(np.isfinite(post)) and post.size:
+        if post.size == self.n_subtasks and all_finite(post) and post.size:
             k = int(np.argmax(post))
             if post[k] >= self.min_confidence and k in self.laws:
                 law = self.laws[k]
                 target = law.step(t, tips)
                 self.deviation = law.last_deviation.copy()
                 self.active = k
-        if not np.all(np.isfinite(target)):
+        if not all_finite(target):
             target = np.zeros((2, 3))
         max_step = cfg.rate_limit_n_per_s * cfg.period_s
         for a in range(2):
