@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from iras_drake.fastcheck import all_finite
 from iras_drake.recognition import features as F
 from iras_drake.recognition.hmm import HmmBank
 
@@ -179,7 +180,7 @@ class OnlineEstimator:
     def step_joints(self, q10: np.ndarray) -> None:
         """One frame from the 10 joint positions (project order)."""
         q10 = np.asarray(q10, dtype=float)
-        if not np.all(np.isfinite(q10)):
+        if not all_finite(q10):
             self.fault = True
             return
         self.step_pose(F.position_features_one(q10, self.organ_point))  # the batch form's numbers, one frame
@@ -187,7 +188,7 @@ class OnlineEstimator:
     def step_pose(self, p: np.ndarray) -> None:
         """One frame from the position features ``(2, 10)`` of both arms (eq 5.4's p)."""
         p = np.asarray(p, dtype=float)
-        if not np.all(np.isfinite(p)):
+        if not all_finite(p):
             self.fault = True
             return
         self.fault = False
@@ -199,7 +200,7 @@ class OnlineEstimator:
         self.t += 1
         if s is None:
             return
-        if not np.all(np.isfinite(s)):  # a model that yields NaN: hold the estimate, report the fault
+        if not all_finite(s):  # a model that yields NaN: hold the estimate, report the fault
             self.fault = True
             return
         self.primitive_loglik = s
@@ -212,7 +213,7 @@ class OnlineEstimator:
         ll = self.sub.step(log_emission_frame(self.sub_bank, o))
         if ll is None:
             return
-        if not np.all(np.isfinite(ll)):
+        if not all_finite(ll):
             self.fault = True
             return
         p = np.exp(ll - ll.max())
