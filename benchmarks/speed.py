@@ -221,9 +221,9 @@ def main() -> None:
     _log(f"the earlier bare-plant C++ reference (no encoders, force sensors, supervisor): rtf "
          f"{max(cpp_bare_rtf(d) for _ in range(reps)):.2f}")
     _log(f"rtf 1 kHz {rtf_1k:.2f}, C++ reference {rtf_cpp:.2f}; the multi-rate 20 kHz loop")
-    rtf_20k = max(rtf_multirate(d / 5) for _ in range(max(1, reps - 1)))
+    rtf_20k = max(rtf_multirate(d / 5) for _ in range(reps))
     _log(f"rtf 20 kHz {rtf_20k:.2f}; the training loop")
-    rtf_full = max(rtf_training_loop(args.trial_s) for _ in range(max(1, reps - 1)))
+    rtf_full = max(rtf_training_loop(args.trial_s) for _ in range(reps))
     _log(f"rtf full loop {rtf_full:.2f}; learning baselines")
     learn = learning_baselines()
     _log("estimator baselines")
