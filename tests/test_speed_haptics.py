@@ -1,7 +1,8 @@
-"""The force controller's and the friction compensators' per-step fast paths (``step_into``: the
-history read from one vector and written into another, ``out=`` ufuncs) give bit for bit what the
-readable route ``set_state(x); step(...); get_state()`` gives, on sequences with first samples,
-non-finite and non-positive inputs, and leave the law's own history alone."""
+"""The force controller's, the friction compensators' and the intention-aware cue's per-step fast
+paths (``step_into``: the history read from one vector and written into another, ``out=`` ufuncs)
+give bit for bit what the readable route ``set_state(x); step(...); get_state()`` gives, on
+sequences with first samples, non-finite and non-positive inputs, and leave the law's own history
+alone."""
 
 from __future__ import annotations
 
@@ -203,3 +204,42 @@ def test_the_force_chain_records_the_same_run_on_its_fast_and_plain_routes(metho
         assert fast[k].shape == plain[k].shape and fast[k].shape[1] > 300, k
         assert _same_bits(fast[k], plain[k]), k
     assert np.count_nonzero(fast["haptic_force_measured"]) > 0
+
+
+def test_the_intention_aware_cues_step_into_is_its_three_calls_bit_for_bit():
+    """``IntentAwareCueLaw.step_into`` (only the picked subtask's law restored and written back)
+    against ``set_state(x); step(...); get_state()`` on a sequence whose posterior switches between
+    subtasks, drops below the confidence, turns NaN and names a subtask without a path, with tips
+    that stray, come back and turn NaN: the same forces, active subtask, deviation and state
+    vector, bit for bit."""
+    from iras_drake.control.config import HapticCueConfig
+    from iras_drake.control.haptic_cue import ReferencePath
+    from iras_drake.control.intent_cue import IntentAwareCueLaw
+
+    rng = np.random.default_rng(23)
+    cfg = HapticCueConfig(period_s=0.02)
+    t = np.linspace(0.0, 4.0, 201)
+    paths = {k: ReferencePath(t, np.cumsum(rng.normal(0, 0.002, (t.size, 2, 3)), axis=0)) for k in (0, 1, 3)}
+    fast, plain = IntentAwareCueLaw(cfg, paths, 4, 0.6), IntentAwareCueLaw(cfg, paths, 4, 0.6)
+    x = plain.get_state()
+    picked = set()
+    for i in range(400):
+        post = rng.dirichlet(np.full(4, 0.3))
+        if i % 17 == 0:
+            post[:] = np.nan
+        k = int(np.argmax(post))
+        picked.add(k if post[k] >= 0.6 else -1)
+        spread = 0.004 if i % 50 < 25 else 0.02  # on the path, then astray
+        tips = paths[0].points[min(i // 2, t.size - 1)] + rng.normal(0, spread, (2, 3))
+        if i % 23 == 0:
+            tips[1, 2] = np.nan
+        out = np.full_like(x, 7.0)
+        f_fast = fast.step_into(x, out, 0.02 * i, tips, post)
+        plain.set_state(x)
+        f_plain = plain.step(0.02 * i, tips, post)
+        want = plain.get_state()
+        assert _same_bits(f_fast, f_plain) and _same_bits(out, want), i
+        assert fast.active == plain.active and _same_bits(fast.deviation, plain.deviation)
+        x = out
+    assert {-1, 0, 1, 2, 3} <= picked  # no law, each law and a subtask without a path
+    assert np.abs(x).max() > 0.1  # the laws moved along their paths and pushed

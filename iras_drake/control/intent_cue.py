@@ -36,6 +36,9 @@ class IntentAwareCueLaw:
         self.n_subtasks = int(n_subtasks)
         self.min_confidence = float(min_confidence)
         self.laws = {int(k): HapticCueLaw(config, p) for k, p in paths.items()}
+        n = HapticCueLaw.STATE_SIZE
+        #: where each subtask law's state lies in :meth:`get_state`'s vector
+        self._slots = {k: slice(i * n, (i + 1) * n) for i, k in enumerate(sorted(self.laws))}
         self.reset()
 
     def reset(self) -> None:
@@ -68,19 +71,27 @@ class IntentAwareCueLaw:
         self.active = int(x[o + 6])
         self.deviation = x[o + 7:o + 9].copy()
 
+    def _pick(self, post: np.ndarray) -> int:
+        """The subtask whose law acts on ``post`` (its posterior, flat): the most probable one if
+        it reaches ``min_confidence`` and has a path, else -1."""
+        if post.size == self.n_subtasks and all_finite(post) and post.size:
+            k = int(np.argmax(post))
+            if post[k] >= self.min_confidence and k in self.laws:
+                return k
+        return -1
+
     def step(self, t: float, tips, posterior) -> np.ndarray:
         """Forces (2, 3) at the tips, N, world frame; ``active`` is the subtask used (-1: none)."""
         cfg = self.config
         post = np.asarray(posterior, dtype=float).ravel()
         target = np.zeros((2, 3))
         self.active = -1
-        if post.size == self.n_subtasks and all_finite(post) and post.size:
-            k = int(np.argmax(post))
-            if post[k] >= self.min_confidence and k in self.laws:
-                law = self.laws[k]
-                target = law.step(t, tips)
-                self.deviation = law.last_deviation.copy()
-                self.active = k
+        k = self._pick(post)
+        if k >= 0:
+            law = self.laws[k]
+            target = law.step(t, tips)
+            self.deviation = law.last_deviation.copy()
+            self.active = k
         if not all_finite(target):
             target = np.zeros((2, 3))
         max_step = cfg.rate_limit_n_per_s * cfg.period_s
@@ -88,6 +99,29 @@ class IntentAwareCueLaw:
             self.force[a] = bound_norm(self.force[a] + bound_norm(target[a] - self.force[a], max_step),
                                        cfg.max_force_n)
         return self.force.copy()
+
+    def step_into(self, x, out, t: float, tips, posterior) -> np.ndarray:
+        """:meth:`set_state` of ``x``, :meth:`step` and :meth:`get_state` into ``out`` in one, for
+        a per-sample callback: only the law the posterior picks is restored and written back
+        (the others do not change in a step), the rest of ``out`` is ``x``. The same forces and
+        state vector as the three calls (``tests/test_speed_haptics.py``)."""
+        n = HapticCueLaw.STATE_SIZE
+        o = n * len(self.laws)
+        out[:] = x
+        self.force = x[o:o + 6].reshape(2, 3).copy()
+        self.active = int(x[o + 6])
+        self.deviation = x[o + 7:o + 9].copy()
+        k = self._pick(np.asarray(posterior, dtype=float).ravel())
+        slot = self._slots[k] if k >= 0 else None
+        if slot is not None:
+            self.laws[k].set_state(x[slot])
+        f = self.step(t, tips, posterior)
+        if slot is not None:
+            out[slot] = self.laws[k].get_state()
+        out[o:o + 6] = self.force.ravel()
+        out[o + 6] = float(self.active)
+        out[o + 7:o + 9] = self.deviation
+        return f
 
 
 def subtask_paths(model, rate_hz: float = 50.0) -> dict[str, ReferencePath]:

@@ -51,10 +51,10 @@ class IntentAwareCue(LeafSystem):
         if not all_finite(q):
             return
         law = self._law
-        law.set_state(context.get_discrete_state(self._law_state).get_value())
-        f = law.step(context.get_time(), tip_position_world(q), self._post.Eval(context))
+        f = law.step_into(context.get_discrete_state(self._law_state).get_value(),
+                          discrete_state.get_mutable_value(int(self._law_state)), context.get_time(),
+                          tip_position_world(q), self._post.Eval(context))
         discrete_state.get_mutable_vector(self._f_axis).SetFromVector(cartesian_to_joint(q, f) / self._radii)
         discrete_state.get_mutable_vector(self._cue).SetFromVector(f.ravel())
         discrete_state.get_mutable_vector(self._active).SetAtIndex(0, law.active)
         discrete_state.get_mutable_vector(self._dev).SetFromVector(law.deviation)
-        discrete_state.get_mutable_vector(self._law_state).SetFromVector(law.get_state())
