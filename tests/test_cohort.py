@@ -137,3 +137,21 @@ def test_the_cluster_listens_on_free_loopback_ports_not_dask_s_fixed_8787():
                 cluster.close()
     finally:
         taken.close()
+
+
+def test_each_worker_holds_one_session_at_a_time(tmp_path):
+    """Five sessions on 2 one-thread workers: once they are submitted, each worker is handed one
+    and the other three wait on the scheduler (with Dask's default saturation, or the sessions
+    submitted one call each, a worker is handed two, and at a cohort's end one worker can hold two
+    sessions while the other idles)."""
+    held: list = []
+
+    def look(client) -> None:
+        deadline = time.monotonic() + 30.0
+        while sum(len(v) for v in client.processing().values()) < 2 and time.monotonic() < deadline:
+            time.sleep(0.02)
+        held.append(sorted(len(v) for v in client.processing().values()))
+
+    res = run_cohort(_cfg(tmp_path, 5), workers=2, on_started=look)
+    assert held == [[1, 1]]
+    assert len(res.sessions) == 5 and len({s["worker_pid"] for s in res.sessions}) == 2

@@ -318,11 +318,15 @@ def local_cluster(workers: int, dashboard: bool = False):
     workers' statistical profiler (a thread sampling the session's stack every 10 ms) runs only
     with the dashboard, which shows it. The scheduler's HTTP server (its health and metrics
     routes, which run without the dashboard too) takes a free loopback port, not Dask's fixed
-    8787, which a second cluster or a user's own dashboard may hold."""
+    8787, which a second cluster or a user's own dashboard may hold. A worker holds one session
+    at a time (the scheduler's ``worker-saturation`` 1.0; Dask's default 1.1 hands a one-thread
+    worker two): a session takes seconds, so the next one waits on the scheduler for the first
+    worker to finish, not behind a busy worker while another one idles at the cohort's end."""
     import dask
     from distributed import LocalCluster
 
-    with dask.config.set({"distributed.worker.profile.enabled": bool(dashboard)}):
+    with dask.config.set({"distributed.worker.profile.enabled": bool(dashboard),
+                          "distributed.scheduler.worker-saturation": 1.0}):
         return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
                             dashboard_address="127.0.0.1:0" if dashboard else None,
                             scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
@@ -349,15 +353,20 @@ def _run_dask(todo, session, models, workers, scheduler, dashboard, record, on_s
             clock.update(start=time.perf_counter(), cpu=time.process_time())
             tries = {spec["trainee"]: 0 for spec in todo}
 
+            def key(spec: dict) -> str:
+                n = tries[spec["trainee"]]
+                return f"iras-cohort-{spec['trainee']}" + (f"-retry{n}" if n else "")
+
             def submit(spec: dict):
-                key = f"iras-cohort-{spec['trainee']}" + (f"-retry{tries[spec['trainee']]}"
-                                                          if tries[spec["trainee"]] else "")
-                fut = client.submit(_task, spec, fut_models, key=key, pure=False)
+                fut = client.submit(_task, spec, fut_models, key=key(spec), pure=False)
                 specs[fut.key] = spec
                 return fut
 
-            specs: dict = {}
-            pending = as_completed([submit(spec) for spec in todo])
+            # the sessions in one call: the scheduler sees the whole group at once and queues it,
+            # handing each worker one session at a time (local_cluster)
+            first = client.map(_task, todo, [fut_models] * len(todo), key=[key(s) for s in todo], pure=False)
+            specs: dict = {fut.key: spec for fut, spec in zip(first, todo, strict=True)}
+            pending = as_completed(first)
             if on_started is not None:
                 on_started(client)
             for fut in pending:
