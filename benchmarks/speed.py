@@ -31,7 +31,8 @@ this run beside their baselines:
   here on the shipped recogniser and a trial of the synthetic trainee cohort.
 * ``cohort_sessions_per_hour``: ``iras cohort``'s sessions (``--cohort-trainees`` trainees,
   trials cut to ``--cohort-trial-s``) on a LocalCluster of 1 and of 2 workers, workers warm (their
-  Diagrams built), the two run in turn twice (median); the cores the sessions got are logged
+  Diagrams built), the two run in turn ``--cohort-rounds`` times (median; the machine's speed
+  drifts between rounds); the cores the sessions got are logged
   (on a shared machine 2 workers cannot get 2 cores: read the ratio with the load).
 * ``load_average_1min``: the mean of the 1-minute load average read before each measurement (the
   machine is shared: figures taken under load are pessimistic).
@@ -158,7 +159,7 @@ def estimator_figures() -> dict:
     return estimator_baselines(model, tf, 600)
 
 
-def cohort_rates(trainees: int, trial_s: float, rounds: int = 2) -> dict:
+def cohort_rates(trainees: int, trial_s: float, rounds: int = 3) -> dict:
     """Sessions per hour of the same cohort (same trainees, seeds and trial length) on a
     LocalCluster of 1 and of 2 single-threaded workers, both clusters up and warm (every worker has
     built its Diagram) before any clock starts; the two run in turn ``rounds`` times, so they share
@@ -208,6 +209,7 @@ def main() -> None:
     ap.add_argument("--trial-s", type=float, default=20.0, help="simulated s of the training-loop run")
     ap.add_argument("--cohort-trainees", type=int, default=6, help="trainees of the cohort measurement")
     ap.add_argument("--cohort-trial-s", type=float, default=3.0, help="trials cut to this many s")
+    ap.add_argument("--cohort-rounds", type=int, default=3, help="1- and 2-worker runs in turn (median)")
     ap.add_argument("--no-demo", action="store_true", help="skip timing `iras demo` (demo_cpu_s null)")
     ap.add_argument("--no-cohort", action="store_true", help="skip the cohort (its key null)")
     args = ap.parse_args()
@@ -237,7 +239,7 @@ def main() -> None:
     cohort = None
     if not args.no_cohort:
         _log("cohorts on Dask")
-        cohort = cohort_rates(args.cohort_trainees, args.cohort_trial_s)
+        cohort = cohort_rates(args.cohort_trainees, args.cohort_trial_s, args.cohort_rounds)
     _log("done")
     out = {
         "us_per_step_1khz": 1e3 / rtf_1k,
