@@ -334,18 +334,38 @@ def test_the_compiled_gravity_and_inertia_are_drakes_within_rounding(tmp_path):
         assert np.allclose(model.mass_matrix(bad), model.mass_matrix(clean), rtol=0, atol=0)
 
 
-def test_a_plant_that_is_not_chains_of_one_joint_bodies_keeps_drakes_route():
-    """A body on a joint the compiled pass does not know (a free body's floating joint) gives no
-    chain model, so :class:`PlantModel` reads Drake's calls."""
+def test_a_plant_the_compiled_pass_does_not_model_keeps_drakes_route():
+    """No chain model, so :class:`PlantModel` reads Drake's calls (and equals them), for a body on
+    a joint the compiled pass does not know (a free body's floating joint), for a trainer whose
+    motors have a reflected inertia (which Drake adds to the mass matrix) and for one whose model
+    has gravity switched off."""
     from pydrake.multibody.plant import MultibodyPlant
-    from pydrake.multibody.tree import SpatialInertia
+    from pydrake.multibody.tree import JointActuatorIndex, SpatialInertia
 
-    from iras_drake.systems.trainer_plant import chain_model
+    from iras_drake.systems.force_controller import PlantModel
+    from iras_drake.systems.trainer_plant import chain_model, joint_permutation, load_trainer_model
 
     plant = MultibodyPlant(0.0)
     plant.AddRigidBody("free", SpatialInertia.SolidSphereWithMass(1.0, 0.1))
     plant.Finalize()
     assert chain_model(plant, np.eye(plant.num_velocities())) is None
+    q = np.array([0.3, -0.2, 0.1, 0.15, 0.2, -0.1, 0.25, 0.4, 0.12, 0.1])
+    for case in ("rotor", "no gravity"):
+        plant = MultibodyPlant(0.001)
+        load_trainer_model(plant)
+        if case == "rotor":
+            for i in range(plant.num_actuators()):
+                plant.get_mutable_joint_actuator(JointActuatorIndex(i)).set_default_rotor_inertia(1e-4)
+                plant.get_mutable_joint_actuator(JointActuatorIndex(i)).set_default_gear_ratio(10.0)
+        else:
+            plant.set_gravity_enabled(plant.GetModelInstanceByName("iras_trainer"), False)
+        plant.Finalize()
+        perm = joint_permutation(plant)
+        assert chain_model(plant, perm) is None, case
+        g0, m0 = _drake_terms(plant, perm, q)
+        model = PlantModel(plant, perm)
+        assert np.array_equal(model.gravity_hold(q), g0) and np.array_equal(model.inertia(q), m0)
+        assert (case == "rotor") == bool(np.all(m0 > 0.01))  # the rotor's 1e-2 on every joint
 
 
 def test_the_compiled_path_matching_is_the_numpy_form_bit_for_bit():

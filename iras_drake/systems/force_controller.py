@@ -103,7 +103,7 @@ class PlantModel:
         #: the compiled route's arguments (None: Drake's calls serve)
         self._chain = None if chain is None else (*chain.packed(), chain.gravity)
         self._key = None
-        self._q = None  # the finite q of ``_key`` (non-finite entries at 0)
+        self._q = None  # ``_key``'s q as np.nan_to_num reads it (what both routes use)
         self._ctx_at_q = False  # whether ``ctx`` holds ``_q``
         self._grav = None
         self._mass = None

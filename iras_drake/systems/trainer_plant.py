@@ -23,7 +23,7 @@ from pydrake.multibody.plant import (
     DiscreteContactApproximation,
     MultibodyPlant,
 )
-from pydrake.multibody.tree import BodyIndex, JointIndex
+from pydrake.multibody.tree import BodyIndex, JointActuatorIndex, JointIndex, ModelInstanceIndex
 from pydrake.systems.framework import DiagramBuilder, InputPort, OutputPort
 from pydrake.systems.primitives import Adder, MatrixGain
 
@@ -75,8 +75,16 @@ def joint_permutation(plant: MultibodyPlant) -> np.ndarray:
 
 def chain_model(plant: MultibodyPlant, permutation) -> ChainModel | None:
     """The finalised ``plant``'s bodies as a :class:`~iras_drake.trainer.dynamics.ChainModel`
-    (default parameters, joints in project order by ``permutation``), or None if some body's
-    inboard joint is not a weld, revolute or prismatic joint (Drake's route then serves)."""
+    (default parameters, joints in project order by ``permutation``), or None where the compiled
+    pass would not be Drake's numbers (Drake's route then serves): a body's inboard joint that is
+    not a weld, revolute or prismatic joint, an actuator's reflected (rotor) inertia, which Drake
+    adds to the mass matrix, or a model instance with gravity switched off."""
+    if any(plant.get_joint_actuator(JointActuatorIndex(i)).default_reflected_inertia() != 0.0
+           for i in range(plant.num_actuators())):
+        return None
+    if not all(plant.gravity_field().is_enabled(ModelInstanceIndex(i))
+               for i in range(plant.num_model_instances())):
+        return None
     to_project = np.argmax(np.asarray(permutation), axis=0)  # plant velocity index -> project
     world = plant.world_body().index()
     inboard = {}
