@@ -9,8 +9,9 @@ in the loop that route costs about 30 us a sample, most of it the context's cach
 
 :class:`ChainModel` holds the plant's tree of bodies (each with one inboard joint: a weld, a
 revolute or a prismatic joint; parameters read once out of the Drake plant by
-:func:`iras_drake.systems.trainer_plant.chain_model`) and :func:`chain_terms_into` computes both
-terms in one compiled pass:
+:func:`iras_drake.systems.trainer_plant.chain_model`, which gives none for a plant this does not
+model: other joints, motors' reflected inertia, gravity off for a model) and
+:func:`chain_terms_into` computes both terms in one compiled pass:
 
 * forward kinematics, body by body from the world: ``X_WB = X_WP X_PF X_FM(q) X_MB`` with
   ``X_FM`` a rotation about the joint's unit axis by ``q`` (rad; Rodrigues' formula) or a
