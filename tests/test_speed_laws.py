@@ -331,7 +331,7 @@ def test_the_compiled_gravity_and_inertia_are_drakes_within_rounding(tmp_path):
         bad[2], bad[7] = np.nan, np.inf
         clean = np.nan_to_num(bad)
         assert np.array_equal(model.gravity_hold(bad), chain.terms(clean)[0])
-        assert np.allclose(model.mass_matrix(bad), model.mass_matrix(clean), rtol=0, atol=0)
+        assert np.array_equal(model.mass_matrix(bad), model.mass_matrix(clean))
 
 
 def test_a_plant_the_compiled_pass_does_not_model_keeps_drakes_route():

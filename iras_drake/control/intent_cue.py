@@ -82,11 +82,13 @@ class IntentAwareCueLaw:
 
     def step(self, t: float, tips, posterior) -> np.ndarray:
         """Forces (2, 3) at the tips, N, world frame; ``active`` is the subtask used (-1: none)."""
+        return self._step_law(self._pick(np.asarray(posterior, dtype=float).ravel()), t, tips)
+
+    def _step_law(self, k: int, t: float, tips) -> np.ndarray:
+        """:meth:`step` with subtask ``k`` (-1: none) picked."""
         cfg = self.config
-        post = np.asarray(posterior, dtype=float).ravel()
         target = np.zeros((2, 3))
         self.active = -1
-        k = self._pick(post)
         if k >= 0:
             law = self.laws[k]
             target = law.step(t, tips)
@@ -115,7 +117,7 @@ class IntentAwareCueLaw:
         slot = self._slots[k] if k >= 0 else None
         if slot is not None:
             self.laws[k].set_state(x[slot])
-        f = self.step(t, tips, posterior)
+        f = self._step_law(k, t, tips)
         if slot is not None:
             out[slot] = self.laws[k].get_state()
         out[o:o + 6] = self.force.ravel()
